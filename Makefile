@@ -1,0 +1,35 @@
+# The two README commands, `make reproduce-fig5` and `make test`, need only
+# python3 and make: everything else is installed into .venv from PyPI.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+SEEDS  ?= 1
+
+.PHONY: install test reproduce-fig5 bench lint clean
+
+install: $(STAMP)
+
+# Re-installs only when pyproject.toml changes; a half-made venv (no python)
+# is made again.
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --disable-pip-version-check -q -e '.[test]'
+	@touch $@
+
+test: install
+	$(BIN)/python -m pytest -q
+
+reproduce-fig5: install
+	@echo "make reproduce-fig5: not implemented yet: the protocols (cmpx learn, loo, expand) land" \
+	      "with the protocols issue; no figure is produced until they really run." >&2
+	@exit 1
+
+bench: install
+	$(BIN)/cmpx bench
+
+lint: install
+	$(BIN)/ruff check cmpx tests experiments
+
+clean:
+	rm -rf $(VENV) build dist *.egg-info

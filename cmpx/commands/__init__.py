@@ -1,0 +1,52 @@
+"""The commands of the ``cmpx`` console script, one module each.
+
+Each command is a plain function ``(conf, out_dir) -> None`` on validated dataclasses
+(:class:`cmpx.config.CmpxConf`) and the run directory Hydra made; the Hydra
+plumbing lives in :mod:`cmpx.cli`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cmpx.config import CmpxConf
+
+
+class InputError(ValueError):
+    """Bad input found while running (e.g. an unreadable database): exit 2."""
+
+
+@dataclass(frozen=True)
+class Command:
+    summary: str
+    # "module:function", imported only when the command runs; None until the
+    # command's issue lands (the dispatcher then refuses to run it).
+    entry: str | None
+    issue: str = ""
+
+    def run(self, conf: CmpxConf, out_dir: Path) -> None:
+        if self.entry is None:
+            raise RuntimeError(f"not implemented yet (see the {self.issue} issue)")
+        module, function = self.entry.split(":")
+        run: Callable[[CmpxConf, Path], None] = getattr(importlib.import_module(module), function)
+        run(conf, out_dir)
+
+
+COMMANDS: dict[str, Command] = {
+    "learn": Command("protocol (a): learn every selected hole from an empty database",
+                     None, "protocols"),
+    "loo": Command("protocol (b): learn each hole from the estimate of the other holes' TPs",
+                   None, "protocols"),
+    "expand": Command("protocol (c): grow the database hole by hole in task.order",
+                      None, "protocols"),
+    "stability": Command("the stability check of eqs 18-20 (Fig. 1)", None,
+                         "reproduce-the-paper"),
+    "collide": Command("compliant CMP vs stiff control hitting an unforeseen obstacle", None,
+                       "reproduce-the-paper"),
+    "bench": Command("throughput benchmark of the batched learning loop", None, "performance"),
+}

@@ -1,0 +1,281 @@
+"""Structured configs: the schema every command's Hydra config is composed onto.
+
+Each config group (robot, controller, learner, database, task) has one dataclass
+here, registered in Hydra's ConfigStore. The primary configs in ``configs/``
+start their defaults list with ``cmpx_schema``, so every group file and every
+override is merged onto typed nodes: a typo'd key or a wrong type fails while
+Hydra composes, before any output directory exists. Ranges (a forgetting
+factor in (0, 1], positive gains, ...) are not expressible as types and are
+checked by :func:`validate`, which names the offending key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+GENERALIZERS = ("gpr", "lwr", "mean")
+
+
+class ConfigError(ValueError):
+    """A config value that is well-typed but out of range; the message names the key."""
+
+    def __init__(self, key: str, message: str):
+        self.key = key
+        super().__init__(f"{key}: {message}")
+
+
+def default_holes() -> list[list[float]]:
+    """The paper's 13 holes: a diamond on a 5 cm grid, the points (i, j) with
+    |i| + |j| <= 2, centred at (0.55, 0) m in the robot base frame.
+
+    Ordered row by row in x, then y: index 0 is the tip nearest the robot
+    (0.45, 0), index 6 the centre (0.55, 0), index 12 the far tip (0.65, 0).
+    """
+    centre = (0.55, 0.0)
+    spacing = 0.05
+    holes = []
+    for i in range(-2, 3):
+        for j in range(-2, 3):
+            if abs(i) + abs(j) <= 2:
+                holes.append([round(centre[0] + i * spacing, 6), round(centre[1] + j * spacing, 6)])
+    return holes
+
+
+def default_order() -> list[int]:
+    """Learning order of protocol (c): first the four tips, which span the layout
+    (so every later hole is interpolated, as in the paper's Fig. 4(c)), then the
+    centre, then the four off-axis corners, then the four inner neighbours."""
+    holes = default_holes()
+    idx = {(round((x - 0.55) / 0.05), round(y / 0.05)): k for k, (x, y) in enumerate(holes)}
+    tips = [(-2, 0), (0, 2), (2, 0), (0, -2)]
+    corners = [(-1, 1), (1, 1), (1, -1), (-1, -1)]
+    inner = [(-1, 0), (0, 1), (1, 0), (0, -1)]
+    return [idx[p] for p in tips + [(0, 0)] + corners + inner]
+
+
+@dataclass
+class RobotConf:
+    """The arm (issue: simulation). Friction and damping are what, with the tool,
+    the torque primitives learn; the arm's own gravity is compensated (gravcomp),
+    as the LWR-4's controller does."""
+
+    name: str = "lwr4"
+    joint_damping: float = 0.5  # Nm s/rad
+    frictionloss: float = 0.5  # Nm
+    armature: float = 0.1  # kg m^2
+    gravcomp: bool = True
+    timestep: float = 0.001  # s; the LWR-4's FRI runs at 1 kHz
+
+    def check(self, prefix: str) -> None:
+        _positive(prefix, self, "timestep")
+        for name in ("joint_damping", "frictionloss", "armature"):
+            _non_negative(prefix, self, name)
+
+
+@dataclass
+class ControllerConf:
+    """Gains of the impedance law, eq 11."""
+
+    name: str = "compliant"
+    kp_pos: float = 500.0  # N/m, K_p for position
+    kp_rot: float = 30.0  # Nm/rad, K_p for orientation
+    damping_ratio: float = 1.0  # K_d from this ratio and the task-space inertia
+    ki: float = 0.0  # K_i on the acceleration error, kg
+    kn: float = 1.0  # K_n, null-space joint damping, Nm s/rad
+
+    def check(self, prefix: str) -> None:
+        for name in ("kp_pos", "kp_rot", "damping_ratio"):
+            _positive(prefix, self, name)
+        for name in ("ki", "kn"):
+            _non_negative(prefix, self, name)
+
+
+@dataclass
+class LearnerConf:
+    """The torque-primitive learner, eqs 12-15 and 21."""
+
+    n_kernels: int = 25  # N of eq 12
+    forgetting: float = 0.995  # lambda of eq 14
+    alpha_t: float = 20.0  # eq 15, 1/s^2-like gain on the position error
+    beta_t: float = 20.0  # eq 15, gain on the velocity error
+    # Kernel width d of eq 5. null: widths tied to the centre spacing,
+    # h_i = 1/(c_{i+1} - c_i)^2; the paper's printed d = 1 makes every kernel
+    # nearly flat on s in [exp(-alpha_s), 1] (see README, deviations).
+    kernel_width: float | None = None
+    # Threshold on e_p (eq 21, summed over the steps of one execution, m).
+    # Provisional until calibrated by the documented command (protocols issue).
+    e_c: float = 10.0
+    max_epochs: int = 20
+    reset_covariance: bool = True  # P = 1 at the start of every epoch
+
+    def check(self, prefix: str) -> None:
+        if self.n_kernels < 2:
+            raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
+        if not (0.0 < self.forgetting <= 1.0):
+            raise ConfigError(f"{prefix}forgetting", f"must be in (0, 1], got {self.forgetting}")
+        for name in ("alpha_t", "e_c"):
+            _positive(prefix, self, name)
+        _non_negative(prefix, self, "beta_t")
+        if self.kernel_width is not None:
+            _positive(prefix, self, "kernel_width")
+        if self.max_epochs < 1:
+            raise ConfigError(f"{prefix}max_epochs", f"must be >= 1, got {self.max_epochs}")
+
+
+@dataclass
+class DatabaseConf:
+    """The database H of eq 22 and its generalizer F of eq 23."""
+
+    path: str | None = None  # a database file written by an earlier run
+    generalizer: str = "gpr"  # one of GENERALIZERS
+    lwr_bandwidth: float = 0.05  # m, Gaussian width of locally weighted regression
+    gpr_restarts: int = 3  # restarts of the GP hyper-parameter optimiser
+
+    def check(self, prefix: str) -> None:
+        if self.generalizer not in GENERALIZERS:
+            raise ConfigError(
+                f"{prefix}generalizer",
+                f"unknown generalizer '{self.generalizer}', valid: {', '.join(GENERALIZERS)}",
+            )
+        _positive(prefix, self, "lwr_bandwidth")
+        if self.gpr_restarts < 0:
+            raise ConfigError(f"{prefix}gpr_restarts", f"must be >= 0, got {self.gpr_restarts}")
+
+
+@dataclass
+class DmpConf:
+    """The Cartesian position DMP, eqs 2-6."""
+
+    n_kernels: int = 25
+    alpha_z: float = 48.0
+    beta_z: float = 12.0  # alpha_z / 4: critical damping
+    alpha_s: float = 2.0  # eq 6; the phase is shared with the torque primitive
+
+    def check(self, prefix: str) -> None:
+        if self.n_kernels < 2:
+            raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
+        for name in ("alpha_z", "beta_z", "alpha_s"):
+            _positive(prefix, self, name)
+
+
+@dataclass
+class TaskConf:
+    """Peg-in-hole at a set of hole positions (the task parameter c of eq 23)."""
+
+    name: str = "peg_in_hole"
+    holes: list[list[float]] = field(default_factory=default_holes)  # [[x, y], ...] m
+    only: list[int] | None = None  # indices into holes to run; null: all
+    order: list[int] | None = field(default_factory=default_order)  # protocol (c)
+    hole_top_z: float = 0.22  # m, top of the hole block in the base frame
+    start: list[float] = field(default_factory=lambda: [0.42, 0.0, 0.42])  # peg tip, m
+    approach_height: float = 0.03  # m above the hole top at the end of the approach
+    insertion_depth: float = 0.035  # m below the hole top at the end of the insertion
+    hole_depth: float = 0.04  # m
+    clearance: float = 0.0005  # m per side
+    chamfer: float = 0.002  # m
+    peg_size: float = 0.02  # m, side of the square peg
+    tool_mass: float = 1.5  # kg, NOT gravity-compensated
+    t_approach: float = 2.0  # s
+    t_insert: float = 1.5  # s
+    t_hold: float = 0.5  # s
+    dmp: DmpConf = field(default_factory=DmpConf)
+
+    def check(self, prefix: str) -> None:
+        if not self.holes:
+            raise ConfigError(f"{prefix}holes", "is empty: give at least one [x, y]")
+        for k, hole in enumerate(self.holes):
+            if len(hole) != 2 or not all(math.isfinite(v) for v in hole):
+                raise ConfigError(f"{prefix}holes[{k}]", f"must be a finite [x, y], got {hole}")
+        for key in ("only", "order"):
+            _check_indices(f"{prefix}{key}", getattr(self, key), len(self.holes))
+        if len(self.start) != 3:
+            raise ConfigError(f"{prefix}start", f"must be [x, y, z], got {self.start}")
+        for name in (
+            "hole_depth",
+            "insertion_depth",
+            "peg_size",
+            "t_approach",
+            "t_insert",
+        ):
+            _positive(prefix, self, name)
+        for name in ("approach_height", "clearance", "chamfer", "tool_mass", "t_hold"):
+            _non_negative(prefix, self, name)
+        if self.insertion_depth > self.hole_depth:
+            raise ConfigError(
+                f"{prefix}insertion_depth",
+                f"{self.insertion_depth} is deeper than hole_depth={self.hole_depth}",
+            )
+        self.dmp.check(f"{prefix}dmp.")
+
+
+@dataclass
+class CmpxConf:
+    """The whole configuration of one cmpx command."""
+
+    seed: int = 0
+    robot: RobotConf = MISSING
+    controller: ControllerConf = MISSING
+    learner: LearnerConf = MISSING
+    database: DatabaseConf = MISSING
+    task: TaskConf = MISSING
+
+
+SECTIONS = ("robot", "controller", "learner", "database", "task")
+
+
+def _positive(prefix: str, obj: Any, name: str) -> None:
+    value = getattr(obj, name)
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"{prefix}{name}", f"must be > 0, got {value}")
+
+
+def _non_negative(prefix: str, obj: Any, name: str) -> None:
+    value = getattr(obj, name)
+    if not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"{prefix}{name}", f"must be >= 0, got {value}")
+
+
+def _check_indices(key: str, indices: list[int] | None, n: int) -> None:
+    if indices is None:
+        return
+    if not indices:
+        raise ConfigError(key, "is empty: give at least one index or null")
+    bad = [i for i in indices if not 0 <= i < n]
+    if bad:
+        raise ConfigError(key, f"index {bad[0]} out of range for {n} holes (0..{n - 1})")
+    if len(set(indices)) != len(indices):
+        dup = next(i for i in indices if indices.count(i) > 1)
+        raise ConfigError(key, f"index {dup} is repeated")
+
+
+def to_conf(cfg: DictConfig) -> CmpxConf:
+    """Turn a composed config into validated dataclasses.
+
+    The config is merged once more onto a fresh schema so that keys added with
+    Hydra's ``+key=value`` (which composition accepts even onto a schema) are
+    rejected too; ``hydra`` (Hydra's own node) is left out.
+    """
+    mine = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
+    plain = OmegaConf.to_container(mine, resolve=True)
+    merged = OmegaConf.merge(OmegaConf.structured(CmpxConf), plain)
+    conf = OmegaConf.to_object(merged)
+    assert isinstance(conf, CmpxConf)
+    validate(conf)
+    return conf
+
+
+def validate(conf: CmpxConf) -> None:
+    """Range checks no type can express; raises ConfigError naming the key."""
+    for name in SECTIONS:
+        section = getattr(conf, name)
+        section.check(f"{name}.")
+
+
+def register() -> None:
+    """Register the schema the primary configs name first in their defaults."""
+    ConfigStore.instance().store(name="cmpx_schema", node=CmpxConf)

@@ -1,0 +1,40 @@
+# Peg-in-hole at the paper's 13 hole positions: a diamond on a 5 cm grid, the
+# points (i, j) with |i| + |j| <= 2, centred at (0.55, 0) m in the robot base
+# frame, all with their tops on the plane z = hole_top_z.
+name: peg_in_hole
+holes:                 # [x, y] in m; index: position in the diamond
+  - [0.45, 0.00]       #  0  near tip
+  - [0.50, -0.05]      #  1
+  - [0.50, 0.00]       #  2
+  - [0.50, 0.05]       #  3
+  - [0.55, -0.10]      #  4  right tip
+  - [0.55, -0.05]      #  5
+  - [0.55, 0.00]       #  6  centre
+  - [0.55, 0.05]       #  7
+  - [0.55, 0.10]       #  8  left tip
+  - [0.60, -0.05]      #  9
+  - [0.60, 0.00]       # 10
+  - [0.60, 0.05]       # 11
+  - [0.65, 0.00]       # 12  far tip
+only: null             # indices to run; null: all
+# Protocol (c)'s learning order: the four tips first (they span the layout, so
+# every later hole is interpolated, as in the paper's Fig. 4(c)), then the
+# centre, the four off-axis corners, and the four inner neighbours.
+order: [0, 8, 12, 4, 6, 3, 11, 9, 1, 2, 7, 10, 5]
+hole_top_z: 0.22       # m
+start: [0.42, 0.0, 0.42]  # peg tip at the start, m
+approach_height: 0.03  # m above the hole top at the end of the approach
+insertion_depth: 0.035 # m below the hole top at the end of the insertion
+hole_depth: 0.04       # m
+clearance: 0.0005      # m per side
+chamfer: 0.002         # m
+peg_size: 0.02         # m
+tool_mass: 1.5         # kg, not gravity-compensated
+t_approach: 2.0        # s, minimum-jerk approach to above the hole
+t_insert: 1.5          # s, straight vertical insertion
+t_hold: 0.5            # s, hold at depth
+dmp:
+  n_kernels: 25
+  alpha_z: 48.0
+  beta_z: 12.0
+  alpha_s: 2.0         # eq 6; shared by the DMP and the torque primitive

@@ -1,0 +1,33 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cmpx(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run the console script's entry point in a fresh interpreter, as a user would."""
+    full_env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    full_env.update(env or {})
+    return subprocess.run(
+        [sys.executable, "-m", "cmpx.cli", *args],
+        cwd=cwd,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+@pytest.fixture
+def cmpx(tmp_path):
+    """cmpx run from an empty folder, so that any output directory it makes shows."""
+
+    def _run(*args: str, **kw) -> subprocess.CompletedProcess:
+        return run_cmpx(*args, cwd=tmp_path, **kw)
+
+    _run.cwd = tmp_path
+    return _run

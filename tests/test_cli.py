@@ -1,0 +1,119 @@
+"""The command-line contract (CONTRACT.md): dispatch, --help, validation at start."""
+
+import pytest
+import yaml
+
+from cmpx.cli import expand_sweeps, main
+from cmpx.commands import COMMANDS
+from cmpx.config import default_holes
+
+
+def test_help_lists_every_command_with_one_line(cmpx):
+    out = cmpx("--help")
+    assert out.returncode == 0
+    for name, command in COMMANDS.items():
+        assert f"  {name}" in out.stdout
+        assert command.summary in out.stdout
+
+
+def test_unknown_command_exits_2_with_one_line(cmpx):
+    out = cmpx("lern")
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0
+    assert "unknown command 'lern'" in out.stderr
+    assert "learn" in out.stderr  # names the valid ones
+
+
+def test_cfg_job_prints_the_composed_config(cmpx):
+    out = cmpx("learn", "--cfg", "job")
+    assert out.returncode == 0, out.stderr
+    cfg = yaml.safe_load(out.stdout)
+    assert cfg["task"]["holes"] == default_holes()
+    assert cfg["learner"]["n_kernels"] == 25
+    assert cfg["learner"]["forgetting"] == 0.995
+    assert cfg["controller"]["name"] == "compliant"
+    assert cfg["database"]["generalizer"] == "gpr"
+    assert not (cmpx.cwd / "results").exists()
+
+
+def test_group_option_and_experiment_compose(cmpx):
+    out = cmpx("loo", "controller=stiff", "experiment=quick", "seed=3", "--cfg", "job")
+    assert out.returncode == 0, out.stderr
+    cfg = yaml.safe_load(out.stdout)
+    assert cfg["controller"]["name"] == "stiff"
+    assert cfg["controller"]["kp_pos"] >= 2000
+    assert cfg["task"]["only"] == [0, 6, 12]  # the experiment file wins over the task group
+    assert cfg["seed"] == 3
+
+
+def test_unimplemented_command_exits_1_and_writes_nothing(cmpx):
+    out = cmpx("bench")
+    assert out.returncode == 1
+    assert "not implemented yet" in out.stderr
+    assert list(cmpx.cwd.iterdir()) == []
+
+
+BAD = [
+    (["learner.alpah=3"], "learner.alpah"),
+    (["learner.alpha_t=abc"], "learner.alpha_t"),
+    (["learner.forgetting=1.5"], "learner.forgetting"),
+    (["learner.forgetting=0"], "learner.forgetting"),
+    (["learner.n_kernels=1"], "learner.n_kernels"),
+    (["learner.e_c=0"], "learner.e_c"),
+    (["learner.e_c=-2.5"], "learner.e_c"),
+    (["learner.alpha_t=-1"], "learner.alpha_t"),
+    (["learner.max_epochs=0"], "learner.max_epochs"),
+    (["controller.kp_pos=0"], "controller.kp_pos"),
+    (["controller.kp_rot=-5"], "controller.kp_rot"),
+    (["controller=floppy"], "controller/floppy"),
+    (["database.generalizer=svm"], "database.generalizer"),
+    (["+learner.extra=1"], "learner.extra"),
+    (["task.holes=[]"], "task.holes"),
+    (["task.holes=[[0.5]]"], "task.holes[0]"),
+    (["task.only=[0,13]"], "task.only"),
+    (["task.order=[1,1]"], "task.order"),
+    (["seed=abc"], "seed"),
+    (["-m", "learner.e_c=1,-1"], "learner.e_c"),
+    (["-m", "seed=0,1,x"], "seed"),
+    (["seed=0,1"], "seed=0,1"),  # a sweep without --multirun
+]
+
+
+@pytest.mark.parametrize(("overrides", "key"), BAD, ids=[b[1] + ":" + b[0][-1] for b in BAD])
+def test_bad_input_exits_2_with_one_line_naming_the_key(overrides, key, capsys, tmp_path,
+                                                        monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    assert main(["learn", *overrides]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    assert key in err
+    assert "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []  # no output directory
+
+
+def test_typo_in_a_group_file_is_caught(cmpx, tmp_path):
+    user = tmp_path / "myconf" / "learner"
+    user.mkdir(parents=True)
+    (user / "mine.yaml").write_text("n_kernels: 30\nalpah: 3\n")
+    out = cmpx("learn", "--config-dir", str(tmp_path / "myconf"), "learner=mine")
+    assert out.returncode == 2
+    assert "alpah" in out.stderr and out.stderr.strip().count("\n") == 0
+    (user / "mine.yaml").write_text("n_kernels: 30\n")
+    out = cmpx("learn", "--config-dir", str(tmp_path / "myconf"), "learner=mine", "--cfg", "job")
+    assert out.returncode == 0, out.stderr
+    assert yaml.safe_load(out.stdout)["learner"]["n_kernels"] == 30
+
+
+def test_traceback_only_when_asked(cmpx):
+    out = cmpx("learn", "learner.forgetting=2", env={"HYDRA_FULL_ERROR": "1"})
+    assert out.returncode != 0
+    assert "Traceback" in out.stderr
+
+
+def test_sweeps_are_validated_value_by_value():
+    jobs = expand_sweeps(["seed=0,1,2", "learner.e_c=5,6", "controller=stiff"], multirun=True)
+    assert ["seed=0", "learner.e_c=5", "controller=stiff"] in jobs
+    flat = {o for job in jobs for o in job}
+    assert {"seed=1", "seed=2", "learner.e_c=6"} <= flat
+    assert len(jobs) == 1 + 2 + 1  # linear in the values, not their product
