@@ -176,7 +176,8 @@ def _one_line(exc: BaseException) -> str:
     key = getattr(inner, "full_key", None)
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     # OmegaConf appends "full_key: ...", "object_type=..." lines; the key goes first.
-    lines = [ln for ln in lines if not ln.startswith(("full_key:", "object_type=", "reference_type="))]
+    noise = ("full_key:", "object_type=", "reference_type=")
+    lines = [ln for ln in lines if not ln.startswith(noise)]
     message = " ".join(lines) or type(inner).__name__
     # Hydra lists a group's options one per line and then its whole search path.
     message = message.split(" Config search path:")[0]

@@ -7,7 +7,6 @@ import zipfile
 from pathlib import Path
 
 import yaml
-
 from conftest import ROOT
 
 
