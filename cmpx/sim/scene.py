@@ -1,0 +1,445 @@
+"""The peg-in-hole scene: the LWR-4, a square peg on its flange, a hole block on a table.
+
+One compiled model serves every hole position.  The hole block is ONE static body
+(:data:`HOLE_BODY`, a child of the world without joints) whose ``body_pos`` places it, so a
+``mujoco.batch.Batch`` of one model runs many holes at once::
+
+    model = compile_scene()
+    batch = mujoco.batch.Batch(model, nsim=len(DEFAULT_HOLES))
+    batch.expand("body_pos")[:, hole_body_id(model)] = hole_body_positions(model, DEFAULT_HOLES)
+
+and a single simulation moves its hole with :func:`set_hole`.
+
+Frames and units: the world frame is the robot base frame (z up), lengths in m, masses in
+kg, angles in rad, time in s.  The hole body's frame sits at the hole's centre on the
+table surface, so its z is ``table_z`` and the hole's top is at ``table_z + depth``.
+
+Contact settings follow /work/shared/reference/lwr4.md (measured with MuJoCo 4.0.1): box
+peg in a hole of boxes (analytic box-box collision), 1 ms implicitfast, elliptic cone,
+Newton, zero margin (a margin would eat the 0.5 mm clearance), a stiff solref (timeconst
+2 ms; the default 20 ms lets the peg sink 0.2-0.3 mm into a wall) and a hard solimp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from cmpx.sim.lwr4 import (
+    COLLIDE_ARM,
+    COLLIDE_ENV,
+    COLLIDE_TOOL,
+    JOINT_LIMITS,
+    NJOINT,
+    LWR4Handles,
+    LWR4Params,
+    add_lwr4,
+    new_spec,
+)
+
+#: Names in the compiled scene.
+TOOL_BODY = "tool"
+PEG_GEOM = "peg"
+PEG_TIP_SITE = "peg_tip"
+HOLE_BODY = "hole"
+HOLE_TOP_SITE = "hole_top"
+TABLE_GEOM = "table"
+START_KEY = "start"
+
+#: Centre of the 13-hole diamond in the base frame [m] and its grid spacing [m].
+DEFAULT_HOLE_CENTRE = (0.55, 0.0)
+HOLE_SPACING = 0.05
+#: Grid indices (i, j) of the 13 holes, |i| + |j| <= 2, ordered by i, then j (x, then y).
+DEFAULT_HOLE_GRID = np.array(
+    [(i, j) for i in range(-2, 3) for j in range(-2, 3) if abs(i) + abs(j) <= 2], dtype=int
+)
+#: The 13 hole positions (x, y) [m], same order as :data:`DEFAULT_HOLE_GRID` and as
+#: configs/task/peg_in_hole.yaml: index 0 the near tip (0.45, 0), 4 the right tip
+#: (0.55, -0.10), 6 the centre (0.55, 0), 8 the left tip (0.55, 0.10), 12 the far tip (0.65, 0).
+DEFAULT_HOLES = np.asarray(DEFAULT_HOLE_CENTRE) + HOLE_SPACING * DEFAULT_HOLE_GRID
+DEFAULT_HOLES.setflags(write=False)
+
+#: Peg tip at the start of every epoch [m].
+START_TIP_POS = (0.42, 0.0, 0.42)
+#: Peg pointing down: the flange frame rotated by pi about the world y axis
+#: (x -> -x, z -> -z), quaternion (w, x, y, z).  Keeps joint 7 near 0 at every hole (a
+#: target of diag(1, -1, -1), a rotation about x, needs joint 7 at +-pi, beyond its limit).
+PEG_DOWN_QUAT = np.array([0.0, 0.0, 1.0, 0.0])
+PEG_DOWN_MAT = np.diag([-1.0, 1.0, -1.0])
+
+#: Elbow-up null-space posture [rad]: joints 1, 3, 5, 7 at 0 (joint 1 is aimed at the
+#: target by :func:`posture_for`), shoulder forward, elbow and wrist bent so the peg points
+#: down in the comfortable workspace; every joint at least 28 deg from its hard limit.
+ELBOW_UP_POSTURE = np.array([0.0, -0.5, 0.0, 1.6, 0.0, -1.05, 0.0])
+
+
+@dataclass
+class ToolParams:
+    """The tool on the flange: a holder and a square peg, gravity NOT compensated.
+
+    Attributes:
+        mass: total tool mass [kg] (holder, peg, and what a real tool carries).
+        peg_size: side of the square peg [m].
+        peg_length: length of the peg below the holder [m].
+        holder_length: holder between flange and peg [m].
+        com_offset: tool COM along the flange z axis [m]; None: half the tool length.
+    """
+
+    mass: float = 1.5
+    peg_size: float = 0.020
+    peg_length: float = 0.10
+    holder_length: float = 0.02
+    com_offset: float | None = None
+
+    @property
+    def length(self) -> float:
+        """Flange to peg tip [m]."""
+        return self.holder_length + self.peg_length
+
+
+@dataclass
+class HoleParams:
+    """The hole block: four walls of boxes on the table with a 45 deg chamfer.
+
+    Attributes:
+        clearance: gap per side between peg and hole [m].
+        depth: hole depth, table surface to the top of the block [m].
+        chamfer: width (= height) of the 45 deg chamfer on the hole's top edges [m]; 0: none.
+        table_z: height of the table surface in the base frame [m]; the hole top is at
+            ``table_z + depth`` (0.22 m with the defaults, as in the probe).
+        wall: wall thickness around the hole [m].
+    """
+
+    clearance: float = 0.0005
+    depth: float = 0.04
+    chamfer: float = 0.002
+    table_z: float = 0.18
+    wall: float = 0.03
+
+    @property
+    def top_z(self) -> float:
+        """Height of the hole's top [m]."""
+        return self.table_z + self.depth
+
+
+@dataclass
+class ContactParams:
+    """Simulation options and the contact parameters of every colliding geom.
+
+    Attributes:
+        timestep: [s].
+        impratio: frictional-to-normal impedance ratio (elliptic cone).
+        solref_timeconst: contact time constant [s] (>= 2 timesteps).
+        solref_dampratio: contact damping ratio.
+        solimp: (dmin, dmax, width [m], midpoint, power).
+        friction: sliding friction coefficient.
+        condim: contact dimensionality (3: sliding friction; 4 adds torsion).
+        margin: contact margin [m] (0: a margin would eat the clearance).
+        tolerance: Newton solver tolerance.
+        iterations: solver iterations.
+    """
+
+    timestep: float = 0.001
+    impratio: float = 5.0
+    solref_timeconst: float = 0.002
+    solref_dampratio: float = 1.0
+    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.0005, 0.5, 2.0)
+    friction: float = 0.3
+    condim: int = 3
+    margin: float = 0.0
+    tolerance: float = 1e-10
+    iterations: int = 100
+
+
+@dataclass
+class SceneParams:
+    """All parameters of the scene.
+
+    ``hole_xy`` is the hole's position compiled in [m]; ``start_keyframe`` adds the
+    keyframe :data:`START_KEY` with the arm at :func:`start_configuration` (peg tip at
+    :data:`START_TIP_POS`, peg down), for ``mj_resetDataKeyframe`` or
+    ``batch.reset(keyframe=...)``.
+    """
+
+    robot: LWR4Params = field(default_factory=LWR4Params)
+    tool: ToolParams = field(default_factory=ToolParams)
+    hole: HoleParams = field(default_factory=HoleParams)
+    contact: ContactParams = field(default_factory=ContactParams)
+    hole_xy: tuple[float, float] = DEFAULT_HOLE_CENTRE
+    start_keyframe: bool = True
+
+
+def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
+    """The peg-in-hole scene as a spec (edit it further or call ``.compile()``)."""
+    p = params or SceneParams()
+    c = p.contact
+    spec = new_spec(c.timestep)
+    spec.modelname = "lwr4_peg_in_hole"
+    opt = spec.option
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # true Coulomb cone for the sliding peg
+    opt.impratio = c.impratio
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.tolerance = c.tolerance
+    opt.iterations = c.iterations
+
+    world = spec.worldbody
+    world.add_light(name="top", pos=[0.5, 0, 2.5], dir=[0, 0, -1])
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1],
+                   rgba=[0.8, 0.8, 0.8, 1], contype=COLLIDE_ENV,
+                   conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
+    # A finite table top in front of the robot (a plane at table_z would cut the base).
+    h = p.hole
+    world.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.35, 0.45, 0.015],
+                   pos=[0.60, 0.0, h.table_z - 0.015], rgba=[0.6, 0.45, 0.3, 1],
+                   contype=COLLIDE_ENV, conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
+
+    arm = add_lwr4(spec, p.robot)
+    _add_tool(spec, arm, p.tool)
+    _add_hole(spec, p.hole, p.tool.peg_size, p.hole_xy)
+
+    # The same contact parameters on every colliding geom, so that mixing never softens
+    # the peg-hole contact.
+    for g in spec.geoms:
+        if g.contype or g.conaffinity:
+            g.solref = [c.solref_timeconst, c.solref_dampratio]
+            g.solimp = list(c.solimp)
+            g.friction = [c.friction, 0.005, 0.0001]
+            g.condim = c.condim
+            g.margin = c.margin
+
+    if p.start_keyframe:
+        # The IK needs a compiled model; compiling twice costs a few ms.
+        model = spec.compile()
+        r = start_configuration(model)
+        if not r.converged:
+            raise RuntimeError(f"no IK solution for the start pose: {r}")
+        qpos = model.qpos0.copy()
+        qpos[arm_indices(model, p.robot.prefix)[0]] = r.q
+        spec.add_key(name=START_KEY, qpos=qpos.tolist())
+    return spec
+
+
+def compile_scene(params: SceneParams | None = None) -> mujoco.MjModel:
+    """Compile :func:`build_scene`."""
+    return build_scene(params).compile()
+
+
+def _add_tool(spec: mujoco.MjSpec, arm: LWR4Handles, t: ToolParams) -> None:
+    flange = spec.body(arm.flange_body)
+    # gravcomp 0: the KRC does not know the tool; its weight is what the TPs learn.
+    tool = flange.add_body(name=TOOL_BODY, pos=[0, 0, 0], gravcomp=0.0)
+    com = t.length / 2 if t.com_offset is None else t.com_offset
+    tool.explicitinertial = True
+    tool.mass = t.mass
+    tool.ipos = [0, 0, com]
+    # A solid cylinder of the holder's width and the tool's length.
+    r = 0.03
+    ixx = t.mass * (3 * r**2 + t.length**2) / 12
+    tool.fullinertia = [ixx, ixx, 0.5 * t.mass * r**2, 0, 0, 0]
+    tool.add_geom(name="holder", type=mujoco.mjtGeom.mjGEOM_BOX,
+                  size=[0.025, 0.025, t.holder_length / 2], pos=[0, 0, t.holder_length / 2],
+                  rgba=[0.3, 0.3, 0.35, 1], contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
+    tool.add_geom(name=PEG_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
+                  size=[t.peg_size / 2, t.peg_size / 2, t.peg_length / 2],
+                  pos=[0, 0, t.holder_length + t.peg_length / 2], rgba=[0.7, 0.7, 0.75, 1],
+                  contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
+    # The tip site has the flange's orientation: its z axis points along the peg.
+    tool.add_site(name=PEG_TIP_SITE, pos=[0, 0, t.length], size=[0.003, 0, 0],
+                  rgba=[1, 0, 0, 1])
+
+
+def _add_hole(spec: mujoco.MjSpec, h: HoleParams, peg_size: float, xy) -> None:
+    """Four walls, each a lower box, and with a chamfer an upper box set back by the
+    chamfer width plus a square prism rotated 45 deg whose face is the chamfer."""
+    body = spec.worldbody.add_body(name=HOLE_BODY, pos=[xy[0], xy[1], h.table_z])
+    a = peg_size / 2 + h.clearance  # half-width of the hole
+    b = a + h.wall  # half-width of the block
+    c = h.chamfer
+    D = h.depth
+    rgba = [0.2, 0.4, 0.8, 1]
+
+    def box(name, size, pos, tilt_axis=None):
+        # tilt_axis: rotate the box by 45 deg about this body axis (the chamfer prisms).
+        quat = [1.0, 0.0, 0.0, 0.0]
+        if tilt_axis is not None:
+            quat = [np.cos(np.pi / 8), *(np.sin(np.pi / 8) * np.asarray(tilt_axis, float))]
+        # density 0: the block is static, a mass would only confuse sums of body_mass.
+        return body.add_geom(name=f"hole_{name}", type=mujoco.mjtGeom.mjGEOM_BOX, size=size,
+                             pos=pos, quat=quat, rgba=rgba, density=0.0, contype=COLLIDE_ENV,
+                             conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
+
+    lower = D - c  # height of the full-width part of the walls
+    for side, sgn in (("py", 1), ("ny", -1)):
+        # Long walls (at +-y) span the block's whole width in x.
+        box(f"{side}_wall", [b, (b - a) / 2, lower / 2], [0, sgn * (a + b) / 2, lower / 2])
+        if c > 0:
+            box(f"{side}_top", [b, (b - a - c) / 2, c / 2],
+                [0, sgn * (a + c + b) / 2, D - c / 2])
+            # Square of side c*sqrt(2) rotated 45 deg about x, centred on the corner
+            # (y = a + c, z = D - c): its face from (a, D - c) to (a + c, D) is the chamfer.
+            box(f"{side}_chamfer", [a + c, c / np.sqrt(2), c / np.sqrt(2)],
+                [0, sgn * (a + c), D - c], tilt_axis=[1, 0, 0])
+    for side, sgn in (("px", 1), ("nx", -1)):
+        # Short walls (at +-x) fill the gap between the long ones.
+        box(f"{side}_wall", [(b - a) / 2, a, lower / 2], [sgn * (a + b) / 2, 0, lower / 2])
+        if c > 0:
+            box(f"{side}_top", [(b - a - c) / 2, a + c, c / 2],
+                [sgn * (a + c + b) / 2, 0, D - c / 2])
+            box(f"{side}_chamfer", [c / np.sqrt(2), a + c, c / np.sqrt(2)],
+                [sgn * (a + c), 0, D - c], tilt_axis=[0, 1, 0])
+    body.add_site(name=HOLE_TOP_SITE, pos=[0, 0, D], size=[0.003, 0, 0], rgba=[0, 1, 0, 1])
+
+
+# --- hole placement -------------------------------------------------------------------
+
+
+def hole_body_id(model: mujoco.MjModel) -> int:
+    """Id of the hole block's body (its row in ``body_pos``)."""
+    return model.body(HOLE_BODY).id
+
+
+def hole_body_pos(model: mujoco.MjModel, hole_xy) -> np.ndarray:
+    """The ``body_pos`` row [m] that puts the hole's centre at ``hole_xy`` = (x, y) [m].
+
+    z is the compiled table height, so the hole stays on the table.
+    """
+    z = model.body_pos[hole_body_id(model), 2]
+    return np.array([hole_xy[0], hole_xy[1], z], dtype=float)
+
+
+def hole_body_positions(model: mujoco.MjModel, holes) -> np.ndarray:
+    """``body_pos`` rows (n, 3) [m] for the holes (n, 2), for ``batch.expand("body_pos")``."""
+    holes = np.atleast_2d(np.asarray(holes, float))
+    return np.stack([hole_body_pos(model, xy) for xy in holes])
+
+
+def set_hole(model: mujoco.MjModel, hole_xy) -> None:
+    """Move the hole of a single model to ``hole_xy`` [m] (run mj_forward afterwards)."""
+    model.body_pos[hole_body_id(model)] = hole_body_pos(model, hole_xy)
+
+
+def hole_top_pos(model: mujoco.MjModel, hole_xy) -> np.ndarray:
+    """World position [m] of the hole's top centre when the hole is at ``hole_xy``."""
+    site = model.site(HOLE_TOP_SITE)
+    return hole_body_pos(model, hole_xy) + site.pos
+
+
+def insertion_depth(model: mujoco.MjModel, data: mujoco.MjData) -> float:
+    """How far the peg tip is below the hole's top [m] (negative: above), after kinematics."""
+    return float(data.site(HOLE_TOP_SITE).xpos[2] - data.site(PEG_TIP_SITE).xpos[2])
+
+
+# --- inverse kinematics ---------------------------------------------------------------
+
+
+@dataclass
+class IKResult:
+    """Outcome of :func:`solve_ik`: joint angles [rad], errors [m, rad], iterations."""
+
+    q: np.ndarray
+    converged: bool
+    pos_err: float
+    rot_err: float
+    iterations: int
+
+
+def arm_indices(model: mujoco.MjModel, prefix: str = "lwr_") -> tuple[np.ndarray, np.ndarray]:
+    """qpos and dof addresses of the arm's 7 joints, in joint order."""
+    ids = [model.joint(f"{prefix}joint{k}").id for k in range(1, NJOINT + 1)]
+    return model.jnt_qposadr[ids].copy(), model.jnt_dofadr[ids].copy()
+
+
+def posture_for(target_pos) -> np.ndarray:
+    """:data:`ELBOW_UP_POSTURE` with joint 1 aimed at the target's azimuth [rad]."""
+    q = ELBOW_UP_POSTURE.copy()
+    q[0] = np.arctan2(target_pos[1], target_pos[0])
+    return q
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis times angle) [rad] of a 3x3 rotation matrix (log map).
+
+    With ``R = R_target @ R_current.T`` it is the world-frame orientation error that
+    the rotational Jacobian (mj_jacSite's jacr) maps joint velocities onto.
+    """
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, R.ravel())
+    vel = np.empty(3)
+    mujoco.mju_quat2Vel(vel, quat, 1.0)
+    return vel
+
+
+def solve_ik(
+    model: mujoco.MjModel,
+    target_pos,
+    target_quat=PEG_DOWN_QUAT,
+    *,
+    site: str = PEG_TIP_SITE,
+    q_init=None,
+    q_posture=None,
+    limit_margin: float = np.deg2rad(10.0),
+    damping: float = 1e-3,
+    posture_gain: float = 0.2,
+    max_iter: int = 300,
+    pos_tol: float = 1e-4,
+    rot_tol: float = 1e-3,
+) -> IKResult:
+    """Damped-least-squares IK of ``site`` to a pose, on the MuJoCo model's kinematics.
+
+    Each iteration takes dq = J+ e + (I - J+ J) k (q_posture - q), with the damped pseudo-
+    inverse J+ = J^T (J J^T + damping^2 I)^-1 of the site's 6x7 Jacobian (mj_jacSite) and
+    e the position error [m] and rotation vector [rad] (steps clipped to 5 cm / 0.3 rad),
+    then clips q to the joint limits shrunk by ``limit_margin`` [rad].  The null-space
+    term pulls the redundant elbow towards ``q_posture`` (default :func:`posture_for`,
+    elbow up).  Converged: position error < ``pos_tol`` [m] and rotation error <
+    ``rot_tol`` [rad].  Other joints (none in this scene) keep their qpos0.
+
+    Args:
+        target_pos: site position in the world [m].
+        target_quat: site orientation (w, x, y, z); default peg down.
+        q_init: initial joint angles [rad]; default the posture.
+    """
+    qadr, dadr = arm_indices(model)
+    data = mujoco.MjData(model)
+    target_pos = np.asarray(target_pos, float)
+    R_target = np.empty(9)
+    mujoco.mju_quat2Mat(R_target, np.asarray(target_quat, float) / np.linalg.norm(target_quat))
+    R_target = R_target.reshape(3, 3)
+    posture = posture_for(target_pos) if q_posture is None else np.asarray(q_posture, float)
+    q = posture.copy() if q_init is None else np.asarray(q_init, float).copy()
+    lo, hi = -JOINT_LIMITS + limit_margin, JOINT_LIMITS - limit_margin
+    q = np.clip(q, lo, hi)
+    sid = model.site(site).id
+    jacp = np.zeros((3, model.nv))
+    jacr = np.zeros((3, model.nv))
+    eye = np.eye(NJOINT)
+    pos_err = rot_err = np.inf
+    it = 0
+    for it in range(max_iter + 1):
+        data.qpos[qadr] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)  # mj_jac needs subtree_com
+        e_p = target_pos - data.site_xpos[sid]
+        e_r = rotation_vector(R_target @ data.site_xmat[sid].reshape(3, 3).T)
+        pos_err, rot_err = float(np.linalg.norm(e_p)), float(np.linalg.norm(e_r))
+        if (pos_err < pos_tol and rot_err < rot_tol) or it == max_iter:
+            break
+        # Clip the task step so the linearisation holds far from the target.
+        e_p = e_p * min(1.0, 0.05 / max(pos_err, 1e-12))
+        e_r = e_r * min(1.0, 0.3 / max(rot_err, 1e-12))
+        mujoco.mj_jacSite(model, data, jacp, jacr, sid)
+        J = np.vstack([jacp[:, dadr], jacr[:, dadr]])
+        J_pinv = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), np.eye(6))
+        dq = J_pinv @ np.concatenate([e_p, e_r])
+        dq += (eye - J_pinv @ J) @ (posture_gain * (posture - q))
+        q = np.clip(q + dq, lo, hi)
+    return IKResult(q=q, converged=bool(pos_err < pos_tol and rot_err < rot_tol),
+                    pos_err=pos_err, rot_err=rot_err, iterations=it)
+
+
+def start_configuration(model: mujoco.MjModel, tip_pos=START_TIP_POS,
+                        tip_quat=PEG_DOWN_QUAT, **kwargs) -> IKResult:
+    """Joint configuration [rad] with the peg tip at ``tip_pos`` [m], peg down (IK)."""
+    return solve_ik(model, tip_pos, tip_quat, **kwargs)
