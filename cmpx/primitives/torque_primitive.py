@@ -1,0 +1,237 @@
+"""Torque primitive (TP) of eq 12, learned by the recursive regression of eqs 13-14 from eq 15.
+
+A TP is the task-specific feed-forward joint torque ``tau_f(s)`` of a
+compliant movement primitive, a normalised-kernel blend over the phase
+shared with the DMP. Here one object holds ``B`` TPs (one per parallel
+simulation), each over ``M`` joints:
+
+* weights ``w``      (B, N, M) [Nm]
+* covariances ``P``  (B, N, M), one per kernel and joint, dimensionless
+  per unit kernel activation
+
+Eq 13 is used as printed, ``w_i <- w_i + psi_i P_i epsilon`` with the
+feedback error of eq 15 (the feasibility probe found that reading learns;
+a residual ``tau_f + epsilon - w_i`` stalled).
+
+Hold (eq 12): for ``s < s_eps`` the TP returns ``tau_f(s_eps)``. In the
+hold :meth:`TorquePrimitive.update` changes nothing (neither ``w`` nor
+``P``): the learned signal ends at ``s_eps``, and errors measured while
+holding must not reshape the end of the movement, so the hold keeps
+returning the learned ``tau_f(s_eps)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .basis import PhaseKernels
+from .regression import global_least_squares, recursive_update, weighted_least_squares
+
+TP_FIT_METHODS = ("lstsq", "lwr")
+
+
+def feedback_error(J, p_d, p, pd_dot, p_dot, alpha_t, beta_t):
+    """Feedback error of eq 15, ``epsilon = J^T (alpha_t (p_d - p) + beta_t (dp_d - dp))``.
+
+    Parameters
+    ----------
+    J : ndarray (..., K, M)
+        Task Jacobian (K = 3 for positions, 6 with orientations) [m/rad].
+    p_d, p : ndarray (..., K)
+        Desired and actual task-space position [m]. For 6-vectors with an
+        orientation part, pass the pose error as ``p_d`` and zeros as ``p``
+        (an orientation difference is not a plain subtraction).
+    pd_dot, p_dot : ndarray (..., K)
+        Desired and actual task-space velocity [m/s, rad/s].
+    alpha_t, beta_t : float or ndarray broadcastable to (..., K)
+        Update rates [N/m, N s/m] (paper: 20 and 20).
+
+    Returns
+    -------
+    epsilon : ndarray (..., M) [Nm]
+    """
+    wrench = alpha_t * (np.asarray(p_d) - p) + beta_t * (np.asarray(pd_dot) - p_dot)
+    return np.einsum("...km,...k->...m", J, wrench)
+
+
+class TorquePrimitive:
+    """``B`` torque primitives of eq 12 over ``M`` joints, learned by eqs 13-14.
+
+    Parameters
+    ----------
+    n_kernels, alpha_s, width :
+        Passed to :class:`PhaseKernels` (ignored when ``kernels`` is given).
+    n_joints : int
+        ``M``, number of joints (>= 1). Default 7 (LWR-4).
+    batch_size : int
+        ``B``, number of TPs (parallel simulations) (>= 1).
+    forgetting : float
+        ``lambda`` of eq 14, in (0, 1]. Default 0.995 (the paper's).
+    s_eps : float or None
+        Final phase of the learned movement (eq 12's ``s_epsilon``), in
+        (0, 1]; ``None`` gives ``exp(-alpha_s)``, the phase at ``t = v``.
+    kernels : PhaseKernels or None
+        Share the phase/kernels of the DMP.
+    max_covariance : float or None
+        NOT in the paper; ``None`` (default) is eqs 13-14 as printed. A
+        float caps every ``P_{i,j}`` after each update. Why: with
+        ``lambda < 1`` a kernel that becomes active late in an epoch has
+        had its ``P`` grow by ``1 / lambda`` per step since the reset
+        (0.995^-1900 ~ 1.4e4 for the last kernel of a 2 s, 1 kHz epoch),
+        so it takes near-unit gain on errors it barely influences
+        (covariance windup). In a perfect-plant test the epoch-to-epoch
+        map of the literal rule then has spectral radius > 1 (the error
+        falls for a few epochs, then creeps up, as the feasibility probe
+        saw); ``max_covariance=1`` (the start value) makes it < 1.
+
+    Attributes
+    ----------
+    weights : ndarray (B, N, M) [Nm]; settable (broadcast), e.g. an initial TP
+        from the database. Starts at 0.
+    covariance : ndarray (B, N, M); starts at 1, see :meth:`reset_covariance`.
+    """
+
+    def __init__(self, n_kernels: int = 25, n_joints: int = 7, batch_size: int = 1,
+                 alpha_s: float = 2.0, width: float | None = None, forgetting: float = 0.995,
+                 s_eps: float | None = None, kernels: PhaseKernels | None = None,
+                 max_covariance: float | None = None):
+        if int(n_joints) != n_joints or n_joints < 1:
+            raise ValueError(f"n_joints must be an integer >= 1, got {n_joints!r}")
+        if int(batch_size) != batch_size or batch_size < 1:
+            raise ValueError(f"batch_size must be an integer >= 1, got {batch_size!r}")
+        if not np.isfinite(forgetting) or not 0 < forgetting <= 1:
+            raise ValueError(f"forgetting must be in (0, 1], got {forgetting!r}")
+        self.kernels = kernels if kernels is not None else PhaseKernels(n_kernels, alpha_s, width)
+        if s_eps is None:
+            s_eps = self.kernels.final_phase
+        if not np.isfinite(s_eps) or not 0 < s_eps <= 1:
+            raise ValueError(f"s_eps must be in (0, 1], got {s_eps!r}")
+        if max_covariance is not None and (not np.isfinite(max_covariance) or max_covariance <= 0):
+            raise ValueError(f"max_covariance must be > 0 (or None), got {max_covariance!r}")
+        self.max_covariance = None if max_covariance is None else float(max_covariance)
+        self.n_joints = int(n_joints)
+        self.batch_size = int(batch_size)
+        self.forgetting = float(forgetting)
+        self.s_eps = float(s_eps)
+        shape = (self.batch_size, self.kernels.n_kernels, self.n_joints)
+        self._w = np.zeros(shape)
+        self._P = np.ones(shape)
+
+    @property
+    def n_kernels(self) -> int:
+        return self.kernels.n_kernels
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Weights ``w_{i,j}`` of eq 12, (B, N, M) [Nm] (the array itself, not a copy)."""
+        return self._w
+
+    @weights.setter
+    def weights(self, value):
+        value = np.asarray(value, dtype=float)
+        try:
+            self._w[...] = value
+        except ValueError:
+            msg = f"weights must broadcast to {self._w.shape}, got {value.shape}"
+            raise ValueError(msg) from None
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Covariances ``P_{i,j}`` of eq 14, (B, N, M) (the array itself)."""
+        return self._P
+
+    @covariance.setter
+    def covariance(self, value):
+        self._P[...] = value
+
+    def reset_covariance(self, value: float = 1.0):
+        """Set every ``P_{i,j}`` to ``value`` (the paper's start value 1).
+
+        Call at the start of every epoch: while a kernel is inactive its
+        ``P`` grows by ``1 / lambda`` per step, and without a reset its
+        gain jumps when it becomes active in the next epoch (the probe saw
+        the error drift and, at low stiffness, diverge).
+        """
+        self._P[...] = value
+
+    def _held_phase(self, s):
+        return np.maximum(np.asarray(s, dtype=float), self.s_eps)
+
+    def predict(self, s):
+        """Feed-forward torque ``tau_f(s)`` of eq 12, including the hold.
+
+        Parameters
+        ----------
+        s : float or ndarray (B,)
+            Phase of each simulation. For ``s < s_eps`` the value at
+            ``s_eps`` is returned (bit-identical to ``predict(s_eps)``).
+
+        Returns
+        -------
+        tau_f : ndarray (B, M) [Nm]
+        """
+        psi_n = self.kernels.normalized(self._held_phase(s))
+        return (psi_n[..., None, :] @ self._w)[..., 0, :]
+
+    def update(self, s, error):
+        """One step of eqs 13-14 with the feedback error ``epsilon`` of eq 15, in place.
+
+        ``P <- P / (lambda + psi P)`` (eq 14), then ``w <- w + psi P epsilon``
+        (eq 13, with the new ``P``), per kernel ``i`` and joint ``j``; the
+        same ``epsilon_j`` drives every kernel of joint ``j``, weighted by
+        that kernel's activation ``psi_i(s)`` (eq 5, not normalised).
+
+        Simulations in the hold (``s < s_eps``) are not updated at all.
+
+        Parameters
+        ----------
+        s : float or ndarray (B,)
+            Phase at this step.
+        error : ndarray (B, M) or (M,)
+            Feedback error of eq 15 [Nm], e.g. from :func:`feedback_error`.
+        """
+        s = np.asarray(s, dtype=float)
+        active = s >= self.s_eps
+        psi = np.where(active[..., None], self.kernels.kernels(s), 0.0)
+        # lambda = 1 with psi = 0 leaves P (and w) exactly as they are.
+        forgetting = np.where(active, self.forgetting, 1.0)[..., None, None]
+        err = np.asarray(error, dtype=float)[..., None, :]
+        recursive_update(self._w, self._P, psi, err, forgetting, self.max_covariance)
+
+    def fit(self, s, tau, method: str = "lstsq", ridge: float = 1e-10):
+        """Batch fit of the weights to a known torque profile; returns ``self``.
+
+        Only samples with ``s >= s_eps`` are used (the rest is the hold).
+        Leaves the covariance untouched.
+
+        Parameters
+        ----------
+        s : ndarray (T,)
+            Phase of the samples.
+        tau : ndarray (T, M) or (B, T, M)
+            Torques [Nm]; (T, M) is used for every one of the ``B`` TPs.
+        method : {"lstsq", "lwr"}
+            ``"lstsq"``: one least-squares fit of all kernels through the
+            normalised kernels of eq 12, so ``predict`` reproduces ``tau``;
+            ``"lwr"``: one weighted least-squares fit per kernel (a local
+            average; smooths the profile).
+        """
+        if method not in TP_FIT_METHODS:
+            raise ValueError(f"method must be one of {TP_FIT_METHODS}, got {method!r}")
+        s = np.asarray(s, dtype=float)
+        tau = np.asarray(tau, dtype=float)
+        if s.ndim != 1 or tau.ndim not in (2, 3) or tau.shape[-2] != s.shape[0]:
+            raise ValueError(
+                f"s must be (T,) and tau (T, M) or (B, T, M); got {s.shape}, {tau.shape}")
+        if tau.shape[-1] != self.n_joints:
+            raise ValueError(f"tau must have {self.n_joints} joints, got {tau.shape[-1]}")
+        keep = s >= self.s_eps
+        if keep.sum() < 2:
+            raise ValueError("s must have at least 2 samples with s >= s_eps")
+        s, tau = s[keep], tau[..., keep, :]
+        if method == "lstsq":
+            w = global_least_squares(self.kernels.normalized(s), tau, ridge=ridge)
+        else:
+            w = weighted_least_squares(self.kernels.kernels(s), tau)
+        self.weights = w
+        return self
