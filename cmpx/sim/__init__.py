@@ -15,6 +15,7 @@ from cmpx.sim.lwr4 import (
 )
 from cmpx.sim.scene import (
     DEFAULT_HOLES,
+    CONTACT_SENSOR,
     HOLE_BODY,
     HOLE_TOP_SITE,
     PEG_DOWN_MAT,
@@ -45,6 +46,7 @@ from cmpx.sim.scene import (
 )
 
 __all__ = [
+    "CONTACT_SENSOR",
     "DEFAULT_HOLES",
     "FLANGE_HEIGHT_Q0",
     "HOLE_BODY",

@@ -45,6 +45,10 @@ PEG_GEOM = "peg"
 PEG_TIP_SITE = "peg_tip"
 HOLE_BODY = "hole"
 HOLE_TOP_SITE = "hole_top"
+#: Site enclosing the tool and touch sensor over it: the sum of the normal forces of
+#: the tool's contacts [N] (friction forces are not included).
+TOOL_TOUCH_SITE = "tool_touch"
+CONTACT_SENSOR = "tool_contact_force"
 TABLE_GEOM = "table"
 START_KEY = "start"
 
@@ -159,8 +163,8 @@ class SceneParams:
 
     ``hole_xy`` is the hole's position compiled in [m]; ``start_keyframe`` adds the
     keyframe :data:`START_KEY` with the arm at :func:`start_configuration` (peg tip at
-    :data:`START_TIP_POS`, peg down), for ``mj_resetDataKeyframe`` or
-    ``batch.reset(keyframe=...)``.
+    ``start_tip``, default :data:`START_TIP_POS`, peg down), for ``mj_resetDataKeyframe``
+    or ``batch.reset(keyframe=...)``.
     """
 
     robot: LWR4Params = field(default_factory=LWR4Params)
@@ -169,6 +173,7 @@ class SceneParams:
     contact: ContactParams = field(default_factory=ContactParams)
     hole_xy: tuple[float, float] = DEFAULT_HOLE_CENTRE
     start_keyframe: bool = True
+    start_tip: tuple[float, float, float] = START_TIP_POS
 
 
 def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
@@ -212,9 +217,10 @@ def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
     if p.start_keyframe:
         # The IK needs a compiled model; compiling twice costs a few ms.
         model = spec.compile()
-        r = start_configuration(model)
+        r = start_configuration(model, tip_pos=p.start_tip)
         if not r.converged:
-            raise RuntimeError(f"no IK solution for the start pose: {r}")
+            raise RuntimeError(f"no IK solution for the start pose {p.start_tip}: "
+                               f"position error {r.pos_err:.2g} m, rotation {r.rot_err:.2g} rad")
         qpos = model.qpos0.copy()
         qpos[arm_indices(model, p.robot.prefix)[0]] = r.q
         spec.add_key(name=START_KEY, qpos=qpos.tolist())
@@ -248,6 +254,12 @@ def _add_tool(spec: mujoco.MjSpec, arm: LWR4Handles, t: ToolParams) -> None:
     # The tip site has the flange's orientation: its z axis points along the peg.
     tool.add_site(name=PEG_TIP_SITE, pos=[0, 0, t.length], size=[0.003, 0, 0],
                   rgba=[1, 0, 0, 1])
+    # 2 mm larger than the tool all round, so every contact point on it lies inside.
+    tool.add_site(name=TOOL_TOUCH_SITE, type=mujoco.mjtGeom.mjGEOM_BOX,
+                  size=[0.027, 0.027, t.length / 2 + 0.002], pos=[0, 0, t.length / 2],
+                  rgba=[0, 0, 0, 0])
+    spec.add_sensor(name=CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_TOUCH,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=TOOL_TOUCH_SITE)
 
 
 def _add_hole(spec: mujoco.MjSpec, h: HoleParams, peg_size: float, xy) -> None:

@@ -1,0 +1,118 @@
+"""The peg-in-hole task: the kinematics of each hole, computed (not learned).
+
+From one start pose the peg tip makes a minimum-jerk Cartesian approach to a
+point above the hole, then a straight vertical minimum-jerk insertion to depth,
+then holds; the orientation is held peg-down throughout. Each hole's path is
+encoded in a Cartesian position DMP (eqs 2-4) whose rollout is the desired
+p_d, p_dot_d, p_ddot_d of eq 11 (the paper assumes the kinematics known).
+
+Shapes: H holes, T steps of dt; positions in metres in the robot base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cmpx.config import CmpxConf, ControllerConf, TaskConf
+from cmpx.control import ImpedanceGains
+from cmpx.primitives import DMP
+from cmpx.sim.lwr4 import LWR4Params
+from cmpx.sim.scene import ContactParams, HoleParams, SceneParams, ToolParams
+
+
+@dataclass
+class Reference:
+    """Desired motion of every simulation of a batch.
+
+    t: (T,) [s]; s: (T,) the shared phase of eq 6; p, pd, pdd: (H, T, 3) desired
+    tip position [m], velocity [m/s], acceleration [m/s^2]; hole_top: (H, 3) [m].
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    p: np.ndarray
+    pd: np.ndarray
+    pdd: np.ndarray
+    hole_top: np.ndarray
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.t)
+
+    def take(self, index) -> Reference:
+        """The reference of some holes only (index into the H axis), e.g. to repeat
+        each hole for several seeds."""
+        return Reference(self.t, self.s, self.p[index], self.pd[index], self.pdd[index],
+                         self.hole_top[index])
+
+
+def minimum_jerk(p0: np.ndarray, p1: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Minimum-jerk interpolation from p0 to p1 (..., 3) at normalised times tau (T,)."""
+    blend = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    return p0[..., None, :] + (p1 - p0)[..., None, :] * blend[:, None]
+
+
+def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The demonstrated tip path of each hole: t (T,) and y (H, T, 3).
+
+    Approach (t_approach) from task.start to approach_height above the hole's
+    top, insertion (t_insert) straight down to insertion_depth below it, hold
+    (t_hold). Each segment is sampled on the common dt grid.
+    """
+    holes = np.atleast_2d(np.asarray(holes, dtype=float))
+    n = len(holes)
+    top = np.column_stack([holes, np.full(n, task.hole_top_z)])
+    start = np.broadcast_to(np.asarray(task.start, dtype=float), (n, 3))
+    above = top + [0.0, 0.0, task.approach_height]
+    bottom = top - [0.0, 0.0, task.insertion_depth]
+    segments = []
+    for p0, p1, duration in ((start, above, task.t_approach), (above, bottom, task.t_insert)):
+        k = int(round(duration / dt))
+        segments.append(minimum_jerk(p0, p1, np.arange(k) / k))
+    k_hold = int(round(task.t_hold / dt))
+    segments.append(np.repeat(bottom[:, None, :], k_hold + 1, axis=1))
+    y = np.concatenate(segments, axis=1)
+    t = np.arange(y.shape[1]) * dt
+    return t, y
+
+
+def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
+                   fit_method: str = "lstsq") -> tuple[Reference, DMP]:
+    """Fit one position DMP per hole to its demonstration and integrate it at dt.
+
+    The batch least-squares fit is used by default: the insertion needs the
+    desired path straight over the hole to a fraction of the 0.5 mm
+    clearance, which it meets (the per-kernel LWR fit bends it by ~1 mm).
+    """
+    t, y = demonstration(task, holes, dt)
+    d = task.dmp
+    dmp = DMP(n_kernels=d.n_kernels, alpha_z=d.alpha_z, beta_z=d.beta_z, alpha_s=d.alpha_s,
+              method=fit_method)
+    dmp.fit(t, y)
+    t_roll, p, pd, pdd = dmp.rollout(dt)
+    s = dmp.kernels.phase(t_roll, dmp.duration_)
+    top = np.column_stack([np.atleast_2d(holes), np.full(len(y), task.hole_top_z)])
+    return Reference(t_roll, s, p, pd, pdd, top), dmp
+
+
+def scene_params(conf: CmpxConf) -> SceneParams:
+    """The MuJoCo scene the config describes (robot, tool, hole block, start pose)."""
+    r, t = conf.robot, conf.task
+    return SceneParams(
+        robot=LWR4Params(damping=r.joint_damping, frictionloss=r.frictionloss,
+                         armature=r.armature, gravcomp=1.0 if r.gravcomp else 0.0),
+        tool=ToolParams(mass=t.tool_mass, peg_size=t.peg_size),
+        hole=HoleParams(clearance=t.clearance, depth=t.hole_depth, chamfer=t.chamfer,
+                        table_z=t.hole_top_z - t.hole_depth),
+        contact=ContactParams(timestep=r.timestep),
+        start_tip=tuple(t.start),
+    )
+
+
+def impedance_gains(controller: ControllerConf) -> ImpedanceGains:
+    """The gains of eq 11 from the controller config."""
+    return ImpedanceGains(kp_pos=controller.kp_pos, kp_rot=controller.kp_rot,
+                          damping_ratio=controller.damping_ratio, ki=controller.ki,
+                          kn=controller.kn)
