@@ -14,8 +14,8 @@ from cmpx.sim.lwr4 import (
     dh_flange_pose,
 )
 from cmpx.sim.scene import (
-    DEFAULT_HOLES,
     CONTACT_SENSOR,
+    DEFAULT_HOLES,
     HOLE_BODY,
     HOLE_TOP_SITE,
     PEG_DOWN_MAT,

@@ -30,6 +30,9 @@ from cmpx.sim.scene import (
     hole_body_positions,
 )
 
+#: MuJoCo's mjMAXVAL: a state component beyond it makes mj_step reset the simulation.
+_MAX_VALUE = 1e10
+
 
 @dataclass
 class TipState:
@@ -138,6 +141,12 @@ class SceneBatch:
         bad = ~np.all(np.isfinite(tau), axis=1) & ~self.failed
         for k in np.flatnonzero(bad):
             self.failed[k], self.reason[k] = True, f"non-finite torque at step {self._steps}"
+        # mj_checkVel's test, made here too: at time 0 its reset leaves no trace in time.
+        huge = ~np.all(np.abs(self.qvel) < _MAX_VALUE, axis=1) & ~self.failed
+        for k in np.flatnonzero(huge):
+            self.failed[k] = True
+            self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
+                              "(NaN/Inf or huge qvel) and reset it")
         self.ctrl[:] = np.where(np.isfinite(tau), tau, 0.0)
         expected = self.time + self.model.opt.timestep
         self.batch.step(nstep=1, stage=mujoco.mjtStage.mjSTAGE_VEL)
