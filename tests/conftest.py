@@ -5,6 +5,10 @@ from pathlib import Path
 
 import pytest
 
+# Offscreen rendering (the README's scene picture) needs EGL; set before the
+# first import of mujoco anywhere in the suite.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
