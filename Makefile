@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 SEEDS  ?= 1
 
-.PHONY: install test reproduce-fig5 bench lint clean
+.PHONY: install test reproduce-fig5 bench lint clean calibrate
 
 install: $(STAMP)
 
@@ -27,6 +27,10 @@ reproduce-fig5: install
 
 bench: install
 	$(BIN)/cmpx bench
+
+# Once, to set learner.e_c (then frozen by hand in configs/learner/default.yaml).
+calibrate: install
+	$(BIN)/python experiments/calibrate_e_c.py
 
 lint: install
 	$(BIN)/ruff check cmpx tests experiments

@@ -107,11 +107,16 @@ class LearnerConf:
     # h_i = 1/(c_{i+1} - c_i)^2; the paper's printed d = 1 makes every kernel
     # nearly flat on s in [exp(-alpha_s), 1] (see README, deviations).
     kernel_width: float | None = None
-    # Threshold on e_p (eq 21, summed over the steps of one execution, m).
-    # Provisional until calibrated by the documented command (protocols issue).
-    e_c: float = 10.0
+    # Threshold on e_p (eq 21, summed over the steps of one execution, m);
+    # calibrated once by `make calibrate` and frozen (configs/learner/default.yaml).
+    e_c: float = 23.34
     max_epochs: int = 20
     reset_covariance: bool = True  # P = 1 at the start of every epoch
+    # Cap on every P of eq 14 (NOT in the paper; null: eq 14 as printed). With
+    # forgetting, a kernel inactive for most of an epoch winds its P up by
+    # 1/lambda per step and then takes a near-unit gain; the capped update
+    # keeps the paper's gains stable (README, deviations).
+    max_covariance: float | None = 1.0
 
     def check(self, prefix: str) -> None:
         if self.n_kernels < 2:
@@ -125,6 +130,8 @@ class LearnerConf:
             _positive(prefix, self, "kernel_width")
         if self.max_epochs < 1:
             raise ConfigError(f"{prefix}max_epochs", f"must be >= 1, got {self.max_epochs}")
+        if self.max_covariance is not None:
+            _positive(prefix, self, "max_covariance")
 
 
 @dataclass
@@ -214,18 +221,32 @@ class TaskConf:
 
 
 @dataclass
+class LogConf:
+    """What a run records besides its CSV tables."""
+
+    rate_hz: float = 100.0  # per-step MCAP logging rate; 1000: every step at 1 kHz
+    mcap: bool = True  # write run.mcap
+    progress: bool = True  # progress line on stderr (only when it is a terminal)
+
+    def check(self, prefix: str) -> None:
+        _positive(prefix, self, "rate_hz")
+
+
+@dataclass
 class CmpxConf:
     """The whole configuration of one cmpx command."""
 
     seed: int = 0
+    nthread: int = 0  # MuJoCo threads of the batch (0: all cores); results do not depend on it
     robot: RobotConf = MISSING
     controller: ControllerConf = MISSING
     learner: LearnerConf = MISSING
     database: DatabaseConf = MISSING
     task: TaskConf = MISSING
+    log: LogConf = field(default_factory=LogConf)
 
 
-SECTIONS = ("robot", "controller", "learner", "database", "task")
+SECTIONS = ("robot", "controller", "learner", "database", "task", "log")
 
 
 def _positive(prefix: str, obj: Any, name: str) -> None:
@@ -271,6 +292,8 @@ def to_conf(cfg: DictConfig) -> CmpxConf:
 
 def validate(conf: CmpxConf) -> None:
     """Range checks no type can express; raises ConfigError naming the key."""
+    if conf.nthread < 0:
+        raise ConfigError("nthread", f"must be >= 0, got {conf.nthread}")
     for name in SECTIONS:
         section = getattr(conf, name)
         section.check(f"{name}.")

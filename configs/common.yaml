@@ -12,6 +12,11 @@ defaults:
   - experiment: null
 
 seed: 0
+nthread: 0             # MuJoCo threads for the batch (0: all cores); results do not depend on it
+log:
+  rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
+  mcap: true
+  progress: true       # progress line on stderr when it is a terminal
 
 hydra:
   run:

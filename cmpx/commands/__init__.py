@@ -39,11 +39,11 @@ class Command:
 
 COMMANDS: dict[str, Command] = {
     "learn": Command("protocol (a): learn every selected hole from an empty database",
-                     None, "protocols"),
+                     "cmpx.commands.protocols:learn"),
     "loo": Command("protocol (b): learn each hole from the estimate of the other holes' TPs",
-                   None, "protocols"),
+                   "cmpx.commands.protocols:loo"),
     "expand": Command("protocol (c): grow the database hole by hole in task.order",
-                      None, "protocols"),
+                      "cmpx.commands.protocols:expand"),
     "stability": Command("the stability check of eqs 18-20 (Fig. 1)", None,
                          "reproduce-the-paper"),
     "collide": Command("compliant CMP vs stiff control hitting an unforeseen obstacle", None,

@@ -1,0 +1,162 @@
+"""Learning torque primitives epoch by epoch (Section III-B), many holes at once.
+
+Each epoch every hole still learning executes its DMP under the compliant
+controller with its current TP as tau_f (eq 11); during the execution the TP
+is updated online by eqs 13-14 with the feedback error of eq 15; at the end
+e_p (eq 21) decides: e_p <= e_c, converged (the TP as it stands at the end of
+that execution is the learned one), else another epoch, up to max_epochs.
+
+Holes that do not depend on each other run in one lockstep batch; a hole that
+converges leaves the batch, which is rebuilt for the next epoch from the holes
+still learning (a hole's numbers do not depend on its batch-mates: the tests
+check batched == alone bit for bit).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from cmpx.config import CmpxConf
+from cmpx.control import ImpedanceGains
+from cmpx.execution import Execution, LearningGains, execute
+from cmpx.primitives import TorquePrimitive
+from cmpx.sim.batch import SceneBatch
+from cmpx.sim.scene import compile_scene
+from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains, scene_params
+
+
+@dataclass
+class HoleResult:
+    """The outcome of learning one hole.
+
+    epochs: executions up to and including the first with e_p <= e_c (or the
+    number run, if none did); e_p: (epochs,) per execution; weights: the TP
+    (N, M) at the end of the last execution; failed/reason: the simulation
+    diverged.
+    """
+
+    hole: int
+    epochs: int
+    converged: bool
+    e_p: list[float]
+    weights: np.ndarray
+    initial: str
+    failed: bool = False
+    reason: str = ""
+
+
+@dataclass
+class EpochReport:
+    """One epoch of a batch, for the output writers: the holes (B,), their
+    epoch numbers (B,), the execution, and which of them converged this epoch."""
+
+    holes: np.ndarray
+    epochs: np.ndarray
+    execution: Execution
+    converged: np.ndarray
+    duration: float
+
+
+@dataclass
+class Setup:
+    """Everything the protocols share, built once per run from the config."""
+
+    conf: CmpxConf
+    model: mujoco.MjModel
+    holes: np.ndarray  # (H, 2) [m], all of task.holes
+    reference: Reference  # (H, T, 3)
+    gains: ImpedanceGains
+    learning: LearningGains
+    log_stride: int
+    dmp_weights: np.ndarray  # (H, 3, N_dmp), each hole's position DMP (w_q of eq 22)
+    nthread: int = 0
+
+    @classmethod
+    def from_conf(cls, conf: CmpxConf) -> Setup:
+        holes = np.asarray(conf.task.holes, dtype=float)
+        dt = conf.robot.timestep
+        reference, dmp = hole_reference(conf.task, holes, dt)
+        stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
+        return cls(conf=conf, model=compile_scene(scene_params(conf)), holes=holes,
+                   reference=reference, gains=impedance_gains(conf.controller),
+                   dmp_weights=np.array(dmp.weights_),
+                   learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t),
+                   log_stride=stride, nthread=conf.nthread)
+
+    def torque_primitive(self, batch_size: int) -> TorquePrimitive:
+        lc = self.conf.learner
+        return TorquePrimitive(n_kernels=lc.n_kernels, n_joints=self.model.nu,
+                               batch_size=batch_size, alpha_s=self.conf.task.dmp.alpha_s,
+                               width=lc.kernel_width, forgetting=lc.forgetting,
+                               s_eps=float(self.reference.s[-1]),
+                               max_covariance=lc.max_covariance)
+
+
+def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,
+                on_epoch: Callable[[EpochReport], None] | None = None,
+                extra_epochs: int = 0) -> list[HoleResult]:
+    """Learn the TPs of some holes together.
+
+    Args:
+        holes: indices into ``setup.holes``.
+        initial: their initial TP weights (len(holes), N, M), e.g. zeros or a
+            generalizer's estimate (eq 23).
+        initial_name: where ``initial`` came from, for the tables.
+        on_epoch: called after every epoch with what it produced.
+        extra_epochs: keep learning this many epochs past convergence (the
+            long-run check); the result still counts epochs to the first e_p <= e_c.
+    """
+    lc = setup.conf.learner
+    holes = list(holes)
+    n = len(holes)
+    weights = np.array(initial, dtype=float, copy=True)
+    covariance = np.ones_like(weights)
+    e_p: list[list[float]] = [[] for _ in range(n)]
+    first_converged = [0] * n
+    learned = [None] * n  # weights when e_c was first met
+    failed, reasons = [False] * n, [""] * n
+    active = list(range(n))
+    limit = lc.max_epochs
+    epoch = 0
+    while active:
+        epoch += 1
+        idx = np.array(active)
+        sim = SceneBatch(setup.model, setup.holes[[holes[k] for k in active]],
+                         nthread=setup.nthread)
+        tp = setup.torque_primitive(len(active))
+        tp.weights = weights[idx]
+        if not lc.reset_covariance:
+            tp.covariance = covariance[idx]
+        ref = setup.reference.take([holes[k] for k in active])
+        ex = execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride)
+        weights[idx] = tp.weights
+        covariance[idx] = tp.covariance
+        now_converged = np.zeros(len(active), dtype=bool)
+        for b, k in enumerate(active):
+            e_p[k].append(float(ex.e_p[b]))
+            if ex.failed[b]:
+                failed[k], reasons[k] = True, ex.reason[b]
+            elif not first_converged[k] and ex.e_p[b] <= lc.e_c:
+                first_converged[k] = epoch
+                learned[k] = tp.weights[b].copy()
+                now_converged[b] = True
+        if on_epoch is not None:
+            on_epoch(EpochReport(holes=np.array([holes[k] for k in active]),
+                                 epochs=np.full(len(active), epoch), execution=ex,
+                                 converged=now_converged,
+                                 duration=float(setup.reference.t[-1])))
+        active = [k for k in active
+                  if not failed[k]
+                  and epoch < (first_converged[k] + extra_epochs if first_converged[k] else limit)]
+    results = []
+    for k in range(n):
+        ok = bool(first_converged[k])
+        results.append(HoleResult(
+            hole=holes[k], epochs=first_converged[k] if ok else len(e_p[k]), converged=ok,
+            e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
+            initial=initial_name, failed=failed[k], reason=reasons[k]))
+    return results

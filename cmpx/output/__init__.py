@@ -1,0 +1,1 @@
+"""What a run writes: CSV tables and the MCAP log (I/O only; no simulation here)."""

@@ -1,0 +1,207 @@
+"""Per-step logs of every epoch in one MCAP file (``run.mcap``).
+
+Channels, one per signal group, each message one sample of one simulation:
+
+========================  ==============================================================
+topic                     fields (``cmpx_msgs/msg/<Name>``, ROS 2 ``ros2msg`` schema, CDR)
+========================  ==============================================================
+``/joint_state``          hole, epoch, t, position[7] [rad], velocity[7] [rad/s]
+``/torque``               hole, epoch, t, commanded[7] (tau_u, eq 11) [Nm],
+                          feedforward[7] (tau_f, eq 12) [Nm]
+``/task_space``           hole, epoch, t, desired[3] (p_d) [m], actual[3] (p) [m],
+                          error[3] (p_d - p) [m], orientation_error[3] [rad]
+``/contact``              hole, epoch, t, force (summed normal force on the tool) [N],
+                          depth (tip below the hole's top) [m]
+``/epoch_summary``        JSON (jsonschema): one message per hole per epoch, the row of
+                          ``epochs.csv``
+========================  ==============================================================
+
+``hole`` is the index into ``task.holes``; ``t`` the time within the execution
+[s]. ``log_time`` is a run clock in ns: executions are laid end to end, so a
+hole's epochs follow each other in Foxglove's timeline. Every field is
+little-endian and fixed-size (int32, int32, then float64), so the CDR payload
+is a 4-byte encapsulation header followed by the packed record, and numpy
+builds all of an epoch's messages at once. Foxglove decodes the schemas; in
+Python, :func:`read_log` gives each topic back as a numpy record array.
+
+The file is flushed (a finished chunk, zstd) after every epoch, so a run that
+is killed keeps every epoch it finished: :func:`read_log` with
+``recover=True`` reads such a file, which has no summary section.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.writer import CompressionType, Writer
+
+_CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
+
+
+@dataclass(frozen=True)
+class SignalGroup:
+    """One channel: topic, message name and fields (name, numpy dtype, count)."""
+
+    topic: str
+    name: str
+    fields: tuple[tuple[str, str, int], ...]
+
+    @property
+    def dtype(self) -> np.dtype:
+        return np.dtype([(n, "<" + k, (c,)) if c > 1 else (n, "<" + k) for n, k, c in self.fields])
+
+    @property
+    def schema_text(self) -> str:
+        ros = {"i4": "int32", "f8": "float64"}
+        return "\n".join(f"{ros[k]}[{c}] {n}" if c > 1 else f"{ros[k]} {n}"
+                         for n, k, c in self.fields)
+
+
+_HEAD = (("hole", "i4", 1), ("epoch", "i4", 1), ("t", "f8", 1))
+SIGNAL_GROUPS = (
+    SignalGroup("/joint_state", "JointState",
+                _HEAD + (("position", "f8", 7), ("velocity", "f8", 7))),
+    SignalGroup("/torque", "Torque", _HEAD + (("commanded", "f8", 7), ("feedforward", "f8", 7))),
+    SignalGroup("/task_space", "TaskSpace", _HEAD + (("desired", "f8", 3), ("actual", "f8", 3),
+                                                     ("error", "f8", 3),
+                                                     ("orientation_error", "f8", 3))),
+    SignalGroup("/contact", "Contact", _HEAD + (("force", "f8", 1), ("depth", "f8", 1))),
+)
+#: Which execution log (cmpx.execution.LOG_FIELDS) fills which message field.
+_SOURCES = {
+    "/joint_state": {"position": "q", "velocity": "q_dot"},
+    "/torque": {"commanded": "tau_u", "feedforward": "tau_f"},
+    "/task_space": {"desired": "p_d", "actual": "p", "error": "e", "orientation_error": "e_rot"},
+    "/contact": {"force": "contact_force", "depth": "depth"},
+}
+SUMMARY_TOPIC = "/epoch_summary"
+_SUMMARY_SCHEMA = {
+    "type": "object",
+    "title": "cmpx epoch summary: one row of epochs.csv",
+    "properties": {
+        "protocol": {"type": "string"}, "seed": {"type": "integer"},
+        "hole": {"type": "integer"}, "epoch": {"type": "integer"},
+        "e_p": {"type": "number"}, "e_c": {"type": "number"},
+        "converged": {"type": "boolean"},
+    },
+}
+
+
+class McapLog:
+    """Writes executions to ``run.mcap``; use as a context manager so the file is
+    finished (summary and index written) however the run ends."""
+
+    def __init__(self, path: Path, chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        self._file = open(self.path, "wb")  # noqa: SIM115 -- closed in close()
+        self._writer = Writer(self._file, chunk_size=chunk_size,
+                              compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="cmpx")
+        self._channels: dict[str, int] = {}
+        for group in SIGNAL_GROUPS:
+            schema = self._writer.register_schema(
+                name=f"cmpx_msgs/msg/{group.name}", encoding="ros2msg",
+                data=group.schema_text.encode())
+            self._channels[group.topic] = self._writer.register_channel(
+                topic=group.topic, message_encoding="cdr", schema_id=schema)
+        schema = self._writer.register_schema(name="cmpx.EpochSummary", encoding="jsonschema",
+                                              data=json.dumps(_SUMMARY_SCHEMA).encode())
+        self._channels[SUMMARY_TOPIC] = self._writer.register_channel(
+            topic=SUMMARY_TOPIC, message_encoding="json", schema_id=schema)
+        self._clock_ns = 0
+        self._sequence = 0
+        self.closed = False
+
+    def write_execution(self, holes: np.ndarray, epochs: np.ndarray, log: dict[str, np.ndarray],
+                        summaries: list[dict[str, Any]], duration: float) -> None:
+        """One execution of a batch: B simulations, K logged steps each.
+
+        holes, epochs: (B,) ints; log: the execution's per-step arrays (B, K, ...);
+        summaries: B rows for the per-epoch channel; duration: the execution's length [s].
+        The file is flushed afterwards.
+        """
+        B, K = log["t"].shape
+        stamps = self._clock_ns + np.round(log["t"][0] * 1e9).astype(np.int64)  # (K,)
+        for group in SIGNAL_GROUPS:
+            rec = np.zeros((K, B), dtype=group.dtype)  # time-major: messages in time order
+            rec["hole"], rec["epoch"] = holes[None, :], epochs[None, :]
+            rec["t"] = log["t"].T
+            for field, source in _SOURCES[group.topic].items():
+                rec[field] = np.swapaxes(log[source], 0, 1).reshape(rec[field].shape)
+            raw = rec.reshape(-1).tobytes()
+            size = group.dtype.itemsize
+            channel = self._channels[group.topic]
+            for i in range(K * B):
+                stamp = int(stamps[i // B])
+                self._writer.add_message(channel, stamp, _CDR_LE + raw[i * size:(i + 1) * size],
+                                         stamp, self._sequence)
+                self._sequence += 1
+        end = self._clock_ns + int(round(duration * 1e9))
+        for row in summaries:
+            self._writer.add_message(self._channels[SUMMARY_TOPIC], end,
+                                     json.dumps(row, default=_json_default).encode(), end,
+                                     self._sequence)
+            self._sequence += 1
+        # Leave a gap after each execution so consecutive epochs never share a stamp.
+        self._clock_ns = end + 1_000_000
+        self._writer.flush()
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._writer.finish()
+            self._file.close()
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def decode(topic: str, data: bytes) -> np.void:
+    """One CDR message of a signal group back to a numpy record."""
+    group = next(g for g in SIGNAL_GROUPS if g.topic == topic)
+    return np.frombuffer(data, dtype=group.dtype, count=1, offset=len(_CDR_LE))[0]
+
+
+def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
+    """Every message of a ``run.mcap``: signal groups as record arrays (n,), the
+    epoch summaries as a list of dicts, keyed by topic.
+
+    ``recover=True`` scans the file linearly and stops at the first damaged
+    record, which reads a file whose writer was killed (no summary section)
+    up to its last complete chunk.
+    """
+    raw: dict[str, list[bytes]] = {g.topic: [] for g in SIGNAL_GROUPS}
+    raw[SUMMARY_TOPIC] = []
+    with open(path, "rb") as f:
+        if recover:
+            messages = NonSeekingReader(f).iter_messages(log_time_order=False)
+        else:
+            messages = make_reader(f).iter_messages(log_time_order=False)
+        try:
+            for _, channel, message in messages:
+                raw.setdefault(channel.topic, []).append(message.data)
+        except (McapError, struct.error, EOFError):
+            if not recover:
+                raise
+    out: dict[str, Any] = {}
+    for group in SIGNAL_GROUPS:
+        blob = b"".join(d[len(_CDR_LE):] for d in raw[group.topic])
+        out[group.topic] = np.frombuffer(blob, dtype=group.dtype)
+    out[SUMMARY_TOPIC] = [json.loads(d) for d in raw[SUMMARY_TOPIC]]
+    return out

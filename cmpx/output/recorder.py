@@ -1,0 +1,123 @@
+"""Everything a protocol run writes into its run directory, as it happens.
+
+``epochs.csv`` gets a row per hole per epoch, appended and flushed after each
+epoch; ``summary.csv`` a row per finished hole, rewritten atomically; the
+database is saved atomically whenever it changes; ``run.mcap`` gets every
+epoch's per-step log and is flushed after it. A progress line goes to stderr
+when it is a terminal.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from cmpx.config import CmpxConf
+from cmpx.database import Database
+from cmpx.learner import EpochReport, HoleResult
+from cmpx.output.mcap_log import McapLog
+from cmpx.output.tables import EPOCH_COLUMNS, SUMMARY_COLUMNS, AppendCsv, write_csv_atomic
+
+log = logging.getLogger("cmpx")
+
+DATABASE_FILE = "database.npz"
+
+
+class Progress:
+    """One self-overwriting status line on stderr; silent when stderr is not a terminal."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty()
+        self._shown = False
+
+    def show(self, text: str) -> None:
+        if self.enabled:
+            sys.stderr.write("\r\033[K" + text)
+            sys.stderr.flush()
+            self._shown = True
+
+    def clear(self) -> None:
+        if self._shown:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+            self._shown = False
+
+
+class RunRecorder:
+    """Writes a protocol run's outputs into ``out_dir`` (see the module doc)."""
+
+    def __init__(self, out_dir: Path, conf: CmpxConf, holes):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.conf = conf
+        self.holes = holes
+        self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", EPOCH_COLUMNS)
+        self.summary: list[dict[str, Any]] = []
+        self.mcap = McapLog(self.out_dir / "run.mcap") if conf.log.mcap else None
+        self.progress = Progress(conf.log.progress)
+        self.logging_seconds = 0.0
+        self.started = time.perf_counter()
+
+    def epoch(self, protocol: str, report: EpochReport) -> None:
+        ex, e_c = report.execution, self.conf.learner.e_c
+        rows = []
+        for b, hole in enumerate(report.holes):
+            rows.append({
+                "protocol": protocol, "seed": self.conf.seed, "hole": int(hole),
+                "x": float(self.holes[hole][0]), "y": float(self.holes[hole][1]),
+                "epoch": int(report.epochs[b]), "e_p": float(ex.e_p[b]), "e_c": e_c,
+                "converged": bool(ex.e_p[b] <= e_c and not ex.failed[b]),
+                "mean_error_mm": float(ex.mean_error[b] * 1e3),
+                "max_error_mm": float(ex.max_error[b] * 1e3),
+                "max_contact_force_n": float(ex.max_contact_force[b]),
+                "final_depth_mm": float(ex.final_depth[b] * 1e3),
+                "saturated_steps": int(ex.saturated_steps[b]),
+                "failed": bool(ex.failed[b]), "reason": ex.reason[b],
+            })
+        self.epochs_csv.write(rows)
+        if self.mcap is not None:
+            start = time.perf_counter()
+            self.mcap.write_execution(report.holes, report.epochs, ex.log, rows,
+                                      report.duration)
+            self.logging_seconds += time.perf_counter() - start
+        learning = len(report.holes) - int(report.converged.sum())
+        self.progress.show(
+            f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "
+            f"{int(report.converged.sum())} converged, {learning} still learning; "
+            f"mean e_p {ex.e_p.mean():.2f} (e_c {e_c:g})")
+        for row in rows:
+            log.debug("%s hole %d epoch %d: e_p %.3f", protocol, row["hole"], row["epoch"],
+                      row["e_p"])
+
+    def holes_done(self, protocol: str, results: list[HoleResult], order: dict[int, int]) -> None:
+        for r in results:
+            self.summary.append({
+                "protocol": protocol, "seed": self.conf.seed, "hole": r.hole,
+                "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
+                "order": order.get(r.hole, ""), "epochs": r.epochs, "converged": r.converged,
+                "initial": r.initial, "e_p_first": r.e_p[0], "e_p_last": r.e_p[-1],
+                "failed": r.failed, "reason": r.reason,
+            })
+            log.info("%s: hole %d %s after %d epoch(s) (initial TP: %s)", protocol, r.hole,
+                     "converged" if r.converged else "NOT converged", r.epochs, r.initial)
+        write_csv_atomic(self.out_dir / "summary.csv", self.summary, SUMMARY_COLUMNS)
+
+    def database(self, db: Database) -> None:
+        db.save(self.out_dir / DATABASE_FILE)
+
+    def close(self) -> None:
+        self.progress.clear()
+        self.epochs_csv.close()
+        if self.mcap is not None:
+            start = time.perf_counter()
+            self.mcap.close()
+            self.logging_seconds += time.perf_counter() - start
+
+    def __enter__(self) -> RunRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,120 @@
+"""The paper's three protocols (Figs 4 and 5) on top of the learner.
+
+(a) ``learn``: every selected hole from an empty database (initial TP zero),
+    all in one batch.
+(b) ``loo``: every selected hole from the generalizer's estimate (eq 23) of
+    the *other* holes' TPs learned under (a), all in one batch.
+(c) ``expand``: the database starts empty; holes are learned one after the
+    other in ``task.order``, each from the estimate of the database so far
+    (zero while it is empty), and each converged TP is added (Fig. 2).
+
+Protocols return their results and report every epoch to a recorder; they do
+no I/O of their own beyond what the recorder does.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from cmpx.database import Database, estimate_initial, make_generalizer
+from cmpx.learner import EpochReport, HoleResult, Setup, learn_holes
+
+
+class Recorder(Protocol):
+    def epoch(self, protocol: str, report: EpochReport) -> None: ...
+
+    def holes_done(self, protocol: str, results: list[HoleResult], order: dict[int, int]) -> None:
+        ...
+
+    def database(self, db: Database) -> None: ...
+
+
+def selected_holes(setup: Setup) -> list[int]:
+    only = setup.conf.task.only
+    return list(range(len(setup.holes))) if only is None else list(only)
+
+
+def expansion_order(setup: Setup) -> list[int]:
+    """task.order restricted to task.only (holes not in the order go last, by index)."""
+    chosen = selected_holes(setup)
+    order = setup.conf.task.order
+    head = [k for k in (order or []) if k in chosen]
+    return head + [k for k in chosen if k not in head]
+
+
+def new_database(setup: Setup) -> Database:
+    c = setup.conf
+    return Database(
+        n_kernels=c.learner.n_kernels, n_dofs=setup.model.nu, query_dim=2,
+        metadata={"task": c.task.name, "kernel_width": c.learner.kernel_width,
+                  "alpha_s": c.task.dmp.alpha_s, "controller": c.controller.name,
+                  "e_c": c.learner.e_c, "seed": c.seed})
+
+
+def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol: str) -> None:
+    """Add the converged holes' TPs (with their DMP weights) to the database."""
+    for r in results:
+        if r.converged and not r.failed:
+            db.add(setup.holes[r.hole], r.weights, setup.dmp_weights[r.hole], hole=r.hole,
+                   epochs=r.epochs, protocol=protocol)
+
+
+def generalizer(setup: Setup):
+    d = setup.conf.database
+    params = {"gpr": {"n_restarts_optimizer": d.gpr_restarts, "random_state": setup.conf.seed},
+              "lwr": {"bandwidth": d.lwr_bandwidth}, "mean": {}}[d.generalizer]
+    return make_generalizer(d.generalizer, **params)
+
+
+def zeros(setup: Setup, n: int) -> np.ndarray:
+    return np.zeros((n, setup.conf.learner.n_kernels, setup.model.nu))
+
+
+def learn(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database]:
+    """Protocol (a)."""
+    holes = selected_holes(setup)
+    results = learn_holes(setup, holes, zeros(setup, len(holes)), "zero",
+                          on_epoch=lambda r: recorder.epoch("learn", r))
+    recorder.holes_done("learn", results, {})
+    db = new_database(setup)
+    add_results(setup, db, results, "learn")
+    recorder.database(db)
+    return results, db
+
+
+def loo(setup: Setup, recorder: Recorder, db: Database) -> list[HoleResult]:
+    """Protocol (b) on the database ``db`` of protocol (a)'s TPs."""
+    holes = selected_holes(setup)
+    name = setup.conf.database.generalizer
+    initial = zeros(setup, len(holes))
+    for i, k in enumerate(holes):
+        others = db.subset([j for j in range(len(db))
+                            if not np.allclose(db.queries[j], setup.holes[k])])
+        if len(others):
+            initial[i] = estimate_initial(others, setup.holes[k], generalizer(setup)).w_tau
+    results = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
+                          on_epoch=lambda r: recorder.epoch("loo", r))
+    recorder.holes_done("loo", results, {})
+    return results
+
+
+def expand(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database]:
+    """Protocol (c): sequential over ``expansion_order``; the database grows."""
+    db = new_database(setup)
+    results = []
+    order = expansion_order(setup)
+    for position, k in enumerate(order, start=1):
+        if len(db):
+            initial = estimate_initial(db, setup.holes[k], generalizer(setup)).w_tau[None]
+            source = setup.conf.database.generalizer
+        else:
+            initial, source = zeros(setup, 1), "zero"
+        (result,) = learn_holes(setup, [k], initial, source,
+                                on_epoch=lambda r: recorder.epoch("expand", r))
+        results.append(result)
+        add_results(setup, db, [result], "expand")
+        recorder.holes_done("expand", [result], {k: position})
+        recorder.database(db)
+    return results, db
