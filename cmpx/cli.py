@@ -159,11 +159,20 @@ def preflight(command: str, args: Sequence[str]) -> None:
         for job in expand_sweeps(overrides, multirun):
             try:
                 cfg = compose(command, overrides=job, return_hydra_config=True)
-                to_conf(cfg)
+                check_files(command, to_conf(cfg))
             except Exception as exc:
                 if os.environ.get("HYDRA_FULL_ERROR") == "1":
                     raise
                 raise BadInput(_one_line(exc)) from exc
+
+
+def check_files(command: str, conf) -> None:
+    """Input files the command will read, opened now so that a bad one is bad
+    input (exit 2) and not a run-time failure."""
+    if command == "loo" and conf.database.path is not None:
+        from cmpx.commands.protocols import load_database
+
+        load_database(conf)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -22,7 +22,7 @@ def load_database(conf: CmpxConf, n_dofs: int = 7) -> Database:
         return Database.load(conf.database.path, n_kernels=conf.learner.n_kernels,
                              n_dofs=n_dofs, query_dim=2)
     except DatabaseError as exc:
-        raise InputError(f"database.path: {exc}") from exc
+        raise InputError(f"database.path: {exc}") from None
 
 
 def learn(conf: CmpxConf, out_dir: Path) -> None:

@@ -1,0 +1,146 @@
+"""The protocols end to end on a reduced task: the files of CONTRACT.md, read back."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cmpx.database import Database
+from cmpx.output.mcap_log import SIGNAL_GROUPS, SUMMARY_TOPIC, read_log
+
+# Two holes far apart, a 1 s movement, at most 4 epochs; e_c set so that the
+# near hole converges within them and the far one may not (both paths tested).
+TINY = ["task.only=[0,12]", "task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1",
+        "learner.max_epochs=4", "learner.e_c=8.0", "nthread=1", "log.rate_hz=50"]
+STEPS = 1001  # 1.0 s at 1 kHz, both ends included
+LOGGED = 51  # every 20th step
+
+
+@pytest.fixture(scope="module")
+def learn_run(tmp_path_factory):
+    from conftest import run_cmpx
+
+    out = tmp_path_factory.mktemp("learn") / "run"
+    done = run_cmpx("learn", *TINY, f"hydra.run.dir={out}", cwd=out.parent)
+    assert done.returncode == 0, done.stderr
+    return out, done
+
+
+def test_learn_writes_the_contract_files(learn_run):
+    out, done = learn_run
+    for name in ("epochs.csv", "summary.csv", "database.npz", "run.mcap", ".hydra/config.yaml"):
+        assert (out / name).exists(), name
+    assert "protocol learn" in done.stdout  # the final table
+
+
+def test_epoch_counts_follow_the_epochs_table(learn_run):
+    out, _ = learn_run
+    epochs = pd.read_csv(out / "epochs.csv")
+    summary = pd.read_csv(out / "summary.csv")
+    assert set(summary["hole"]) == {0, 12}
+    for _, row in summary.iterrows():
+        rows = epochs[epochs["hole"] == row["hole"]].sort_values("epoch")
+        assert list(rows["epoch"]) == list(range(1, len(rows) + 1))
+        assert (rows["converged"] == (rows["e_p"] <= rows["e_c"])).all()
+        hits = rows[rows["converged"]]
+        if row["converged"]:
+            # the count includes the first execution that met e_c, and learning stops there
+            assert row["epochs"] == hits["epoch"].min() == len(rows)
+        else:
+            assert hits.empty and row["epochs"] == len(rows) == 4
+        assert row["e_p_first"] == rows["e_p"].iloc[0]
+        assert row["initial"] == "zero"
+    # learning reduces the error
+    first = epochs[epochs["epoch"] == 1]["e_p"].to_numpy()
+    last = epochs.groupby("hole")["e_p"].last().to_numpy()
+    assert np.all(last < 0.8 * first)
+
+
+def test_mcap_messages_match_the_epochs_table(learn_run):
+    out, _ = learn_run
+    epochs = pd.read_csv(out / "epochs.csv")
+    log = read_log(out / "run.mcap")
+    executions = len(epochs)  # one row per hole per epoch
+    for group in SIGNAL_GROUPS:
+        messages = log[group.topic]
+        assert len(messages) == executions * LOGGED, group.topic
+        counts = pd.Series(messages["hole"]).value_counts().sort_index()
+        assert counts.to_dict() == (epochs["hole"].value_counts() * LOGGED).sort_index().to_dict()
+    summaries = pd.DataFrame(log[SUMMARY_TOPIC])
+    assert len(summaries) == executions
+    merged = summaries.merge(epochs, on=["hole", "epoch"], suffixes=("_mcap", ""))
+    assert np.allclose(merged["e_p_mcap"], merged["e_p"])
+    # the logged error is p_d - p, and the first sample is the start pose
+    ts = log["/task_space"]
+    assert np.allclose(ts["error"], ts["desired"] - ts["actual"])
+    js = log["/joint_state"]
+    assert np.allclose(js["t"][: 2 * LOGGED : 2], np.arange(LOGGED) * 0.02)
+
+
+def test_database_holds_the_converged_tps(learn_run):
+    out, _ = learn_run
+    summary = pd.read_csv(out / "summary.csv")
+    db = Database.load(out / "database.npz", n_kernels=25, n_dofs=7)
+    converged = summary[summary["converged"]]
+    assert len(db) == len(converged) >= 1
+    assert db.w_tau.shape == (len(db), 25, 7)
+    assert np.abs(db.w_tau).max() > 0.1  # something was learned
+    assert db.w_q.shape[1:] == (3, 25)  # the holes' position DMPs
+
+
+def test_loo_from_a_database_file(learn_run, cmpx):
+    out, _ = learn_run
+    run = cmpx.cwd / "loo"
+    done = cmpx("loo", *TINY, f"database.path={out / 'database.npz'}", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr
+    summary = pd.read_csv(run / "summary.csv")
+    assert set(summary["protocol"]) == {"loo"}
+    # with one other hole in the database, the estimate is not zero
+    assert (summary["initial"] != "zero").all() or len(Database.load(out / "database.npz")) < 2
+
+
+def test_loo_learns_its_database_first_without_one(cmpx):
+    run = cmpx.cwd / "loo"
+    done = cmpx("loo", *TINY, "log.mcap=false", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr
+    summary = pd.read_csv(run / "summary.csv")
+    assert list(summary["protocol"].unique()) == ["learn", "loo"]
+    assert not (run / "run.mcap").exists()
+
+
+def test_expand_follows_task_order_and_grows_the_database(cmpx):
+    run = cmpx.cwd / "expand"
+    done = cmpx("expand", *TINY, "task.order=[12,0]", "database.generalizer=mean",
+                f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr
+    summary = pd.read_csv(run / "summary.csv")
+    assert list(summary["hole"]) == [12, 0]
+    assert list(summary["order"]) == [1, 2]
+    assert summary["initial"].iloc[0] == "zero"
+    expected_second = "mean" if summary["converged"].iloc[0] else "zero"
+    assert summary["initial"].iloc[1] == expected_second
+    db = Database.load(run / "database.npz")
+    assert len(db) == int(summary["converged"].sum())
+
+
+@pytest.mark.parametrize("content", [None, b"not a database", b""])
+def test_a_bad_database_file_exits_2_before_any_output(cmpx, content):
+    path = cmpx.cwd / "db.npz"
+    if content is not None:
+        path.write_bytes(content)
+    run = cmpx.cwd / "run"
+    done = cmpx("loo", *TINY, f"database.path={path}", f"hydra.run.dir={run}")
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0, done.stderr
+    assert "database.path" in done.stderr and "db.npz" in done.stderr
+    assert not run.exists()
+
+
+def test_joblib_multirun_runs_two_jobs(cmpx):
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    sweep = cmpx.cwd / "sweep"
+    done = cmpx("learn", "-m", "seed=0,1", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                *TINY[:-1], "learner.max_epochs=1", "log.mcap=false",
+                f"hydra.sweep.dir={sweep}")
+    assert done.returncode == 0, done.stderr
+    tables = [pd.read_csv(sweep / str(job) / "summary.csv") for job in (0, 1)]
+    assert [int(t["seed"].iloc[0]) for t in tables] == [0, 1]
