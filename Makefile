@@ -20,10 +20,9 @@ $(STAMP): pyproject.toml
 test: install
 	$(BIN)/python -m pytest -q
 
+# The paper's Figs 4 and 5 into results/fig5/ (SEEDS=5 for five seeds).
 reproduce-fig5: install
-	@echo "make reproduce-fig5: not implemented yet: the protocols (cmpx learn, loo, expand) land" \
-	      "with the protocols issue; no figure is produced until they really run." >&2
-	@exit 1
+	$(BIN)/python experiments/reproduce_fig5.py --out results/fig5 --seeds $(SEEDS)
 
 bench: install
 	$(BIN)/cmpx bench

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -208,11 +209,15 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
     spec = COMMANDS[command]
 
     def task(cfg: DictConfig) -> None:
+        out_dir = Path(HydraConfig.get().runtime.output_dir)
         try:
             conf = to_conf(cfg)
-            spec.run(conf, Path(HydraConfig.get().runtime.output_dir))
+            spec.run(conf, out_dir)
         except InputError as exc:
             _fail(command, exc, 2)
+        except KeyboardInterrupt:
+            # The writers' context managers have closed their files on the way out.
+            _fail(command, f"interrupted; every finished epoch is kept in {out_dir}", 1)
         except Exception as exc:  # a run-time fault: exit 1, the reason on stderr
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
@@ -220,6 +225,9 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
 
     saved = sys.argv
     sys.argv = [f"cmpx {command}", *rest]
+    # SIGTERM (a cluster's scheduler, `kill`) stops a run as Ctrl-C does: files
+    # are flushed and closed on the way out instead of being cut off.
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         hydra.main(version_base="1.3", config_path=f"pkg://{CONFIG_MODULE}", config_name=command)(
             task
@@ -231,7 +239,11 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
     return 0
 
 
-def _fail(command: str, exc: BaseException, code: int) -> None:
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _fail(command: str, exc: BaseException | str, code: int) -> None:
     print(f"cmpx {command}: {exc}", file=sys.stderr)
     sys.exit(code)
 
