@@ -160,16 +160,26 @@ def preflight(command: str, args: Sequence[str]) -> None:
         for job in expand_sweeps(overrides, multirun):
             try:
                 cfg = compose(command, overrides=job, return_hydra_config=True)
-                check_files(command, to_conf(cfg))
+                check_inputs(command, to_conf(cfg))
             except Exception as exc:
                 if os.environ.get("HYDRA_FULL_ERROR") == "1":
                     raise
                 raise BadInput(_one_line(exc)) from exc
 
 
-def check_files(command: str, conf) -> None:
-    """Input files the command will read, opened now so that a bad one is bad
-    input (exit 2) and not a run-time failure."""
+def check_inputs(command: str, conf) -> None:
+    """What only the model or a file can tell, checked now so that it is bad
+    input (exit 2) and not a run-time failure: the database the command will
+    read, and that the arm can reach every selected hole."""
+    if command not in ("learn", "loo", "expand"):
+        return
+    from cmpx.tasks.peg_in_hole import unreachable_holes
+
+    bad = unreachable_holes(conf)
+    if bad:
+        k, reason = bad[0]
+        more = f" (and {len(bad) - 1} more: {[b[0] for b in bad[1:]]})" if len(bad) > 1 else ""
+        raise BadInput(f"task.holes[{k}] {reason}{more}")
     if command == "loo" and conf.database.path is not None:
         from cmpx.commands.protocols import load_database
 

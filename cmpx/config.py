@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
@@ -46,16 +47,26 @@ def default_holes() -> list[list[float]]:
     return holes
 
 
-def default_order() -> list[int]:
-    """Learning order of protocol (c): first the four tips, which span the layout
-    (so every later hole is interpolated, as in the paper's Fig. 4(c)), then the
-    centre, then the four off-axis corners, then the four inner neighbours."""
-    holes = default_holes()
-    idx = {(round((x - 0.55) / 0.05), round(y / 0.05)): k for k, (x, y) in enumerate(holes)}
-    tips = [(-2, 0), (0, 2), (2, 0), (0, -2)]
-    corners = [(-1, 1), (1, 1), (1, -1), (-1, -1)]
-    inner = [(-1, 0), (0, 1), (1, 0), (0, -1)]
-    return [idx[p] for p in tips + [(0, 0)] + corners + inner]
+def spanning_order(holes: list[list[float]]) -> list[int]:
+    """The default learning order of protocol (c): holes that span the layout
+    first, so that later holes are interpolated (as in the paper's Fig. 4(c)).
+
+    The extremes in x and y first (min x, max y, max x, min y), then again and
+    again the hole farthest from those already chosen (farthest-point order;
+    ties go to the lower index). For the 13-hole diamond: the four tips, the
+    centre, the four off-axis corners, the four inner neighbours.
+    """
+    pts = np.asarray(holes, dtype=float)
+    order: list[int] = []
+    for k in (int(np.argmin(pts[:, 0])), int(np.argmax(pts[:, 1])),
+              int(np.argmax(pts[:, 0])), int(np.argmin(pts[:, 1]))):
+        if k not in order:
+            order.append(k)
+    while len(order) < len(pts):
+        dist = np.linalg.norm(pts[:, None, :] - pts[None, order, :], axis=-1).min(axis=1)
+        dist[order] = -1.0
+        order.append(int(np.argmax(np.round(dist, 9))))  # rounding: ties by index
+    return order
 
 
 @dataclass
@@ -177,7 +188,7 @@ class TaskConf:
     name: str = "peg_in_hole"
     holes: list[list[float]] = field(default_factory=default_holes)  # [[x, y], ...] m
     only: list[int] | None = None  # indices into holes to run; null: all
-    order: list[int] | None = field(default_factory=default_order)  # protocol (c)
+    order: list[int] | None = None  # protocol (c); null: spanning_order(holes)
     hole_top_z: float = 0.22  # m, top of the hole block in the base frame
     start: list[float] = field(default_factory=lambda: [0.42, 0.0, 0.42])  # peg tip, m
     approach_height: float = 0.03  # m above the hole top at the end of the approach

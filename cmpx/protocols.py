@@ -18,6 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
+from cmpx.config import spanning_order
 from cmpx.database import Database, estimate_initial, make_generalizer
 from cmpx.learner import EpochReport, HoleResult, Setup, learn_holes
 
@@ -37,10 +38,14 @@ def selected_holes(setup: Setup) -> list[int]:
 
 
 def expansion_order(setup: Setup) -> list[int]:
-    """task.order restricted to task.only (holes not in the order go last, by index)."""
+    """task.order (default: spanning_order of the holes) restricted to task.only;
+    selected holes missing from an explicit order go last, by index."""
     chosen = selected_holes(setup)
     order = setup.conf.task.order
-    head = [k for k in (order or []) if k in chosen]
+    if order is None:
+        order = spanning_order(setup.holes[chosen].tolist())
+        return [chosen[i] for i in order]
+    head = [k for k in order if k in chosen]
     return head + [k for k in chosen if k not in head]
 
 

@@ -14,8 +14,8 @@ from cmpx.config import (
     RobotConf,
     TaskConf,
     default_holes,
-    default_order,
     register,
+    spanning_order,
     to_conf,
     validate,
 )
@@ -46,11 +46,22 @@ def test_default_holes_are_the_papers_diamond():
 
 
 def test_default_order_starts_with_the_tips_and_covers_every_hole():
-    order = default_order()
-    assert sorted(order) == list(range(13))
     holes = default_holes()
+    order = spanning_order(holes)
+    assert sorted(order) == list(range(13))
     tips = {tuple(holes[k]) for k in order[:4]}
     assert tips == {(0.45, 0.0), (0.55, 0.1), (0.65, 0.0), (0.55, -0.1)}
+    assert holes[order[4]] == [0.55, 0.0]  # then the centre
+    # every later hole lies inside the hull of the first four: interpolation
+    assert order == [0, 8, 12, 4, 6, 1, 3, 9, 11, 2, 5, 7, 10]
+
+
+def test_spanning_order_of_any_layout():
+    line = [[0.5, 0.0], [0.6, 0.0], [0.4, 0.0], [0.45, 0.0]]
+    order = spanning_order(line)
+    # min x, then max y (all equal: the first), then max x
+    assert order[:3] == [2, 0, 1]
+    assert sorted(order) == [0, 1, 2, 3]
 
 
 def test_validation_names_nested_keys():

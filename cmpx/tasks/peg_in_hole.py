@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cmpx.config import CmpxConf, ControllerConf, TaskConf
+from cmpx.config import CmpxConf, ConfigError, ControllerConf, TaskConf
 from cmpx.control import ImpedanceGains
 from cmpx.primitives import DMP
 from cmpx.sim.lwr4 import LWR4Params
@@ -116,3 +116,52 @@ def impedance_gains(controller: ControllerConf) -> ImpedanceGains:
     return ImpedanceGains(kp_pos=controller.kp_pos, kp_rot=controller.kp_rot,
                           damping_ratio=controller.damping_ratio, ki=controller.ki,
                           kn=controller.kn)
+
+
+def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
+    """The selected holes the arm cannot work at, with the reason: off the table,
+    or no inverse-kinematics solution (peg down, within the joint limits) for the
+    point above the hole or the bottom of the insertion. Empty when all are fine."""
+    import mujoco
+
+    from cmpx.sim.scene import (
+        START_KEY,
+        TABLE_GEOM,
+        compile_scene,
+        hole_body_id,
+        set_hole,
+        solve_ik,
+    )
+
+    if model is None:
+        try:
+            model = compile_scene(scene_params(conf))
+        except RuntimeError as exc:  # the start pose has no IK solution
+            raise ConfigError("task.start", str(exc)) from None
+    data = mujoco.MjData(model)
+    hole_body = hole_body_id(model)
+    table = model.geom(TABLE_GEOM)
+    lo = table.pos[:2] - table.size[:2]
+    hi = table.pos[:2] + table.size[:2]
+    t = conf.task
+    bad = []
+    for k in t.only if t.only is not None else range(len(t.holes)):
+        x, y = t.holes[k]
+        if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1]):
+            bad.append((k, f"({x}, {y}) is off the table (x {lo[0]:.2f}..{hi[0]:.2f}, "
+                           f"y {lo[1]:.2f}..{hi[1]:.2f} m)"))
+            continue
+        set_hole(model, (x, y))
+        mujoco.mj_resetDataKeyframe(model, data, model.key(START_KEY).id)
+        mujoco.mj_forward(model, data)
+        bodies = model.geom_bodyid[data.contact.geom[: data.ncon]] if data.ncon else []
+        if np.any(np.asarray(bodies) == hole_body):
+            bad.append((k, f"({x}, {y}): the hole block collides with the arm at the start pose"))
+            continue
+        for what, z in (("above the hole", t.hole_top_z + t.approach_height),
+                        ("at the insertion depth", t.hole_top_z - t.insertion_depth)):
+            if not solve_ik(model, [x, y, z]).converged:
+                bad.append((k, f"({x}, {y}) is out of reach {what} (no IK solution with "
+                               "the peg down within the joint limits)"))
+                break
+    return bad

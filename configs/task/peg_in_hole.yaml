@@ -17,10 +17,12 @@ holes:                 # [x, y] in m; index: position in the diamond
   - [0.60, 0.05]       # 11
   - [0.65, 0.00]       # 12  far tip
 only: null             # indices to run; null: all
-# Protocol (c)'s learning order: the four tips first (they span the layout, so
-# every later hole is interpolated, as in the paper's Fig. 4(c)), then the
-# centre, the four off-axis corners, and the four inner neighbours.
-order: [0, 8, 12, 4, 6, 3, 11, 9, 1, 2, 7, 10, 5]
+# Protocol (c)'s learning order; null: holes that span the layout first
+# (cmpx.config.spanning_order: the extremes in x and y, then farthest-point),
+# so that every later hole is interpolated, as in the paper's Fig. 4(c). For
+# these 13 holes: [0, 8, 12, 4, 6, 1, 3, 9, 11, 2, 5, 7, 10] -- the four tips,
+# the centre, the four off-axis corners, the four inner neighbours.
+order: null
 hole_top_z: 0.22       # m
 start: [0.42, 0.0, 0.42]  # peg tip at the start, m
 approach_height: 0.03  # m above the hole top at the end of the approach

@@ -1,0 +1,203 @@
+"""experiments/fig4.py and fig5.py: the figures and the table from summary CSVs only.
+
+Small synthetic runs (4 holes, two seeds, learn / loo with two generalizers /
+expand) are written into tmp_path; the scripts' ``main`` must reproduce a hand
+computation of the means and standard errors, keep every input row, draw
+non-blank PNGs, and refuse inputs lacking a column with one line and exit 2.
+"""
+
+import csv
+import importlib.util
+import math
+import statistics
+import sys
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+COLUMNS = ("protocol", "seed", "hole", "x", "y", "order", "epochs", "converged", "initial",
+           "e_p_first", "e_p_last", "failed", "reason")
+HOLES = {0: (0.45, 0.0), 1: (0.5, -0.05), 2: (0.5, 0.05), 3: (0.55, 0.0)}
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+fig4 = _load("fig4")
+fig5 = _load("fig5")
+
+# epochs per (protocol, generalizer, seed), holes 0..3; None marks a not-converged
+# hole, which the learner records at max_epochs (10 here)
+MAX_EPOCHS = 10
+EPOCHS = {
+    ("learn", "zero", 0): [5, 6, 4, 5],
+    ("learn", "zero", 1): [5, 5, 6, None],
+    ("loo", "gpr", 0): [2, 1, 2, 3],
+    ("loo", "gpr", 1): [1, 2, 2, 2],
+    ("loo", "mean", 0): [3, 2, 4, 3],
+    ("loo", "mean", 1): [3, 3, 2, 4],
+    ("expand", "gpr", 0): [5, 3, 2, 1],  # first hole learned from an empty database
+    ("expand", "gpr", 1): [6, 2, 2, 2],
+}
+EXPAND_ORDER = [0, 3, 1, 2]  # hole learned 1st, 2nd, ...
+
+
+def _rows(protocol: str, generalizer: str, seed: int) -> list[dict]:
+    rows = []
+    holes = EXPAND_ORDER if protocol == "expand" else list(HOLES)
+    for position, hole in enumerate(holes, start=1):
+        epochs = EPOCHS[(protocol, generalizer, seed)][hole]
+        x, y = HOLES[hole]
+        rows.append({
+            "protocol": protocol, "seed": seed, "hole": hole, "x": x, "y": y,
+            "order": position if protocol == "expand" else "",
+            "epochs": MAX_EPOCHS if epochs is None else epochs,
+            "converged": epochs is not None,
+            "initial": "zero" if protocol == "expand" and position == 1 else generalizer,
+            "e_p_first": 50.0 + hole, "e_p_last": 10.0 + hole, "failed": False, "reason": "",
+        })
+    return rows
+
+
+def _write(path: Path, rows: list[dict], columns=COLUMNS) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+@pytest.fixture
+def runs(tmp_path) -> list[str]:
+    """learn (both seeds in one file), loo gpr and loo mean (files), expand as two run
+    directories, one per seed."""
+    learn = _write(tmp_path / "learn.csv", _rows("learn", "zero", 0) + _rows("learn", "zero", 1))
+    loo_gpr = _write(tmp_path / "loo_gpr.csv", _rows("loo", "gpr", 0) + _rows("loo", "gpr", 1))
+    loo_mean = _write(tmp_path / "loo_mean.csv",
+                      _rows("loo", "mean", 0) + _rows("loo", "mean", 1))
+    expand = []
+    for seed in (0, 1):
+        _write(tmp_path / f"expand{seed}" / "summary.csv", _rows("expand", "gpr", seed))
+        expand.append(str(tmp_path / f"expand{seed}"))
+    return [str(learn), str(loo_gpr), str(loo_mean), *expand]
+
+
+def _hand(protocol: str, generalizer: str) -> tuple[int, float, float, int]:
+    values = [MAX_EPOCHS if e is None else e
+              for (p, g, _), epochs in EPOCHS.items() if (p, g) == (protocol, generalizer)
+              for e in epochs]
+    not_converged = sum(e is None for (p, g, _), epochs in EPOCHS.items()
+                        if (p, g) == (protocol, generalizer) for e in epochs)
+    return (len(values), statistics.mean(values),
+            statistics.stdev(values) / math.sqrt(len(values)), not_converged)
+
+
+def _assert_png(path: Path) -> None:
+    assert path.is_file()
+    image = mpimg.imread(path)
+    assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 300
+    rgb = image[..., :3]
+    assert rgb.std() > 0.05  # not one flat colour
+    assert (rgb.mean(axis=2) < 0.5).mean() > 0.005  # some ink on it
+
+
+def test_fig5_table_summary_and_png(runs, tmp_path, capsys):
+    out = tmp_path / "figs"
+    assert fig5.main([*runs, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "mean_epochs" in printed and "expand" in printed
+
+    table = pd.read_csv(out / "table.csv", keep_default_na=False)
+    assert list(table["protocol"]) == ["learn", "loo", "loo", "expand"]
+    assert list(table["generalizer"]) == ["none", "gpr", "mean", "gpr"]  # no "zero" bar
+    assert list(table["label"]) == [
+        "(a) without a database", "(b) leave-one-out, GPR",
+        "(b) leave-one-out, mean baseline", "(c) gradually building the database, GPR"]
+    for (protocol, gen), key in zip(zip(table["protocol"], table["generalizer"], strict=True),
+                                    [("learn", "zero"), ("loo", "gpr"), ("loo", "mean"),
+                                     ("expand", "gpr")], strict=True):
+        row = table[(table["protocol"] == protocol) & (table["generalizer"] == gen)].iloc[0]
+        n, mean, se, not_converged = _hand(*key)
+        assert row["n"] == n == 8
+        assert row["seeds"] == 2
+        assert row["mean_epochs"] == pytest.approx(mean)
+        assert row["se_epochs"] == pytest.approx(se)
+        assert row["not_converged"] == not_converged
+        assert row["converged"] == n - not_converged
+    learn = table.iloc[0]
+    assert learn["mean_epochs"] == pytest.approx(46 / 8)  # 5+6+4+5 + 5+5+6+10
+    assert learn["not_converged"] == 1
+    assert list(table["paper_approx"].astype(str)) == ["5", "2", "2", "2-3"]
+
+    summary = pd.read_csv(out / "summary.csv", dtype=str, keep_default_na=False)
+    inputs = [Path(p) / "summary.csv" if Path(p).is_dir() else Path(p) for p in runs]
+    given = pd.concat([pd.read_csv(p, dtype=str, keep_default_na=False) for p in inputs],
+                      ignore_index=True)
+    assert len(summary) == 32  # 4 groups x 2 seeds x 4 holes
+    pd.testing.assert_frame_equal(summary, given)  # all rows, cells as written
+    _assert_png(out / "fig5.png")
+
+
+def test_fig5_single_seed_pooled_se(tmp_path):
+    """One seed: SE over the holes only; a single-row group has no SE (NaN)."""
+    rows = _rows("learn", "zero", 0) + _rows("loo", "gpr", 0)[:1]
+    path = _write(tmp_path / "one.csv", rows)
+    out = tmp_path / "out"
+    assert fig5.main([str(path), "--out", str(out)]) == 0
+    table = pd.read_csv(out / "table.csv")
+    learn = table[table["protocol"] == "learn"].iloc[0]
+    assert learn["mean_epochs"] == pytest.approx(5.0)
+    assert learn["se_epochs"] == pytest.approx(statistics.stdev([5, 6, 4, 5]) / 2)
+    assert np.isnan(table[table["protocol"] == "loo"].iloc[0]["se_epochs"])
+    _assert_png(out / "fig5.png")
+
+
+def test_fig4_png(runs, tmp_path, capsys):
+    out = tmp_path / "figs"
+    assert fig4.main([*runs, "--out", str(out)]) == 0
+    assert capsys.readouterr().out.strip().endswith("fig4.png")
+    _assert_png(out / "fig4.png")
+    assert sorted(p.name for p in out.iterdir()) == ["fig4.png"]
+
+
+def test_fig4_per_hole_mean_over_seeds():
+    df = pd.DataFrame(_rows("expand", "gpr", 0) + _rows("expand", "gpr", 1))
+    df["generalizer"] = "gpr"
+    holes = fig4.per_hole(df).set_index("hole")
+    assert holes.loc[0, "epochs"] == pytest.approx(5.5)  # (5 + 6) / 2
+    assert holes.loc[3, "epochs"] == pytest.approx(1.5)  # (1 + 2) / 2
+    assert list(holes.sort_values("order").index) == EXPAND_ORDER
+
+
+@pytest.mark.parametrize("script, dropped", [(fig5, "epochs"), (fig4, "order"), (fig4, "x")])
+def test_missing_column_exits_2_and_writes_nothing(script, dropped, runs, tmp_path, capsys):
+    bad = _write(tmp_path / "bad" / "summary.csv", _rows("learn", "zero", 0),
+                 columns=[c for c in COLUMNS if c != dropped])
+    out = tmp_path / "out"
+    assert script.main([runs[0], str(bad.parent), "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert str(bad) in lines[0] and dropped in lines[0] and "missing column" in lines[0]
+    assert captured.out == ""
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("script", [fig5, fig4])
+def test_missing_file_exits_2_and_writes_nothing(script, runs, tmp_path, capsys):
+    out = tmp_path / "out"
+    absent = tmp_path / "nowhere" / "summary.csv"
+    assert script.main([*runs, str(absent), "--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and str(absent) in lines[0]
+    assert not out.exists()
