@@ -76,6 +76,10 @@ BAD = [
     (["-m", "learner.e_c=1,-1"], "learner.e_c"),
     (["-m", "seed=0,1,x"], "seed"),
     (["seed=0,1"], "seed=0,1"),  # a sweep without --multirun
+    (["task.holes=[[0.55,0.0],[0.9,0.0]]"], "task.holes[1]"),  # out of reach
+    (["task.holes=[[0.55,0.0],[1.5,0.0]]"], "task.holes[1]"),  # off the table
+    (["task.holes=[[0.45,0.0]]", "task.hole_top_z=0.45"], "task.holes[0]"),  # hits the arm
+    (["task.start=[2.0,0.0,0.4]"], "task.start"),
 ]
 
 
