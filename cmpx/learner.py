@@ -15,7 +15,7 @@ check batched == alone bit for bit).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -52,13 +52,15 @@ class HoleResult:
 @dataclass
 class EpochReport:
     """One epoch of a batch, for the output writers: the holes (B,), their
-    epoch numbers (B,), the execution, and which of them converged this epoch."""
+    epoch numbers (B,), the execution, which of them converged this epoch, and
+    the TPs of those (so a database can take them at once)."""
 
     holes: np.ndarray
     epochs: np.ndarray
     execution: Execution
     converged: np.ndarray
     duration: float
+    learned: dict[int, np.ndarray] = field(default_factory=dict)  # hole -> TP (N, M)
 
 
 @dataclass
@@ -148,7 +150,9 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
             on_epoch(EpochReport(holes=np.array([holes[k] for k in active]),
                                  epochs=np.full(len(active), epoch), execution=ex,
                                  converged=now_converged,
-                                 duration=float(setup.reference.t[-1])))
+                                 duration=float(setup.reference.t[-1]),
+                                 learned={holes[k]: learned[k] for b, k in enumerate(active)
+                                          if now_converged[b]}))
         active = [k for k in active
                   if not failed[k]
                   and epoch < (first_converged[k] + extra_epochs if first_converged[k] else limit)]

@@ -78,13 +78,21 @@ def zeros(setup: Setup, n: int) -> np.ndarray:
 
 
 def learn(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database]:
-    """Protocol (a)."""
+    """Protocol (a). Each TP enters the database (saved at once) in the epoch
+    its hole converges, so a stopped run keeps every TP it learned."""
     holes = selected_holes(setup)
-    results = learn_holes(setup, holes, zeros(setup, len(holes)), "zero",
-                          on_epoch=lambda r: recorder.epoch("learn", r))
-    recorder.holes_done("learn", results, {})
     db = new_database(setup)
-    add_results(setup, db, results, "learn")
+
+    def on_epoch(report: EpochReport) -> None:
+        recorder.epoch("learn", report)
+        for hole, weights in report.learned.items():
+            db.add(setup.holes[hole], weights, setup.dmp_weights[hole], hole=int(hole),
+                   epochs=int(report.epochs[0]), protocol="learn")
+        if report.learned:
+            recorder.database(db)
+
+    results = learn_holes(setup, holes, zeros(setup, len(holes)), "zero", on_epoch=on_epoch)
+    recorder.holes_done("learn", results, {})
     recorder.database(db)
     return results, db
 
