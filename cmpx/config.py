@@ -249,6 +249,9 @@ class CmpxConf:
 
     seed: int = 0
     nthread: int = 0  # MuJoCo threads of the batch (0: all cores); results do not depend on it
+    # Continue an interrupted protocol in its run directory (hydra.run.dir=...):
+    # finished holes are kept, unfinished ones are learned again from the start.
+    resume: bool = False
     robot: RobotConf = MISSING
     controller: ControllerConf = MISSING
     learner: LearnerConf = MISSING

@@ -100,7 +100,8 @@ class Setup:
 
 def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,
                 on_epoch: Callable[[EpochReport], None] | None = None,
-                extra_epochs: int = 0) -> list[HoleResult]:
+                extra_epochs: int = 0,
+                on_done: Callable[[HoleResult], None] | None = None) -> list[HoleResult]:
     """Learn the TPs of some holes together.
 
     Args:
@@ -111,6 +112,9 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
         on_epoch: called after every epoch with what it produced.
         extra_epochs: keep learning this many epochs past convergence (the
             long-run check); the result still counts epochs to the first e_p <= e_c.
+        on_done: called with each hole's result as soon as it is finished.
+
+    Returns the results in the order of ``holes``.
     """
     lc = setup.conf.learner
     holes = list(holes)
@@ -121,6 +125,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     first_converged = [0] * n
     learned = [None] * n  # weights when e_c was first met
     failed, reasons = [False] * n, [""] * n
+    results: list[HoleResult | None] = [None] * n
     active = list(range(n))
     limit = lc.max_epochs
     epoch = 0
@@ -153,14 +158,18 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
                                  duration=float(setup.reference.t[-1]),
                                  learned={holes[k]: learned[k] for b, k in enumerate(active)
                                           if now_converged[b]}))
-        active = [k for k in active
-                  if not failed[k]
-                  and epoch < (first_converged[k] + extra_epochs if first_converged[k] else limit)]
-    results = []
-    for k in range(n):
-        ok = bool(first_converged[k])
-        results.append(HoleResult(
-            hole=holes[k], epochs=first_converged[k] if ok else len(e_p[k]), converged=ok,
-            e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
-            initial=initial_name, failed=failed[k], reason=reasons[k]))
-    return results
+        still = []
+        for k in active:
+            end = first_converged[k] + extra_epochs if first_converged[k] else limit
+            if not failed[k] and epoch < end:
+                still.append(k)
+                continue
+            ok = bool(first_converged[k])
+            results[k] = HoleResult(
+                hole=holes[k], epochs=first_converged[k] if ok else len(e_p[k]), converged=ok,
+                e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
+                initial=initial_name, failed=failed[k], reason=reasons[k])
+            if on_done is not None:
+                on_done(results[k])
+        active = still
+    return results  # every entry is set: a hole leaves `active` only when finished

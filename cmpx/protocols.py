@@ -26,7 +26,7 @@ from cmpx.learner import EpochReport, HoleResult, Setup, learn_holes
 class Recorder(Protocol):
     def epoch(self, protocol: str, report: EpochReport) -> None: ...
 
-    def holes_done(self, protocol: str, results: list[HoleResult], order: dict[int, int]) -> None:
+    def hole_done(self, protocol: str, result: HoleResult, order: int | None = None) -> None:
         ...
 
     def database(self, db: Database) -> None: ...
@@ -77,11 +77,14 @@ def zeros(setup: Setup, n: int) -> np.ndarray:
     return np.zeros((n, setup.conf.learner.n_kernels, setup.model.nu))
 
 
-def learn(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database]:
+def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None = None,
+          db: Database | None = None) -> tuple[list[HoleResult], Database]:
     """Protocol (a). Each TP enters the database (saved at once) in the epoch
-    its hole converges, so a stopped run keeps every TP it learned."""
-    holes = selected_holes(setup)
-    db = new_database(setup)
+    its hole converges, so a stopped run keeps every TP it learned. ``done``:
+    holes already finished (resuming) and ``db`` the database holding their TPs."""
+    done = dict(done or {})
+    holes = [k for k in selected_holes(setup) if k not in done]
+    db = db if db is not None else new_database(setup)
 
     def on_epoch(report: EpochReport) -> None:
         recorder.epoch("learn", report)
@@ -91,15 +94,18 @@ def learn(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database]
         if report.learned:
             recorder.database(db)
 
-    results = learn_holes(setup, holes, zeros(setup, len(holes)), "zero", on_epoch=on_epoch)
-    recorder.holes_done("learn", results, {})
+    new = learn_holes(setup, holes, zeros(setup, len(holes)), "zero", on_epoch=on_epoch,
+                      on_done=lambda r: recorder.hole_done("learn", r))
     recorder.database(db)
-    return results, db
+    done.update({r.hole: r for r in new})
+    return [done[k] for k in selected_holes(setup)], db
 
 
-def loo(setup: Setup, recorder: Recorder, db: Database) -> list[HoleResult]:
+def loo(setup: Setup, recorder: Recorder, db: Database,
+        done: dict[int, HoleResult] | None = None) -> list[HoleResult]:
     """Protocol (b) on the database ``db`` of protocol (a)'s TPs."""
-    holes = selected_holes(setup)
+    done = dict(done or {})
+    holes = [k for k in selected_holes(setup) if k not in done]
     name = setup.conf.database.generalizer
     initial = zeros(setup, len(holes))
     for i, k in enumerate(holes):
@@ -107,18 +113,24 @@ def loo(setup: Setup, recorder: Recorder, db: Database) -> list[HoleResult]:
                             if not np.allclose(db.queries[j], setup.holes[k])])
         if len(others):
             initial[i] = estimate_initial(others, setup.holes[k], generalizer(setup)).w_tau
-    results = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
-                          on_epoch=lambda r: recorder.epoch("loo", r))
-    recorder.holes_done("loo", results, {})
-    return results
+    new = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
+                      on_epoch=lambda r: recorder.epoch("loo", r),
+                      on_done=lambda r: recorder.hole_done("loo", r))
+    done.update({r.hole: r for r in new})
+    return [done[k] for k in selected_holes(setup)]
 
 
-def expand(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database]:
-    """Protocol (c): sequential over ``expansion_order``; the database grows."""
-    db = new_database(setup)
+def expand(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None = None,
+           db: Database | None = None) -> tuple[list[HoleResult], Database]:
+    """Protocol (c): sequential over ``expansion_order``; the database grows.
+    ``done``/``db``: the holes already finished and the database they built."""
+    done = done or {}
+    db = db if db is not None else new_database(setup)
     results = []
-    order = expansion_order(setup)
-    for position, k in enumerate(order, start=1):
+    for position, k in enumerate(expansion_order(setup), start=1):
+        if k in done:
+            results.append(done[k])
+            continue
         if len(db):
             initial = estimate_initial(db, setup.holes[k], generalizer(setup)).w_tau[None]
             source = setup.conf.database.generalizer
@@ -127,7 +139,8 @@ def expand(setup: Setup, recorder: Recorder) -> tuple[list[HoleResult], Database
         (result,) = learn_holes(setup, [k], initial, source,
                                 on_epoch=lambda r: recorder.epoch("expand", r))
         results.append(result)
+        # The database first: a summary row means its TP is already stored.
         add_results(setup, db, [result], "expand")
-        recorder.holes_done("expand", [result], {k: position})
         recorder.database(db)
+        recorder.hole_done("expand", result, position)
     return results, db

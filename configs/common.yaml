@@ -13,6 +13,7 @@ defaults:
 
 seed: 0
 nthread: 0             # MuJoCo threads for the batch (0: all cores); results do not depend on it
+resume: false          # true (with hydra.run.dir=<an interrupted run>): continue it
 log:
   rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
   mcap: true

@@ -13,6 +13,7 @@ from cmpx.commands import InputError
 from cmpx.config import CmpxConf
 from cmpx.database import Database, DatabaseError
 from cmpx.learner import HoleResult, Setup
+from cmpx.output.previous import Previous
 from cmpx.output.recorder import RunRecorder
 
 
@@ -41,16 +42,25 @@ def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
     given = load_database(conf) if protocol == "loo" and conf.database.path else None
     start = time.perf_counter()
     setup = Setup.from_conf(conf)
+    previous = _previous(out_dir, setup) if conf.resume else None
+
+    def done(name: str) -> dict[int, HoleResult]:
+        if previous is None:
+            return {}
+        return previous.results(name, conf.learner.n_kernels, setup.model.nu)
+
+    # The database of the interrupted run holds exactly its finished holes' TPs.
+    db = previous.database if previous is not None else None
     tables: dict[str, list[HoleResult]] = {}
-    with RunRecorder(out_dir, conf, setup.holes) as recorder:
+    with RunRecorder(out_dir, conf, setup.holes, previous) as recorder:
         if protocol == "learn":
-            tables["learn"], _ = protocols.learn(setup, recorder)
+            tables["learn"], _ = protocols.learn(setup, recorder, done("learn"), db)
         elif protocol == "loo":
             if given is None:
-                tables["learn"], given = protocols.learn(setup, recorder)
-            tables["loo"] = protocols.loo(setup, recorder, given)
+                tables["learn"], given = protocols.learn(setup, recorder, done("learn"), db)
+            tables["loo"] = protocols.loo(setup, recorder, given, done("loo"))
         else:
-            tables["expand"], _ = protocols.expand(setup, recorder)
+            tables["expand"], _ = protocols.expand(setup, recorder, done("expand"), db)
     wall = time.perf_counter() - start
     for name, results in tables.items():
         print(format_table(name, results, conf))
@@ -62,6 +72,16 @@ def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
         raise RuntimeError(f"{len(failed)} simulation(s) diverged (hole "
                            f"{', '.join(str(r.hole) for r in failed)}): {failed[0].reason}; "
                            "the others' results are in the run directory")
+
+
+def _previous(out_dir: Path, setup: Setup) -> Previous:
+    if not (out_dir / "epochs.csv").exists() and not (out_dir / "summary.csv").exists():
+        raise InputError(f"resume: no interrupted run in {out_dir} (no epochs.csv or "
+                         "summary.csv); give its directory with hydra.run.dir=...")
+    try:
+        return Previous.load(out_dir)
+    except (DatabaseError, KeyError, ValueError) as exc:
+        raise InputError(f"resume: cannot read the run in {out_dir}: {exc}") from None
 
 
 def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf) -> str:

@@ -205,3 +205,43 @@ def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
         out[group.topic] = np.frombuffer(blob, dtype=group.dtype)
     out[SUMMARY_TOPIC] = [json.loads(d) for d in raw[SUMMARY_TOPIC]]
     return out
+
+
+def recover(path: Path, out: Path) -> int:
+    """Rewrite a killed run's MCAP (no summary section) as a complete file.
+
+    Copies every message up to the last complete chunk, with its schemas and
+    channels, into ``out`` and finishes it; returns the number of messages.
+    ``python -m cmpx.output.mcap_log RUN.mcap [OUT.mcap]`` does the same.
+    """
+    count = 0
+    with open(path, "rb") as f, open(out, "wb") as g:
+        writer = Writer(g, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="cmpx (recovered)")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        try:
+            for schema, channel, message in NonSeekingReader(f).iter_messages(
+                    log_time_order=False):
+                if schema is not None and schema.id not in schemas:
+                    schemas[schema.id] = writer.register_schema(schema.name, schema.encoding,
+                                                                schema.data)
+                if channel.id not in channels:
+                    channels[channel.id] = writer.register_channel(
+                        channel.topic, channel.message_encoding,
+                        schemas.get(channel.schema_id, 0), channel.metadata)
+                writer.add_message(channels[channel.id], message.log_time, message.data,
+                                   message.publish_time, message.sequence)
+                count += 1
+        except (McapError, struct.error, EOFError):
+            pass  # the damaged tail of a killed run: everything before it is kept
+        writer.finish()
+    return count
+
+
+if __name__ == "__main__":
+    import sys
+
+    source = Path(sys.argv[1])
+    target = Path(sys.argv[2]) if len(sys.argv) > 2 else source.with_suffix(".recovered.mcap")
+    print(f"{recover(source, target)} messages recovered into {target}")

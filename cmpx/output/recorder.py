@@ -10,6 +10,7 @@ when it is a terminal.
 from __future__ import annotations
 
 import logging
+import os
 import sys
 import time
 from pathlib import Path
@@ -19,6 +20,7 @@ from cmpx.config import CmpxConf
 from cmpx.database import Database
 from cmpx.learner import EpochReport, HoleResult
 from cmpx.output.mcap_log import McapLog
+from cmpx.output.previous import Previous
 from cmpx.output.tables import EPOCH_COLUMNS, SUMMARY_COLUMNS, AppendCsv, write_csv_atomic
 
 log = logging.getLogger("cmpx")
@@ -49,14 +51,25 @@ class Progress:
 class RunRecorder:
     """Writes a protocol run's outputs into ``out_dir`` (see the module doc)."""
 
-    def __init__(self, out_dir: Path, conf: CmpxConf, holes):
+    def __init__(self, out_dir: Path, conf: CmpxConf, holes, previous: Previous | None = None):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.conf = conf
         self.holes = holes
-        self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", EPOCH_COLUMNS)
         self.summary: list[dict[str, Any]] = []
-        self.mcap = McapLog(self.out_dir / "run.mcap") if conf.log.mcap else None
+        mcap_name = "run.mcap"
+        if previous is not None:
+            # Resuming: the old table is kept aside whole, and epochs.csv restarts
+            # from the rows of the finished holes; a new MCAP file beside the old.
+            n = 1 + sum(1 for _ in self.out_dir.glob("epochs.before-resume-*.csv"))
+            epochs = self.out_dir / "epochs.csv"
+            if epochs.exists():
+                os.replace(epochs, self.out_dir / f"epochs.before-resume-{n}.csv")
+            write_csv_atomic(epochs, previous.kept_epoch_rows(), EPOCH_COLUMNS)
+            self.summary = list(previous.summary)
+            mcap_name = f"run.resume-{n}.mcap"
+        self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", EPOCH_COLUMNS)
+        self.mcap = McapLog(self.out_dir / mcap_name) if conf.log.mcap else None
         self.progress = Progress(conf.log.progress)
         self.logging_seconds = 0.0
         self.started = time.perf_counter()
@@ -77,12 +90,13 @@ class RunRecorder:
                 "saturated_steps": int(ex.saturated_steps[b]),
                 "failed": bool(ex.failed[b]), "reason": ex.reason[b],
             })
-        self.epochs_csv.write(rows)
+        # The MCAP first: a row in epochs.csv then means its epoch is flushed there too.
         if self.mcap is not None:
             start = time.perf_counter()
             self.mcap.write_execution(report.holes, report.epochs, ex.log, rows,
                                       report.duration)
             self.logging_seconds += time.perf_counter() - start
+        self.epochs_csv.write(rows)
         learning = len(report.holes) - int(report.converged.sum())
         self.progress.show(
             f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "
@@ -92,18 +106,17 @@ class RunRecorder:
             log.debug("%s hole %d epoch %d: e_p %.3f", protocol, row["hole"], row["epoch"],
                       row["e_p"])
 
-    def holes_done(self, protocol: str, results: list[HoleResult], order: dict[int, int]) -> None:
-        for r in results:
-            self.summary.append({
-                "protocol": protocol, "seed": self.conf.seed, "hole": r.hole,
-                "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
-                "order": order.get(r.hole, ""), "epochs": r.epochs, "converged": r.converged,
-                "initial": r.initial, "e_p_first": r.e_p[0], "e_p_last": r.e_p[-1],
-                "failed": r.failed, "reason": r.reason,
-            })
-            log.info("%s: hole %d %s after %d epoch(s) (initial TP: %s)", protocol, r.hole,
-                     "converged" if r.converged else "NOT converged", r.epochs, r.initial)
+    def hole_done(self, protocol: str, r: HoleResult, order: int | None = None) -> None:
+        self.summary.append({
+            "protocol": protocol, "seed": self.conf.seed, "hole": r.hole,
+            "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
+            "order": "" if order is None else order, "epochs": r.epochs,
+            "converged": r.converged, "initial": r.initial, "e_p_first": r.e_p[0],
+            "e_p_last": r.e_p[-1], "failed": r.failed, "reason": r.reason,
+        })
         write_csv_atomic(self.out_dir / "summary.csv", self.summary, SUMMARY_COLUMNS)
+        log.info("%s: hole %d %s after %d epoch(s) (initial TP: %s)", protocol, r.hole,
+                 "converged" if r.converged else "NOT converged", r.epochs, r.initial)
 
     def database(self, db: Database) -> None:
         db.save(self.out_dir / DATABASE_FILE)

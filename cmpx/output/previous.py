@@ -1,0 +1,72 @@
+"""What an interrupted run left in its directory, read back to resume it.
+
+A hole is finished when it has a row in ``summary.csv``; its TP, if it
+converged, is then already in ``database.npz`` (the writers store the TP
+first). Everything else of the run is redone: a hole's numbers do not depend
+on which holes share its batch, so redoing an unfinished hole from its start
+gives the same numbers as the uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cmpx.database import Database
+from cmpx.learner import HoleResult
+
+
+def _bool(text: str) -> bool:
+    return text == "True"
+
+
+@dataclass
+class Previous:
+    summary: list[dict[str, str]] = field(default_factory=list)
+    epochs: list[dict[str, str]] = field(default_factory=list)
+    database: Database | None = None
+
+    @classmethod
+    def load(cls, out_dir: Path) -> Previous:
+        out_dir = Path(out_dir)
+        prev = cls()
+        for name, target in (("summary.csv", prev.summary), ("epochs.csv", prev.epochs)):
+            path = out_dir / name
+            if path.exists():
+                with open(path, newline="") as f:
+                    target.extend(csv.DictReader(f))
+        if (out_dir / "database.npz").exists():
+            prev.database = Database.load(out_dir / "database.npz")
+        return prev
+
+    def finished(self, protocol: str) -> set[int]:
+        return {int(r["hole"]) for r in self.summary if r["protocol"] == protocol}
+
+    def results(self, protocol: str, n_kernels: int, n_dofs: int) -> dict[int, HoleResult]:
+        """The finished holes of a protocol, rebuilt from the tables and the database."""
+        out = {}
+        for row in self.summary:
+            if row["protocol"] != protocol:
+                continue
+            hole = int(row["hole"])
+            e_p = [float(r["e_p"]) for r in sorted(
+                (r for r in self.epochs if r["protocol"] == protocol and int(r["hole"]) == hole),
+                key=lambda r: int(r["epoch"]))]
+            converged = _bool(row["converged"])
+            weights = np.zeros((n_kernels, n_dofs))
+            if converged and self.database is not None:
+                for k, meta in enumerate(self.database.entry_meta):
+                    if meta.get("hole") == hole and meta.get("protocol") == protocol:
+                        weights = self.database.w_tau[k].copy()
+            out[hole] = HoleResult(hole=hole, epochs=int(row["epochs"]), converged=converged,
+                                   e_p=e_p, weights=weights, initial=row["initial"],
+                                   failed=_bool(row["failed"]), reason=row["reason"])
+        return out
+
+    def kept_epoch_rows(self) -> list[dict[str, str]]:
+        """The epochs.csv rows of finished holes (the rest will be redone)."""
+        done = {(r["protocol"], r["hole"]) for r in self.summary}
+        return [r for r in self.epochs if (r["protocol"], r["hole"]) in done]

@@ -1,0 +1,171 @@
+"""Faults: interrupted runs keep what they finished, resume reproduces the
+uninterrupted run, same seed same numbers, malformed input always exits 2."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from cmpx.cli import main
+from cmpx.output.mcap_log import SIGNAL_GROUPS, read_log, recover
+
+TINY = ["task.only=[0,6,12]", "task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1",
+        "learner.max_epochs=4", "learner.e_c=8.0", "nthread=1", "log.rate_hz=50"]
+LOGGED = 51
+
+
+def start(args, cwd):
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    return subprocess.Popen([sys.executable, "-m", "cmpx.cli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(path, timeout=120.0):
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+def sorted_rows(path):
+    df = pd.read_csv(path)
+    return df.sort_values(["protocol", "hole", "epoch"]).reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    from conftest import run_cmpx
+
+    out = tmp_path_factory.mktemp("expand") / "run"
+    done = run_cmpx("expand", *TINY, f"hydra.run.dir={out}", cwd=out.parent)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterrupted, tmp_path,
+                                                                       sig):
+    run = tmp_path / "run"
+    proc = start(["expand", *TINY, f"hydra.run.dir={run}"], tmp_path)
+    wait_for(run / "summary.csv")  # the first hole is finished
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert proc.returncode == 1
+    assert "interrupted" in err and "Traceback" not in err
+    # what it finished is there and readable: the MCAP is a complete file
+    rows = pd.read_csv(run / "epochs.csv")
+    log = read_log(run / "run.mcap")
+    assert len(log["/joint_state"]) == len(rows) * LOGGED
+    finished = pd.read_csv(run / "summary.csv")
+    assert 1 <= len(finished) < 3
+
+    done = subprocess.run([sys.executable, "-m", "cmpx.cli", "expand", *TINY,
+                           f"hydra.run.dir={run}", "resume=true"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    pd.testing.assert_frame_equal(sorted_rows(run / "epochs.csv"),
+                                  sorted_rows(uninterrupted / "epochs.csv"))
+    pd.testing.assert_frame_equal(pd.read_csv(run / "summary.csv"),
+                                  pd.read_csv(uninterrupted / "summary.csv"))
+    assert (run / "epochs.before-resume-1.csv").exists()  # nothing thrown away
+
+
+def test_after_sigkill_the_rows_are_intact_and_the_mcap_recovers(tmp_path):
+    run = tmp_path / "run"
+    proc = start(["learn", *TINY, "learner.max_epochs=20", "learner.e_c=1e-6",
+                  f"hydra.run.dir={run}"], tmp_path)
+    epochs = run / "epochs.csv"
+    wait_for(epochs)
+    deadline = time.monotonic() + 120
+    while len(epochs.read_text().splitlines()) < 1 + 2 * 3:  # two epochs of three holes
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    proc.kill()
+    proc.communicate(timeout=60)
+    rows = pd.read_csv(epochs)  # every row written is whole
+    assert len(rows) >= 6 and not rows.isna()[["e_p", "epoch", "hole"]].any().any()
+    with pytest.raises(Exception):  # noqa: B017 -- no summary section: the normal reader fails
+        read_log(run / "run.mcap")
+    log = read_log(run / "run.mcap", recover=True)
+    # flushed after every epoch: at least every epoch the CSV had when killed
+    assert len(log["/epoch_summary"]) >= 6
+    n = recover(run / "run.mcap", tmp_path / "fixed.mcap")
+    fixed = read_log(tmp_path / "fixed.mcap")  # a complete file again
+    assert n == sum(len(v) for v in fixed.values())
+    for group in SIGNAL_GROUPS:
+        assert len(fixed[group.topic]) == len(log[group.topic])
+
+
+def test_resume_without_a_run_is_bad_input(cmpx):
+    done = cmpx("learn", *TINY, "resume=true", f"hydra.run.dir={cmpx.cwd / 'nothing'}")
+    assert done.returncode == 2
+    assert "resume" in done.stderr and done.stderr.strip().count("\n") == 0
+
+
+def test_same_seed_same_numbers_at_any_thread_count(cmpx, uninterrupted):
+    run = cmpx.cwd / "again"
+    args = [a for a in TINY if not a.startswith("nthread")]
+    done = cmpx("expand", *args, "nthread=2", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr
+    for name in ("epochs.csv", "summary.csv"):
+        assert (run / name).read_bytes() == (uninterrupted / name).read_bytes(), name
+
+
+# --- fuzzing the command line ------------------------------------------------------------
+
+FLOAT_KEYS = ["learner.alpha_t", "learner.e_c", "learner.forgetting", "controller.kp_pos",
+              "controller.kp_rot", "task.t_insert", "robot.timestep", "log.rate_hz"]
+INT_KEYS = ["learner.n_kernels", "learner.max_epochs", "seed", "nthread"]
+GROUPS = ["controller", "robot", "learner", "database", "task", "experiment"]
+word = st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=12)
+
+malformed = st.one_of(
+    # an unknown key, at the top or inside a group
+    st.builds(lambda g, k, v: f"{g}{k}zz={v}", st.sampled_from(["", "learner.", "task.", "+"]),
+              word, st.integers()),
+    # letters where a number belongs
+    st.builds(lambda k, v: f"{k}={v}", st.sampled_from(FLOAT_KEYS + INT_KEYS),
+              word.filter(lambda w: w not in ("inf", "nan", "null", "true", "false"))),
+    # a float where an integer belongs
+    st.builds(lambda k, v: f"{k}={v}", st.sampled_from(INT_KEYS),
+              st.floats(allow_nan=False, allow_infinity=False).filter(
+                  lambda x: x != int(x)).map(repr)),
+    # out of range
+    st.builds(lambda k, v: f"{k}={v}",
+              st.sampled_from(["learner.alpha_t", "learner.e_c", "controller.kp_pos",
+                               "controller.kp_rot", "learner.kernel_width"]),
+              st.floats(max_value=0.0, allow_nan=False, allow_infinity=False)),
+    st.builds(lambda v: f"learner.forgetting={v!r}",
+              st.floats(min_value=1.0, exclude_min=True, allow_infinity=False)),
+    st.builds(lambda v: f"learner.n_kernels={v}", st.integers(max_value=1)),
+    st.builds(lambda v: f"task.only=[{v}]", st.integers(min_value=13) | st.integers(max_value=-1)),
+    # an unknown group option
+    st.builds(lambda g, o: f"{g}={o}zz", st.sampled_from(GROUPS), word),
+    # broken syntax
+    st.builds(lambda k, v: f"{k}=[{v}", st.sampled_from(FLOAT_KEYS), st.integers()),
+    st.builds(lambda k: f"{k}=", st.sampled_from(["task.holes", "learner"])).map(
+        lambda s: s + "]["),
+)
+
+
+@settings(max_examples=300, deadline=5000, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(override=malformed, command=st.sampled_from(["learn", "loo", "expand"]))
+def test_fuzzed_malformed_overrides_exit_2_with_one_line(override, command, capsys, tmp_path,
+                                                         monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    code = main([command, override, "--cfg", "job"])
+    out = capsys.readouterr()
+    assert code == 2, (override, out.out[-300:])
+    err = out.err.strip()
+    assert err.startswith(f"cmpx {command}: ") and err.count("\n") == 0, err
+    assert "Traceback" not in err
