@@ -8,6 +8,16 @@ loop is numpy over the batch axis.
 
 e_p of eq 21 is summed over every step of the execution: sum_j ||p_d(j) - p(j)||
 [m]; e.g. a mean error of 2.5 mm over 4001 steps is e_p = 10.
+
+The loop is written for speed (it runs at 1 kHz over the batch, and its
+Python/numpy overhead is what a learning run pays on top of MuJoCo's own
+stepping, see ``cmpx bench``): the phase-only parts of the TP (its kernels at
+every step) are computed once before the loop, the state is read without
+copies (:meth:`SceneBatch.state` with ``copy=False``) into arrays allocated
+once, and the errors are written in place. It computes what the plain
+sequence of :func:`orientation_error`, :meth:`TorquePrimitive.predict`,
+:func:`impedance_torque`, :func:`feedback_error` and
+:meth:`TorquePrimitive.update` computes, up to floating-point rounding.
 """
 
 from __future__ import annotations
@@ -16,8 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cmpx.control import ImpedanceGains, impedance_torque, orientation_error
-from cmpx.primitives import TorquePrimitive, feedback_error
+from cmpx.control import ImpedanceGains, impedance_torque
+from cmpx.control.impedance import ImpedanceWork, OrientationError
+from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import PEG_DOWN_MAT
 from cmpx.tasks.peg_in_hole import Reference
@@ -94,52 +105,89 @@ def execute(
     if learning is not None and tp is None:
         raise ValueError("learning needs a torque primitive")
     n_log = (T + log_stride - 1) // log_stride
-    log = {k: np.zeros((B, n_log, *shape)) for k, shape in LOG_FIELDS.items()}
-    e_p = np.zeros(B)
-    max_error = np.zeros(B)
-    max_force = np.zeros(B)
-    saturated = np.zeros(B, dtype=np.int64)
+    logged = slice(0, T, log_stride)
+    # Logged at every log step (copies of state the next step overwrites); the
+    # rest of LOG_FIELDS comes from the reference and from `errors` at the end.
+    log = {k: np.zeros((B, n_log, *LOG_FIELDS[k]))
+           for k in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth")}
+    nu = sim.model.nu
+    # Per step, step-major: the pose errors [p_d - p, orientation error] (each
+    # step's e is a row of it), the contact force and the saturated joints.
+    errors = np.zeros((T, B, 6))
+    force = np.zeros((T, B))
+    saturated = np.zeros((B, nu), dtype=np.int64)
     zeros6 = np.zeros((B, 6))
-    tau_zero = np.zeros((B, sim.model.nu))
-    R_d = PEG_DOWN_MAT
+    tau_zero = np.zeros((B, nu))
+    orientation = OrientationError(PEG_DOWN_MAT)
+    work = ImpedanceWork((B,), nu)
+    # The desired velocity [dp_d, 0] step-major, so that e_dot = it - v in one call.
+    ref_v = np.zeros((T, B, 6))
+    ref_v[:, :, :3] = np.swapaxes(ref.pd, 0, 1)
+    ref_p = np.ascontiguousarray(np.swapaxes(ref.p, 0, 1))
+    e_dot = np.zeros((B, 6))
+    if tp is not None:
+        psi_n, psi, active = tp.phase_features(ref.s)
+        tau_f_out = np.zeros((B, 1, nu))
+        tp_work = np.empty_like(tp.covariance)
+    schedule = None
+    if learning is not None:
+        alpha, beta = learning.alpha_t, learning.beta_t
+        wrench, eps = np.zeros((B, 3, 1)), np.zeros((B, nu, 1))
+        wrench_col, eps_col, e_vel = wrench[:, :, 0], eps[:, :, 0], e_dot[:, :3]
+        # eq 14 does not depend on the errors: run it ahead when P allows
+        schedule = tp.gain_schedule(psi, active)
+        step_gains = None if schedule is None else schedule[0]
 
     sim.reset()
+    views = sim.state(copy=False)  # SceneBatch hands out the same views at every step
+    Jt_pos = np.swapaxes(views.J[:, :3], 1, 2)
     for j in range(T):
-        st = sim.state()
-        e_pos = ref.p[:, j] - st.p
-        e_rot = orientation_error(R_d, st.R)
-        e = np.concatenate([e_pos, e_rot], axis=1)
-        e_dot = np.concatenate([ref.pd[:, j] - st.v[:, :3], -st.v[:, 3:]], axis=1)
-        s = ref.s[j]
-        tau_f = tp.predict(s) if tp is not None else tau_zero
+        st = sim.state(copy=False)
+        e = errors[j]
+        e_pos = np.subtract(ref_p[j], st.p, out=e[:, :3])
+        orientation(st.R, out=e[:, 3:])
+        np.subtract(ref_v[j], st.v, out=e_dot)
+        tau_f = tp.predict_from(psi_n[j], out=tau_f_out) if tp is not None else tau_zero
         out = impedance_torque(gains, st.J, st.M, e, e_dot, zeros6, st.q_dot, tau_f,
-                               sim.tau_limit)
-        if learning is not None:
-            eps = feedback_error(st.J[:, :3], ref.p[:, j], st.p, ref.pd[:, j], st.v[:, :3],
-                                 learning.alpha_t, learning.beta_t)
-            tp.update(s, eps)
-        norm = np.sqrt(np.einsum("bi,bi->b", e_pos, e_pos))
-        e_p += norm
-        np.maximum(max_error, norm, out=max_error)
-        np.maximum(max_force, st.contact_force, out=max_force)
-        saturated += out.saturated.sum(axis=1)
+                               sim.tau_limit, work=work)
+        if learning is not None and active[j]:
+            # eq 15: epsilon = J_p^T (alpha_t (p_d - p) + beta_t (dp_d - dp))
+            np.multiply(e_pos, alpha, out=wrench_col)
+            wrench_col += beta * e_vel
+            np.matmul(Jt_pos if st is views else np.swapaxes(st.J[:, :3], 1, 2), wrench, out=eps)
+            if step_gains is not None:
+                tp.update_from_gain(step_gains[j], eps_col, work=tp_work)
+            else:
+                tp.update_from(psi[j], True, eps_col, work=tp_work)
+        force[j] = st.contact_force
+        saturated += out.saturated
         if j % log_stride == 0:
             k = j // log_stride
-            log["t"][:, k] = ref.t[j]
             log["q"][:, k], log["q_dot"][:, k] = st.q, st.q_dot
             log["tau_u"][:, k], log["tau_f"][:, k] = out.tau_u, tau_f
-            log["p"][:, k], log["p_d"][:, k] = st.p, ref.p[:, j]
-            log["e"][:, k], log["e_rot"][:, k] = e_pos, e_rot
+            log["p"][:, k] = st.p
             log["contact_force"][:, k], log["depth"][:, k] = st.contact_force, st.depth
         sim.step(out.tau_u)
     final = sim.state()
+    if schedule is not None:
+        tp.set_covariance_after(schedule[1])
+    # eq 21: the norms summed step by step, in step order (an accumulation,
+    # whatever the batch size, as e_p += ||e|| at every step would)
+    e_pos = errors[:, :, :3]
+    norms = np.sqrt(np.add.reduce(e_pos * e_pos, axis=-1))
+    e_p = np.add.accumulate(norms, axis=0)[-1] if T else np.zeros(B)
+    log["t"] = np.broadcast_to(ref.t[logged], (B, n_log)).copy()
+    log["p_d"] = ref.p[:, logged].copy()
+    log["e"] = np.swapaxes(errors[logged, :, :3], 0, 1).copy()
+    log["e_rot"] = np.swapaxes(errors[logged, :, 3:], 0, 1).copy()
+    log = {k: log[k] for k in LOG_FIELDS}
     return Execution(
         e_p=e_p,
         mean_error=e_p / T,
-        max_error=max_error,
-        max_contact_force=max_force,
+        max_error=norms.max(axis=0, initial=0.0),
+        max_contact_force=force.max(axis=0, initial=0.0),
         final_depth=final.depth,
-        saturated_steps=saturated,
+        saturated_steps=saturated.sum(axis=1),
         failed=sim.failed.copy(),
         reason=list(sim.reason),
         log=log,

@@ -16,13 +16,41 @@ gain for the task-space inertia Lambda (damping ratio zeta, see
 
 Pure numpy over the leading batch axis B; no Python loop over simulations or
 joints. Shapes: J (B, 6, n), M (B, n, n), errors (B, 6), q_dot and tau (B, n).
+
+:func:`impedance_torque` is called at 1 kHz, so it evaluates eq 11 in few
+numpy calls, without forming N, K_d or Lambda (see its docstring for the
+algebra); :func:`task_inertia`, :func:`null_space_projector` and
+:func:`critical_damping` compute the matrices themselves, as written above.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+
+try:  # numpy's own batched LAPACK gufuncs, without the wrappers' per-call checks
+    from numpy.linalg import _umath_linalg
+
+    def _cholesky(a: np.ndarray, out: np.ndarray) -> np.ndarray:
+        return _umath_linalg.cholesky_lo(a, signature="d->d", out=out)
+
+    def _eigh(a: np.ndarray, out: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        return _umath_linalg.eigh_lo(a, signature="d->dd", out=out)
+
+    _cholesky(np.eye(2)[None], np.zeros((1, 2, 2)))
+    _eigh(np.eye(2)[None], (np.zeros((1, 2)), np.zeros((1, 2, 2))))
+except Exception:  # another numpy: the public functions (the same LAPACK calls)
+
+    def _cholesky(a: np.ndarray, out: np.ndarray) -> np.ndarray:
+        out[...] = np.linalg.cholesky(a)
+        return out
+
+    def _eigh(a: np.ndarray, out: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        w, v = np.linalg.eigh(a)
+        out[0][...], out[1][...] = w, v
+        return out
 
 
 @dataclass(frozen=True)
@@ -68,6 +96,51 @@ def orientation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
     # angle / sin -> 1 as the error vanishes; avoid 0/0 there.
     scale = np.where(sin > 1e-12, angle / np.maximum(sin, 1e-12), 1.0)
     return vee * scale[..., None]
+
+
+class OrientationError:
+    """:func:`orientation_error` against a fixed R_d, in few numpy calls (for a
+    control loop).
+
+    E = R_d R^T is linear in R, and so are the vee of E's skew part and its
+    trace: one matmul of the flattened R (B, 9) with a (9, 4) map gives both.
+    For a signed permutation R_d (the peg-down orientation) every entry of the
+    map is 0 or +-0.5 (vee) or +-1 (trace), so the vee is bit-identical to
+    :func:`orientation_error`'s and the trace differs at most by the order of
+    its three-term sum.
+    """
+
+    def __init__(self, R_d: np.ndarray):
+        R_d = np.asarray(R_d, dtype=float)
+        if R_d.shape != (3, 3):
+            raise ValueError(f"R_d must be (3, 3), got {R_d.shape}")
+        # E[i, k] = sum_j R_d[i, j] R[k, j]: its coefficient on each entry of R
+        dE = np.zeros((3, 3, 3, 3))
+        for i in range(3):
+            for k in range(3):
+                dE[i, k, k, :] = R_d[i, :]
+        dE = dE.reshape(3, 3, 9)
+        # the vee and half the trace (so that cos = that - 0.5, exactly 0.5 (tr - 1))
+        cols = [0.5 * (dE[2, 1] - dE[1, 2]), 0.5 * (dE[0, 2] - dE[2, 0]),
+                0.5 * (dE[1, 0] - dE[0, 1]), 0.5 * (dE[0, 0] + dE[1, 1] + dE[2, 2])]
+        self._map = np.stack(cols, axis=1)  # (9, 4)
+
+    def __call__(self, R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The rotation vector taking R (B, 3, 3) to R_d, (B, 3) [rad], into ``out``."""
+        R = np.asarray(R)
+        # (..., 1, 9) @ (9, 4): one vector-matrix product per rotation, so a
+        # rotation's result does not depend on how many are stacked with it
+        vt = np.matmul(R.reshape(*R.shape[:-2], 1, 9), self._map)[..., 0, :]
+        vee = vt[..., :3]
+        sin = np.sqrt(np.add.reduce(vee * vee, axis=-1))
+        angle = np.arctan2(sin, vt[..., 3] - 0.5)
+        # angle / sin -> 1 as the error vanishes; avoid 0/0 there.
+        if sin.size and sin.min() > 1e-12:
+            scale = np.divide(angle, sin, out=angle)
+        else:
+            scale = np.ones_like(sin)
+            np.divide(angle, sin, out=scale, where=sin > 1e-12)
+        return np.multiply(vee, scale[..., None], out=out)
 
 
 def task_inertia(J: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -120,6 +193,77 @@ class ControlOutput:
     saturated: np.ndarray
 
 
+#: The lower-right block of the augmented matrix of :func:`impedance_torque`:
+#: far above any J M^-1 J^T, so the Cholesky factorisation never fails there,
+#: and small enough that no square or product of its factors over- or underflows.
+_AUGMENT = 1e150
+
+
+class ImpedanceWork:
+    """Work arrays of :func:`impedance_torque` for one batch shape, allocated
+    once and reused by every call that is given them (a control loop).
+
+    The :class:`ControlOutput` of such a call is made of these arrays: the
+    next call overwrites it.
+    """
+
+    def __init__(self, batch_shape: tuple[int, ...], n: int):
+        self.batch_shape, self.n = tuple(batch_shape), int(n)
+        b = self.batch_shape
+        self.augmented = np.zeros(b + (2 * n, 2 * n))
+        self.augmented[..., n:, n:] = _AUGMENT * np.eye(n)
+        self.factor = np.zeros(b + (2 * n, 2 * n))
+        self.P = np.zeros(b + (6, n))
+        self.mu, self.W = np.zeros(b + (6,)), np.zeros(b + (6, 6))
+        self.Y = np.zeros(b + (6, 2))
+        self.Z = np.zeros(b + (6, 2))
+        self.scale = np.zeros(b + (6, 2))
+        self.V = np.zeros(b + (6, 2))
+        self.T = np.zeros(b + (n, 2))
+        self.force = np.zeros(b + (6,))
+        self.tau_null = np.zeros(b + (n,))
+        self.tau = np.zeros(b + (n,))
+        self.tau_u = np.zeros(b + (n,))
+        self.abs_tau = np.zeros(b + (n,))
+        self.saturated = np.zeros(b + (n,), dtype=bool)
+        # views, made once
+        A, X = self.augmented, self.factor[..., n:, :n]
+        self.A_M, self.A_SJ = A[..., :n, :n], A[..., n:n + 6, :n]
+        self.A_q_dot = A[..., 2 * n - 1, :n]
+        self.X_SJ, self.Xt = X[..., :6, :], np.swapaxes(X, -1, -2)
+        self.C, self.SJMq = self.P[..., :6], self.P[..., 6]
+        self.Wt, self.eigh_out = np.swapaxes(self.W, -1, -2), (self.mu, self.W)
+        self.Y0, self.Y1 = self.Y[..., 0], self.Y[..., 1]
+        self.scale0, self.scale1 = self.scale[..., 0], self.scale[..., 1]
+        self.V0 = self.V[..., 0]
+        self.T0, self.T1 = self.T[..., 0], self.T[..., 1]
+        self._limit_of: np.ndarray | None = None
+
+    def fits(self, J: np.ndarray) -> bool:
+        return J.shape[:-2] == self.batch_shape and J.shape[-1] == self.n
+
+    def limits(self, tau_limit) -> tuple[np.ndarray, np.ndarray]:
+        """(limit, -limit) as float arrays, kept while the same array is passed."""
+        if tau_limit is not self._limit_of:
+            self._limit = np.array(tau_limit, dtype=float)
+            self._neg_limit = -self._limit
+            self._limit_of = tau_limit if isinstance(tau_limit, np.ndarray) else None
+        return self._limit, self._neg_limit
+
+
+@lru_cache(maxsize=16)
+def _gain_vectors(kp_pos: float, kp_rot: float, zeta: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For :func:`impedance_torque`: K_p's diagonal k, S = sqrt(k) and 2 zeta S,
+    read-only."""
+    k = np.array([kp_pos] * 3 + [kp_rot] * 3)
+    root = np.sqrt(k)
+    damping = 2.0 * zeta * root
+    for a in (k, root, damping):
+        a.flags.writeable = False
+    return k, root, damping
+
+
 def impedance_torque(
     gains: ImpedanceGains,
     J: np.ndarray,
@@ -130,6 +274,7 @@ def impedance_torque(
     q_dot: np.ndarray,
     tau_f: np.ndarray,
     tau_limit: np.ndarray,
+    work: ImpedanceWork | None = None,
 ) -> ControlOutput:
     """Eq 11 for a batch of simulations.
 
@@ -139,17 +284,71 @@ def impedance_torque(
         M: joint-space inertia, (B, n, n).
         e, e_dot, e_ddot: desired minus actual task pose, velocity and
             acceleration, (B, 6) (position [m] then orientation [rad]).
+            e_ddot is not read when K_i = 0.
         q_dot: joint velocities, (B, n) [rad/s].
         tau_f: feed-forward torques of the torque primitive (eq 12), (B, n) [Nm].
         tau_limit: the actuators' torque limits, (n,) [Nm].
+        work: optional :class:`ImpedanceWork` of this batch shape to compute
+            in (then the output is overwritten by the next call with it).
+
+    How: the same quantities as :func:`task_inertia`, :func:`critical_damping`
+    and :func:`null_space_projector`, equal in exact arithmetic, in fewer
+    numpy calls and without forming Lambda, K_d or N.
+
+    * One Cholesky factorisation of the augmented matrix [[M, .], [B^T, E]],
+      B = [J^T S, q_dot] (n x n), E = 1e150 I, has the lower-left block
+      X = B^T C^-T (C C^T = M, as in a triangular solve), so X X^T =
+      B^T M^-1 B holds S Lambda^-1 S = S J M^-1 J^T S and S J M^-1 q_dot.
+    * With S = K_p^(1/2) (diagonal) and the eigen-decomposition
+      S Lambda^-1 S = W diag(mu) W^T (mu = omega^2 of the double
+      diagonalisation: the matrix is similar to L^-1 K_p L^-T),
+
+          Lambda = S W diag(1 / mu) W^T S,
+          K_d    = 2 zeta S W diag(1 / sqrt(mu)) W^T S,
+
+      the latter being Q diag(2 zeta omega) Q^T for Q = S W diag(1 / omega),
+      which has Lambda = Q Q^T and K_p = Q diag(omega^2) Q^T.
+    * The null-space torque is N (-K_n q_dot) = K_n (J^T Lambda J M^-1 q_dot - q_dot).
+
+    K_d e_dot and Lambda J M^-1 q_dot are applied as two columns of matrix-
+    vector products in the eigenbasis. The results differ from the explicit
+    formulas by floating-point rounding only.
     """
-    Lambda, Minv_Jt = task_inertia(J, M)
-    K_d = critical_damping(Lambda, gains.stiffness, gains.damping_ratio)
-    force = gains.stiffness * e + np.einsum("bij,bj->bi", K_d, e_dot) + gains.ki * e_ddot
-    Jt = np.swapaxes(J, -1, -2)
-    tau_task = np.einsum("bij,bj->bi", Jt, force)
-    N = null_space_projector(J, Lambda, Minv_Jt)
-    tau_null = np.einsum("bij,bj->bi", N, -gains.kn * q_dot)
-    tau = tau_task + tau_null + tau_f
-    tau_u = np.clip(tau, -tau_limit, tau_limit)
-    return ControlOutput(tau_u, tau_task, tau_null, np.abs(tau) > tau_limit)
+    J = np.asarray(J, dtype=float)
+    n = J.shape[-1]
+    if work is None or not work.fits(J):
+        work = ImpedanceWork(J.shape[:-2], n)
+    k, root, damping = _gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
+    w = work
+    w.A_M[...] = M  # only the lower triangle is read
+    np.multiply(J, root[:, None], out=w.A_SJ)  # S J
+    w.A_q_dot[...] = q_dot
+    _cholesky(w.augmented, w.factor)  # lower-left block: X = [S J; q_dot^T] C^-T
+    np.matmul(w.X_SJ, w.Xt, out=w.P)  # [S Lambda^-1 S, S J M^-1 q_dot]
+    mu, W = _eigh(w.C, w.eigh_out)
+    # Columns [2 zeta S e_dot, S J M^-1 q_dot] into the eigenbasis, scaled by
+    # [1 / sqrt(mu), 1 / mu] and back: [K_d e_dot, Lambda J M^-1 q_dot].
+    np.multiply(e_dot, damping, out=w.Y0)
+    w.Y1[...] = w.SJMq
+    Z = np.matmul(w.Wt, w.Y, out=w.Z)
+    np.reciprocal(mu, out=w.scale1)
+    np.sqrt(w.scale1, out=w.scale0)
+    Z *= w.scale
+    V = np.matmul(W, Z, out=w.V)
+    V *= root[:, None]
+    # the task-space force K_p e + K_d e_dot (+ K_i e_ddot) in column 0
+    w.V0 += np.multiply(k, e, out=w.force)
+    if gains.ki != 0.0:
+        w.V0 += gains.ki * np.asarray(e_ddot)
+    np.matmul(np.swapaxes(J, -1, -2), V, out=w.T)  # [J^T F, J^T Lambda J M^-1 q_dot]
+    tau_task = w.T0
+    tau_null = np.subtract(w.T1, q_dot, out=w.tau_null)
+    if gains.kn != 1.0:
+        tau_null *= gains.kn
+    tau = np.add(tau_task, tau_null, out=w.tau)
+    tau += tau_f
+    limit, neg_limit = w.limits(tau_limit)
+    tau_u = np.maximum(tau, neg_limit, out=w.tau_u)  # np.clip, in fewer calls
+    np.minimum(tau_u, limit, out=tau_u)
+    saturated = np.greater(np.abs(tau, out=w.abs_tau), limit, out=w.saturated)
+    return ControlOutput(tau_u, tau_task, tau_null, saturated)

@@ -198,6 +198,111 @@ class TorquePrimitive:
         err = np.asarray(error, dtype=float)[..., None, :]
         recursive_update(self._w, self._P, psi, err, forgetting, self.max_covariance)
 
+    def phase_features(self, s):
+        """What :meth:`predict` and :meth:`update` compute from the phase alone,
+        for phases ``s`` shared by the whole batch, e.g. every step of an
+        execution at once (a control loop then evaluates no kernel).
+
+        Parameters
+        ----------
+        s : float or ndarray (T,)
+
+        Returns
+        -------
+        psi_n : ndarray (T, N)
+            Normalised kernels at the held phase, for :meth:`predict_from`.
+        psi : ndarray (T, N)
+            Kernels of eq 5, 0 in the hold, for :meth:`update_from`.
+        active : ndarray (T,) bool
+            ``s >= s_eps``: not in the hold.
+        """
+        s = np.asarray(s, dtype=float)
+        active = s >= self.s_eps
+        psi = np.where(active[..., None], self.kernels.kernels(s), 0.0)
+        return self.kernels.normalized(self._held_phase(s)), psi, active
+
+    def predict_from(self, psi_n, out=None):
+        """:meth:`predict` from normalised kernels ``psi_n`` (N,) of one phase
+        shared by the batch (a row of :meth:`phase_features`' ``psi_n``).
+
+        ``out``: optional (B, 1, M) array to write into. Returns (B, M) [Nm].
+        """
+        return np.matmul(psi_n[None, :], self._w, out=out)[:, 0, :]
+
+    def update_from(self, psi, active, error, work=None):
+        """:meth:`update` at one phase shared by the batch, from its kernels
+        ``psi`` (N,) and ``active`` (a row of :meth:`phase_features`): the
+        same arithmetic as :meth:`update` (bit-identical), in place. In the
+        hold (``active`` false) nothing changes, as in :meth:`update`.
+
+        ``work``: optional (B, N, M) scratch array.
+        """
+        if not active:
+            return
+        psi_ = psi[:, None]
+        if work is None:
+            work = np.empty_like(self._P)
+        P, err = self._P, np.asarray(error, dtype=float)[:, None, :]
+        # recursive_update with lambda = forgetting: P /= lambda + psi P ...
+        np.multiply(psi_, P, out=work)
+        work += self.forgetting
+        P /= work
+        if self.max_covariance is not None:
+            np.minimum(P, self.max_covariance, out=P)
+        # ... then w += psi P err with the new P.
+        np.multiply(psi_, P, out=work)
+        work *= err
+        self._w += work
+
+    def gain_schedule(self, psi, active):
+        """Eq 14 run ahead for a whole execution, when it can be: the
+        covariance does not depend on the errors, so if each kernel's ``P`` is
+        the same for every TP and joint (as after :meth:`reset_covariance`),
+        the gains ``psi_i P_i`` of eq 13 at every step are one (T, N) table.
+
+        Parameters
+        ----------
+        psi, active : the rows of :meth:`phase_features` for the T steps.
+
+        Returns
+        -------
+        None if ``P`` is not uniform over the batch and joints; else
+        ``(gains, final)``: gains (T, N), ``psi_i(s_t) P_i(t+1)`` (0 in the
+        hold), for :meth:`update_from_gain`, and the covariance (N,) after the
+        last step, for :meth:`set_covariance_after`. The arithmetic is that of
+        :meth:`update`, element for element, so the weights come out
+        bit-identical.
+        """
+        P0 = self._P[:1, :, :1]
+        if not np.array_equal(np.broadcast_to(P0, self._P.shape), self._P):
+            return None
+        P = P0[0, :, 0].copy()
+        gains = np.zeros((len(active), self.n_kernels))
+        lam, cap = self.forgetting, self.max_covariance
+        for t in np.flatnonzero(active):
+            psi_t = psi[t]
+            P /= lam + psi_t * P
+            if cap is not None:
+                np.minimum(P, cap, out=P)
+            np.multiply(psi_t, P, out=gains[t])
+        return gains, P
+
+    def update_from_gain(self, gain, error, work=None):
+        """:meth:`update` with the covariance of eq 14 run ahead
+        (:meth:`gain_schedule`): ``w += gain_i epsilon``, in place; ``P`` is
+        left for :meth:`set_covariance_after`. ``gain`` (N,), ``error`` (B, M).
+        ``work``: optional (B, N, M) scratch array."""
+        err = np.asarray(error, dtype=float)[:, None, :]
+        if work is None:
+            work = np.empty_like(self._w)
+        np.multiply(gain[:, None], err, out=work)
+        self._w += work
+
+    def set_covariance_after(self, final):
+        """Set ``P`` to the covariance (N,) :meth:`gain_schedule` computed for
+        the end of the execution, for every TP and joint."""
+        self._P[...] = np.asarray(final)[None, :, None]
+
     def fit(self, s, tau, method: str = "lstsq", ridge: float = 1e-10):
         """Batch fit of the weights to a known torque profile; returns ``self``.
 

@@ -8,11 +8,21 @@ inertia, the tip's pose and velocity and the tool's contact force. They are
 computed from MuJoCo's own per-step quantities (``cdof``, ``subtree_com``,
 the sparse ``M``), without a Python loop over simulations or joints.
 
+Performance: the per-step work is a handful of numpy calls into arrays
+allocated once (the Jacobian is one batched matmul of ``cdof`` with a 6 x 6
+matrix holding the tip offset's cross-product matrix, the dense inertia one
+``take`` from the sparse one), and :meth:`SceneBatch.step` checks the batch
+with a few reductions, falling back to the per-simulation checks only when
+one of them trips. ``state(copy=False)`` hands out these buffers and MuJoCo's
+own bound fields without copying (the 1 kHz loop of :mod:`cmpx.execution`
+uses it); ``state()`` copies, so what it returns stays valid.
+
 Shapes: B simulations, n = 7 arm joints (the scene has no other dofs).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -32,6 +42,7 @@ from cmpx.sim.scene import (
 
 #: MuJoCo's mjMAXVAL: a state component beyond it makes mj_step reset the simulation.
 _MAX_VALUE = 1e10
+_STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
 
 
 @dataclass
@@ -88,8 +99,33 @@ class SceneBatch:
         self._sensor = model.sensor_adr[model.sensor(CONTACT_SENSOR).id]
         self._key = model.key(START_KEY).id
         # Dense inertia from MuJoCo's sparse lower triangle (CSR, row by row).
-        rows = np.repeat(np.arange(model.nv), model.M_rownnz)
+        nv = model.nv
+        rows = np.repeat(np.arange(nv), model.M_rownnz)
         self._m_rows, self._m_cols = rows, np.asarray(model.M_colind)
+        # Each entry (i, j) of the dense M as an index into the sparse one, so that
+        # one take fills it; when the lower triangle has structural zeros (not a
+        # serial chain) the two scatters below fill it instead.
+        where = np.full((nv, nv), -1)
+        where[rows, self._m_cols] = np.arange(len(rows))
+        where[self._m_cols, rows] = np.arange(len(rows))
+        self._m_take = where.ravel() if np.all(where >= 0) else None
+        # Jacobian work arrays. cdof rows are (angular, linear) motions; with o the
+        # tip's offset from the subtree's centre of mass, each dof's columns of
+        # J^T are (lin + ang x o, ang) = cdof @ X, X = [[[o]x, I], [I, 0]], and the
+        # entries of X are the rows of [o, 1] @ _x_map: one matmul builds X.
+        self._offset1 = np.ones((self.nsim, 4))
+        x_map = np.zeros((4, 6, 6))
+        for (r, c), (k, sign) in {(0, 1): (2, -1.0), (0, 2): (1, 1.0), (1, 0): (2, 1.0),
+                                  (1, 2): (0, -1.0), (2, 0): (1, -1.0), (2, 1): (0, 1.0)}.items():
+            x_map[k, r, c] = sign  # [o]x, so that ang @ [o]x = ang x o
+        x_map[3, 3:, :3] = x_map[3, :3, 3:] = np.eye(3)
+        self._x_map = x_map.reshape(4, 36)
+        self._X = np.zeros((self.nsim, 6, 6))
+        self._Jt = np.zeros((self.nsim, nv, 6))  # J^T: linear columns first
+        self._v = np.zeros((self.nsim, 1, 6))
+        self._depth = np.zeros(self.nsim)
+        self._time_ok = np.zeros(self.nsim, dtype=bool)
+        self._timestep = float(model.opt.timestep)  # the batch's copy of the model keeps it
         # The fields read every step, bound once (each binding is copied per call).
         b = self.batch
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
@@ -98,6 +134,19 @@ class SceneBatch:
         self._cdof, self._subtree_com = b.bind("cdof"), b.bind("subtree_com")
         self._M, self._sensordata = b.bind("M"), b.bind("sensordata")
         self._M_dense = np.zeros((self.nsim, model.nv, model.nv))
+        # Views into the bound fields and the work arrays, made once: bound fields
+        # are updated in place by every call, so these stay live.
+        B = self.nsim
+        self._tip_pos = self._site_xpos[:, self._tip]
+        self._com = self._subtree_com[:, self._root]
+        self._hole_top_z, self._tip_z = self._site_xpos[:, self._hole_top, 2], self._tip_pos[:, 2]
+        self._X_flat = self._X.reshape(B, 36)
+        self._M_flat = self._M_dense.reshape(B, nv * nv)
+        self._q_dot_row = self.qvel[:, None, :]
+        self._views = TipState(
+            p=self._tip_pos, R=self._site_xmat[:, self._tip].reshape(B, 3, 3), v=self._v[:, 0],
+            J=np.swapaxes(self._Jt, 1, 2), M=self._M_dense, q=self.qpos, q_dot=self.qvel,
+            contact_force=self._sensordata[:, self._sensor], depth=self._depth)
         self.failed = np.zeros(self.nsim, dtype=bool)
         self.reason = [""] * self.nsim
         self._steps = 0
@@ -110,25 +159,33 @@ class SceneBatch:
         self.reason = [""] * self.nsim
         self._steps = 0
 
-    def state(self) -> TipState:
-        """The quantities eq 11 needs, at the current state (after reset or step)."""
-        tip = self._site_xpos[:, self._tip]
-        R = self._site_xmat[:, self._tip].reshape(self.nsim, 3, 3)
-        cdof = self._cdof  # (B, nv, 6): angular then linear motion of each dof
-        offset = tip - self._subtree_com[:, self._root]
+    def state(self, copy: bool = True) -> TipState:
+        """The quantities eq 11 needs, at the current state (after reset or step).
+
+        With ``copy=False`` the same :class:`TipState` of views is returned every
+        time: views of MuJoCo's fields and of this batch's work arrays, which the
+        next :meth:`step` or ``state`` call overwrites (J is a transposed view of
+        J^T). The default returns copies.
+        """
+        np.subtract(self._tip_pos, self._com, out=self._offset1[:, :3])
+        np.matmul(self._offset1, self._x_map, out=self._X_flat)
         # As mj_jac: every arm dof is an ancestor of the tool, so no chain mask.
-        jacr = np.swapaxes(cdof[:, :, :3], 1, 2)
-        jacp = np.swapaxes(cdof[:, :, 3:] + np.cross(cdof[:, :, :3], offset[:, None, :]), 1, 2)
-        J = np.concatenate([jacp, jacr], axis=1)
-        M = self._M_dense
-        M[:, self._m_rows, self._m_cols] = self._M
-        M[:, self._m_cols, self._m_rows] = self._M
-        q_dot = self.qvel
-        v = np.einsum("bij,bj->bi", J, q_dot)
-        depth = self._site_xpos[:, self._hole_top, 2] - tip[:, 2]
-        return TipState(p=tip.copy(), R=R.copy(), v=v, J=J, M=M.copy(), q=self.qpos.copy(),
-                        q_dot=q_dot.copy(), contact_force=self._sensordata[:, self._sensor].copy(),
-                        depth=depth)
+        np.matmul(self._cdof, self._X, out=self._Jt)
+        if self._m_take is not None:
+            np.take(self._M, self._m_take, axis=1, out=self._M_flat, mode="wrap")
+        else:
+            M = self._M_dense
+            M[:, self._m_rows, self._m_cols] = self._M
+            M[:, self._m_cols, self._m_rows] = self._M
+        np.matmul(self._q_dot_row, self._Jt, out=self._v)
+        np.subtract(self._hole_top_z, self._tip_z, out=self._depth)
+        views = self._views
+        if not copy:
+            return views
+        return TipState(p=views.p.copy(), R=views.R.copy(), v=views.v.copy(),
+                        J=np.ascontiguousarray(views.J), M=views.M.copy(), q=views.q.copy(),
+                        q_dot=views.q_dot.copy(), contact_force=views.contact_force.copy(),
+                        depth=views.depth.copy())
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques (B, n) [Nm] for one timestep and advance every simulation.
@@ -138,21 +195,39 @@ class SceneBatch:
         it keeps stepping from its reset state so the batch stays in lockstep,
         and its results are not to be used.
         """
-        bad = ~np.all(np.isfinite(tau), axis=1) & ~self.failed
-        for k in np.flatnonzero(bad):
-            self.failed[k], self.reason[k] = True, f"non-finite torque at step {self._steps}"
+        tau = np.asarray(tau, dtype=float)
+        qvel = self.qvel
+        # One reduction each says whether every simulation is fine (a non-finite
+        # value makes the sum, or the max, non-finite); only then are the
+        # per-simulation checks below needed.
+        fine = math.isfinite(np.add.reduce(tau, axis=None))
+        if not fine:
+            bad = ~np.all(np.isfinite(tau), axis=1) & ~self.failed
+            for k in np.flatnonzero(bad):
+                self.failed[k], self.reason[k] = True, f"non-finite torque at step {self._steps}"
         # mj_checkVel's test, made here too: at time 0 its reset leaves no trace in time.
-        huge = ~np.all(np.abs(self.qvel) < _MAX_VALUE, axis=1) & ~self.failed
-        for k in np.flatnonzero(huge):
-            self.failed[k] = True
-            self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
-                              "(NaN/Inf or huge qvel) and reset it")
-        self.ctrl[:] = np.where(np.isfinite(tau), tau, 0.0)
-        expected = self.time + self.model.opt.timestep
-        self.batch.step(nstep=1, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        if not (np.maximum.reduce(qvel, axis=None) < _MAX_VALUE
+                and np.minimum.reduce(qvel, axis=None) > -_MAX_VALUE):
+            huge = ~np.all(np.abs(qvel) < _MAX_VALUE, axis=1) & ~self.failed
+            for k in np.flatnonzero(huge):
+                self.failed[k] = True
+                self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
+                                  "(NaN/Inf or huge qvel) and reset it")
+        if fine:
+            self.ctrl[...] = tau
+        else:
+            self.ctrl[...] = np.where(np.isfinite(tau), tau, 0.0)
+        expected = self.time + self._timestep
+        self.batch.step(nstep=1, stage=_STAGE_VEL)
         self._steps += 1
+        # MuJoCo advances time by the same addition, so the time of a simulation
+        # it did not reset is exactly the expected one (then np.isclose below is
+        # true); and a finite sum means every qvel is finite: nothing diverged.
+        if (np.logical_and.reduce(np.equal(self.time, expected, out=self._time_ok))
+                and math.isfinite(np.add.reduce(qvel, axis=None))):
+            return
         diverged = ~np.isclose(self.time, expected, rtol=0, atol=1e-9) & ~self.failed
-        diverged |= ~np.all(np.isfinite(self.qvel), axis=1) & ~self.failed
+        diverged |= ~np.all(np.isfinite(qvel), axis=1) & ~self.failed
         for k in np.flatnonzero(diverged):
             self.failed[k] = True
             self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
