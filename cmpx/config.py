@@ -244,6 +244,99 @@ class LogConf:
 
 
 @dataclass
+class CollideConf:
+    """``cmpx collide``: an unforeseen obstacle on one hole's approach path
+    (cmpx/tasks/collision.py), hit by the learned compliant CMP and by stiff gains."""
+
+    hole: int = 12  # index into task.holes (12: the far tip, the longest approach)
+    at: float = 0.7  # fraction of the approach where the peg meets the obstacle's near face
+    thickness: float = 0.015  # m, along the approach direction
+    width: float = 0.12  # m, across it
+    above_path: float = 0.08  # m, the obstacle's top above the path there (it stands on the table)
+    solref: list[float] = field(default_factory=lambda: [0.02, 1.0])  # time constant s, damping
+    solimp: list[float] = field(default_factory=lambda: [0.9, 0.95, 0.001, 0.5, 2.0])
+    friction: float = 0.3
+    max_epochs: int = 20  # learning the hole's TP (without the obstacle), stopped at e_c
+    # Stiff gains without a TP [N/m]; the one whose free-motion mean error is
+    # nearest the learned CMP's is the one compared (the LWR-4 allows 5000).
+    stiff_kp_pos: list[float] = field(default_factory=lambda: [2500.0, 3000.0, 4000.0, 5000.0])
+    impact_window: float = 0.05  # s after the first contact: the impact peak
+
+    def check(self, prefix: str) -> None:
+        if self.hole < 0:
+            raise ConfigError(f"{prefix}hole", f"must be >= 0, got {self.hole}")
+        if not (0.0 < self.at < 1.0):
+            raise ConfigError(f"{prefix}at", f"must be in (0, 1), got {self.at}")
+        for name in ("thickness", "width", "above_path", "impact_window"):
+            _positive(prefix, self, name)
+        _non_negative(prefix, self, "friction")
+        if len(self.solref) != 2 or not all(math.isfinite(v) and v > 0 for v in self.solref):
+            raise ConfigError(f"{prefix}solref", f"must be [timeconst > 0, dampratio > 0], "
+                              f"got {self.solref}")
+        if (len(self.solimp) != 5 or not all(math.isfinite(v) for v in self.solimp)
+                or not 0 < self.solimp[0] <= self.solimp[1] < 1 or self.solimp[2] <= 0):
+            raise ConfigError(f"{prefix}solimp", "must be [dmin, dmax, width, midpoint, power] "
+                              f"with 0 < dmin <= dmax < 1 and width > 0, got {self.solimp}")
+        if self.max_epochs < 1:
+            raise ConfigError(f"{prefix}max_epochs", f"must be >= 1, got {self.max_epochs}")
+        if not self.stiff_kp_pos or not all(math.isfinite(k) and 0 < k <= 5000
+                                            for k in self.stiff_kp_pos):
+            raise ConfigError(f"{prefix}stiff_kp_pos", "must be a non-empty list in (0, 5000] N/m "
+                              f"(the LWR-4's range), got {self.stiff_kp_pos}")
+
+
+STABILITY_AXES = ("x", "y", "z")
+
+
+@dataclass
+class StabilityConf:
+    """The stability check of Section III-C (``cmpx stability``, cmpx/stability.py)."""
+
+    band_low: float = 0.1  # rad/s, lower edge of the band Omega of eq 19
+    band_high: float = 50.0  # rad/s, upper edge
+    axis: str = "z"  # Cartesian axis of the 1-DOF loop, one of STABILITY_AXES
+    amplitude: float = 20.0  # N, chirp force at the tip identifying P
+    chirp_duration: float = 12.0  # s
+    chirp_f0: float = 0.05  # Hz, start of the logarithmic chirp
+    chirp_f1: float = 12.0  # Hz, its end
+    bandwidth: float = 50.0  # rad/s, of the random signals (P validation, Q identification)
+
+    def check(self, prefix: str) -> None:
+        for name in ("band_low", "band_high", "amplitude", "chirp_duration", "chirp_f0",
+                     "chirp_f1", "bandwidth"):
+            _positive(prefix, self, name)
+        if self.band_high <= self.band_low:
+            raise ConfigError(f"{prefix}band_high",
+                              f"must be > band_low={self.band_low}, got {self.band_high}")
+        if self.chirp_f1 <= self.chirp_f0:
+            raise ConfigError(f"{prefix}chirp_f1",
+                              f"must be > chirp_f0={self.chirp_f0}, got {self.chirp_f1}")
+        if self.axis not in STABILITY_AXES:
+            raise ConfigError(f"{prefix}axis",
+                              f"unknown axis '{self.axis}', valid: {', '.join(STABILITY_AXES)}")
+
+
+@dataclass
+class BenchConf:
+    """The throughput benchmark (``cmpx bench``, cmpx/commands/bench.py)."""
+
+    # Batch sizes measured: the selected holes repeated (holes x seeds).
+    sizes: list[int] = field(default_factory=lambda: [13, 52, 130])
+    steps: int | None = None  # steps of each measured epoch; null: a whole epoch of the task
+    naive_steps: int = 400  # steps of the per-simulation Python loop (at sizes[0] simulations)
+    repeats: int = 3  # measurements of bare and loop per size; the fastest is reported
+
+    def check(self, prefix: str) -> None:
+        if not self.sizes or any(n < 1 for n in self.sizes):
+            raise ConfigError(f"{prefix}sizes", f"must be batch sizes >= 1, got {self.sizes}")
+        if self.steps is not None and self.steps < 1:
+            raise ConfigError(f"{prefix}steps", f"must be >= 1 (or null), got {self.steps}")
+        for name in ("naive_steps", "repeats"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{prefix}{name}", f"must be >= 1, got {getattr(self, name)}")
+
+
+@dataclass
 class CmpxConf:
     """The whole configuration of one cmpx command."""
 
@@ -258,9 +351,13 @@ class CmpxConf:
     database: DatabaseConf = MISSING
     task: TaskConf = MISSING
     log: LogConf = field(default_factory=LogConf)
+    collide: CollideConf = field(default_factory=CollideConf)
+    stability: StabilityConf = field(default_factory=StabilityConf)
+    bench: BenchConf = field(default_factory=BenchConf)
 
 
-SECTIONS = ("robot", "controller", "learner", "database", "task", "log")
+SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
+            "stability", "bench")
 
 
 def _positive(prefix: str, obj: Any, name: str) -> None:

@@ -18,6 +18,32 @@ log:
   rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
   mcap: true
   progress: true       # progress line on stderr when it is a terminal
+bench:                 # `cmpx bench` (cmpx/commands/bench.py)
+  sizes: [13, 52, 130] # batch sizes: the holes repeated (holes x seeds)
+  steps: null          # steps per measured epoch (null: the task's whole epoch)
+  naive_steps: 400     # steps of the per-simulation Python loop, for reference
+  repeats: 3           # measurements per case; the fastest counts
+stability:             # `cmpx stability` (Section III-C, eqs 18-20; cmpx/stability.py)
+  band_low: 0.1        # rad/s, the band Omega of eq 19
+  band_high: 50.0      # rad/s
+  axis: z              # Cartesian axis of the 1-DOF loop (x, y, z)
+  amplitude: 20.0      # N, chirp force at the tip that identifies P
+  chirp_duration: 12.0 # s
+  chirp_f0: 0.05       # Hz
+  chirp_f1: 12.0       # Hz
+  bandwidth: 50.0      # rad/s, random signals: P validation, Q identification
+collide:               # `cmpx collide`: an obstacle on one hole's approach (cmpx/tasks/collision.py)
+  hole: 12             # index into task.holes: the far tip, the longest approach
+  at: 0.7              # fraction of the approach where the peg meets the obstacle's near face
+  thickness: 0.015     # m, along the approach direction
+  width: 0.12          # m, across it
+  above_path: 0.08     # m, top above the path there; the box stands on the table
+  solref: [0.02, 1.0]  # its contact: time constant 20 ms, critically damped (soft-ish)
+  solimp: [0.9, 0.95, 0.001, 0.5, 2.0]
+  friction: 0.3
+  max_epochs: 20       # learning the hole's TP without the obstacle (stops at e_c)
+  stiff_kp_pos: [2500.0, 3000.0, 4000.0, 5000.0]  # N/m; the nearest free-motion error to the CMP's is compared
+  impact_window: 0.05  # s after the first contact: the impact peak
 
 hydra:
   run:

@@ -46,10 +46,10 @@ def test_group_option_and_experiment_compose(cmpx):
     assert cfg["seed"] == 3
 
 
-def test_unimplemented_command_exits_1_and_writes_nothing(cmpx):
-    out = cmpx("bench")
-    assert out.returncode == 1
-    assert "not implemented yet" in out.stderr
+def test_no_command_prints_usage_and_exits_2(cmpx):
+    out = cmpx()
+    assert out.returncode == 2
+    assert "usage: cmpx <command>" in out.stdout
     assert list(cmpx.cwd.iterdir()) == []
 
 

@@ -1,0 +1,269 @@
+"""``cmpx collide``: the compliant CMP and stiff impedance control meet an unforeseen obstacle.
+
+Section V of the paper: "If CMPs are combined with low-gain impedance control,
+the interaction forces in case of collision with unforeseen objects will be
+significantly smaller compared to high-gain impedance control with similar
+tracking performance."
+
+1. The TP of hole ``collide.hole`` is learned as in protocol (a), from zero,
+   under the compliant ``controller`` and WITHOUT the obstacle (learn_holes).
+2. Free motion (no obstacle): the learned CMP (compliant gains + that TP,
+   learning off) and, without a TP, every stiff gain of
+   ``collide.stiff_kp_pos`` (kp_rot scaled with kp_pos as the compliant
+   controller's ratio) and the compliant gains alone. The stiff gain whose
+   mean tracking error is nearest the CMP's is the one compared.
+3. The same executions once more with the obstacle of
+   :mod:`cmpx.tasks.collision` on the path; the forces on it are measured.
+
+Writes ``collide.csv`` (one row per controller; ``role`` says which are the
+compared pair) and ``collide.png`` (contact force over time for the pair, the
+impact zoomed, and the tracking error with and without the obstacle) into the
+run directory, prints the table and the figure's path.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cmpx.commands import InputError
+from cmpx.config import CmpxConf
+from cmpx.control import ImpedanceGains
+from cmpx.execution import Execution, execute
+from cmpx.learner import HoleResult, Setup, learn_holes
+from cmpx.primitives import TorquePrimitive
+from cmpx.sim.batch import SceneBatch
+from cmpx.tasks import collision
+from cmpx.tasks.peg_in_hole import scene_params
+
+COLUMNS = (
+    "role", "controller", "kp_pos", "kp_rot", "torque_primitive", "tp_epochs", "tp_converged",
+    "free_mean_error_mm", "free_max_error_mm", "obstacle_mean_error_mm",
+    "onset_s", "contact_duration_s", "peak_force_n", "impact_peak_n", "mean_force_n",
+    "impulse_ns", "peak_tool_touch_n", "peak_resultant_n", "peak_arm_n",
+    "max_penetration_mm", "contact_stiffness_n_per_m", "saturated_steps", "failed", "reason",
+)
+#: Roles: the two compared, the other stiff gains searched, the compliant gains alone.
+CMP, STIFF, CANDIDATE, BARE = "cmp", "stiff", "stiff candidate", "compliant, no TP"
+
+
+@dataclass
+class Run:
+    """One controller, executed without and with the obstacle."""
+
+    role: str
+    name: str
+    gains: ImpedanceGains
+    weights: np.ndarray | None  # the TP (N, M), or None
+    free: Execution | None = None
+    hit: Execution | None = None
+    forces: collision.ObstacleForces | None = None
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.free.failed[0] or self.hit.failed[0])
+
+    @property
+    def reason(self) -> str:
+        return self.free.reason[0] or self.hit.reason[0]
+
+
+def run(conf: CmpxConf, out_dir: Path) -> None:
+    start = time.perf_counter()
+    cc = conf.collide
+    if cc.hole >= len(conf.task.holes):
+        raise InputError(f"collide.hole: index {cc.hole} out of range for "
+                         f"{len(conf.task.holes)} holes (0..{len(conf.task.holes) - 1})")
+    conf = dataclasses.replace(conf, learner=dataclasses.replace(conf.learner,
+                                                                 max_epochs=cc.max_epochs))
+    setup = Setup.from_conf(conf)
+    hole_xy = setup.holes[cc.hole]
+    try:
+        obstacle = collision.place_obstacle(
+            conf.task, hole_xy, cc.at, cc.thickness, cc.width, cc.above_path,
+            solref=cc.solref, solimp=cc.solimp, friction=cc.friction)
+    except ValueError as exc:
+        raise InputError(f"collide: {exc}") from None
+    obstacle_model = collision.compile_with_obstacle(scene_params(conf), obstacle)
+
+    learned = learn_holes(setup, [cc.hole], np.zeros((1, conf.learner.n_kernels,
+                                                      setup.model.nu)), "zero")[0]
+    if learned.failed:
+        raise RuntimeError(f"learning hole {cc.hole} diverged: {learned.reason}")
+
+    runs = [Run(CMP, "compliant CMP", setup.gains, learned.weights)]
+    ratio = conf.controller.kp_rot / conf.controller.kp_pos
+    for kp in cc.stiff_kp_pos:
+        gains = dataclasses.replace(setup.gains, kp_pos=float(kp), kp_rot=float(kp) * ratio)
+        runs.append(Run(CANDIDATE, "stiff", gains, None))
+    runs.append(Run(BARE, "compliant", setup.gains, None))
+
+    ref = setup.reference.take([cc.hole])
+    holes = setup.holes[[cc.hole]]
+    for r in runs:  # the TP is executed as learned: learning=None
+        r.free = execute(SceneBatch(setup.model, holes, nthread=conf.nthread), ref, r.gains,
+                         _torque_primitive(setup, r.weights))
+        sim = collision.ObstacleBatch(obstacle_model, holes, nthread=conf.nthread)
+        r.hit = execute(sim, ref, r.gains, _torque_primitive(setup, r.weights))
+        r.forces = sim.forces()
+        if r.forces.normal.shape[1] != ref.n_steps:  # the hook: execute() steps sim.step
+            raise RuntimeError(f"the obstacle's sensors recorded {r.forces.normal.shape[1]} "
+                               f"steps of {ref.n_steps}: execute() bypassed SceneBatch.step")
+
+    cmp_error = runs[0].free.mean_error[0]
+    candidates = [r for r in runs if r.role == CANDIDATE]
+    chosen = min(candidates, key=lambda r: abs(r.free.mean_error[0] - cmp_error))
+    chosen.role = STIFF
+
+    dt = conf.robot.timestep
+    rows = [_row(r, learned, dt, cc.impact_window) for r in runs]
+    rows.sort(key=lambda row: (CMP, STIFF, CANDIDATE, BARE).index(row["role"]))
+    _write_csv(out_dir / "collide.csv", rows)
+    figure = out_dir / "collide.png"
+    plot(figure, runs[0], chosen, setup.reference.t, dt, obstacle, conf)
+    wall = time.perf_counter() - start
+    print(format_table(rows, conf, obstacle, learned))
+    print(f"figure: {figure}  (the README embeds it as results/collide.png)")
+    print(f"wall time {wall:.1f} s; outputs in {out_dir}")
+    failed = [r for r in runs if r.failed]
+    if failed:
+        raise RuntimeError(f"{len(failed)} simulation(s) diverged ({failed[0].name} "
+                           f"kp_pos={failed[0].gains.kp_pos:g}): {failed[0].reason}; "
+                           "their rows are marked failed in collide.csv")
+
+
+def _torque_primitive(setup: Setup, weights: np.ndarray | None) -> TorquePrimitive | None:
+    if weights is None:
+        return None
+    tp = setup.torque_primitive(1)
+    tp.weights = weights[None]
+    return tp
+
+
+def _row(r: Run, learned: HoleResult, dt: float, window: float) -> dict:
+    f = r.forces
+    m = collision.collision_metrics(f.normal[0], dt, window)
+    has_tp = r.weights is not None
+    return {
+        "role": r.role, "controller": r.name, "kp_pos": r.gains.kp_pos, "kp_rot": r.gains.kp_rot,
+        "torque_primitive": has_tp,
+        "tp_epochs": learned.epochs if has_tp else 0,
+        "tp_converged": learned.converged if has_tp else "",
+        "free_mean_error_mm": 1e3 * r.free.mean_error[0],
+        "free_max_error_mm": 1e3 * r.free.max_error[0],
+        "obstacle_mean_error_mm": 1e3 * r.hit.mean_error[0],
+        "onset_s": m.onset, "contact_duration_s": m.duration,
+        "peak_force_n": m.peak, "impact_peak_n": m.impact_peak, "mean_force_n": m.mean,
+        "impulse_ns": m.impulse,
+        "peak_tool_touch_n": float(f.tool_touch[0].max(initial=0.0)),
+        "peak_resultant_n": float(f.total[0].max(initial=0.0)),
+        "peak_arm_n": float(f.arm[0].max(initial=0.0)),
+        "max_penetration_mm": 1e3 * float(f.depth[0].max(initial=0.0)),
+        "contact_stiffness_n_per_m": collision.contact_stiffness(f.normal[0], f.depth[0]),
+        "saturated_steps": int(r.hit.saturated_steps[0]),
+        "failed": r.failed, "reason": r.reason,
+    }
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: repr(float(v)) if isinstance(v, float) else v
+                             for k, v in row.items()})
+    tmp.replace(path)
+
+
+def format_table(rows: list[dict], conf: CmpxConf, obstacle: collision.Obstacle,
+                 learned: HoleResult) -> str:
+    cc = conf.collide
+    x, y = conf.task.holes[cc.hole]
+    hx, hy, hz = obstacle.half_size
+    tp = (f"learned in {learned.epochs} epochs" if learned.converged
+          else f"NOT converged in {learned.epochs} epochs (its last weights used)")
+    lines = [
+        f"collide: hole {cc.hole} ({x:.3f}, {y:.3f}); obstacle {200 * hx:.1f} x {200 * hy:.1f} x "
+        f"{200 * hz:.1f} cm on the table at {100 * cc.at:.0f}% of the approach, top "
+        f"{100 * cc.above_path:.0f} cm above the path; contact solref {cc.solref}; TP {tp}",
+        "  force: sum of the normal forces of every contact on the obstacle (tool and links)",
+        f"  {'role':<17} {'kp_pos':>6}  {'TP':>3}  {'free err mean/max mm':>20}  "
+        f"{'peak N':>7} {'impact N':>8} {'mean N':>7} {'impulse Ns':>10}  {'links N':>7}  "
+        f"{'sat':>5}",
+    ]
+    for r in rows:
+        lines.append(
+            f"  {r['role']:<17} {r['kp_pos']:6.0f}  {'yes' if r['torque_primitive'] else 'no':>3}  "
+            f"{r['free_mean_error_mm']:9.2f} / {r['free_max_error_mm']:7.2f}  "
+            f"{r['peak_force_n']:7.1f} {r['impact_peak_n']:8.1f} {r['mean_force_n']:7.1f} "
+            f"{r['impulse_ns']:10.1f}  {r['peak_arm_n']:7.1f}  {r['saturated_steps']:5d}"
+            + ("  FAILED" if r["failed"] else ""))
+    a, b = rows[0], rows[1]
+    if a["peak_force_n"] > 0 and a["impulse_ns"] > 0 and a["mean_force_n"] > 0:
+        lines.append(
+            f"  stiff / CMP: peak x{b['peak_force_n'] / a['peak_force_n']:.2f}, impact "
+            f"x{b['impact_peak_n'] / a['impact_peak_n']:.2f}, mean "
+            f"x{b['mean_force_n'] / a['mean_force_n']:.2f}, impulse "
+            f"x{b['impulse_ns'] / a['impulse_ns']:.2f}; free-motion mean error "
+            f"{b['free_mean_error_mm']:.2f} vs {a['free_mean_error_mm']:.2f} mm")
+    return "\n".join(lines)
+
+
+def plot(path: Path, cmp: Run, stiff: Run, t: np.ndarray, dt: float,
+         obstacle: collision.Obstacle, conf: CmpxConf) -> None:
+    """Contact force over the run and zoomed on the impact, and the tracking error."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 7.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2)
+    ax_force = fig.add_subplot(grid[0, :])
+    ax_zoom = fig.add_subplot(grid[1, 0])
+    ax_err = fig.add_subplot(grid[1, 1])
+    styles = ((cmp, "tab:blue", f"compliant CMP ({cmp.gains.kp_pos:g} N/m + learned TP)"),
+              (stiff, "tab:red", f"stiff ({stiff.gains.kp_pos:g} N/m, no TP)"))
+    onsets = []
+    for r, color, label in styles:
+        force = r.forces.normal[0]
+        ts = np.arange(len(force)) * dt
+        m = collision.collision_metrics(force, dt, conf.collide.impact_window)
+        ax_force.plot(ts, force, color=color, lw=1.2,
+                      label=f"{label}: peak {m.peak:.0f} N, mean {m.mean:.0f} N, "
+                            f"impulse {m.impulse:.0f} N s")
+        ax_zoom.plot(ts, force, color=color, lw=1.2)
+        if np.isfinite(m.onset):
+            onsets.append(m.onset)
+        e_free = 1e3 * np.linalg.norm(r.free.log["e"][0], axis=1)
+        e_hit = 1e3 * np.linalg.norm(r.hit.log["e"][0], axis=1)
+        ax_err.plot(t, e_free, color=color, lw=1.2,
+                    label=f"free motion (mean {1e3 * r.free.mean_error[0]:.1f} mm)")
+        ax_err.plot(t, e_hit, color=color, lw=1.0, ls="--",
+                    label="with the obstacle" if r is cmp else None)
+    if onsets:
+        t0 = min(onsets)
+        ax_zoom.set_xlim(t0 - 0.02, t0 + 0.3)
+        ax_zoom.axvspan(t0, t0 + conf.collide.impact_window, color="0.9", zorder=0,
+                        label=f"impact window ({1e3 * conf.collide.impact_window:.0f} ms)")
+        ax_zoom.legend(loc="lower right", fontsize=8)
+    for ax in (ax_force, ax_zoom):
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("contact force on the obstacle [N]")
+        ax.grid(alpha=0.3)
+    hx, hy, hz = obstacle.half_size
+    ax_force.set_title(f"hole {conf.collide.hole}: a {200 * hx:.1f} x {200 * hy:.0f} x "
+                       f"{200 * hz:.0f} cm box across the approach (unforeseen: the TP was "
+                       "learned without it)", fontsize=10)
+    ax_force.legend(loc="upper left", fontsize=8)
+    ax_zoom.set_title("the impact", fontsize=10)
+    ax_err.set_yscale("log")
+    ax_err.set_xlabel("t [s]")
+    ax_err.set_ylabel("tracking error |p_d - p| [mm]")
+    ax_err.set_title("tracking error", fontsize=10)
+    ax_err.grid(alpha=0.3, which="both")
+    ax_err.legend(fontsize=7, loc="lower right")
+    fig.savefig(path, dpi=120)

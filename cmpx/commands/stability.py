@@ -1,0 +1,246 @@
+"""``cmpx stability``: the stability check of Section III-C (eqs 18-20, Fig. 1).
+
+Identifies P on the simulated robot and Q from our recursive regression (with
+and without the covariance cap, and with the paper's own settings), prints
+gamma of eq 19 for the configured gains (learner.alpha_t, beta_t) with each Q
+(the paper's eq 20 and ours), and writes into the run directory:
+
+* ``fig1.png`` -- |(1 + PC)/(1 + PC + PKQ)| in dB vs omega, one curve per Q,
+  the 0 dB line and the band Omega shaded (the paper's Fig. 1);
+* ``stability.csv`` -- omega [rad/s] and the ratio's magnitude per Q;
+* ``q_bode.csv``, ``q_bode.png`` -- |Q| and its phase, eq 20 beside ours;
+* ``plant.png`` -- the identified closed loop T = P/(1 + PC) against the
+  measured frequency response, and its held-out validation in time;
+* ``identification.json`` -- every coefficient, fit and gamma, and the
+  ``cache`` entry for :data:`cmpx.stability.CACHE`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from cmpx import stability as st  # noqa: E402
+from cmpx.config import CmpxConf  # noqa: E402
+
+#: The paper's reported fit of eq 20 [%].
+PAPER_Q_FIT = 98.8
+
+
+def q_variants(conf: CmpxConf) -> dict[str, tuple[str, st.RegressionSettings | None]]:
+    """name -> (label, settings) of the Qs compared; settings None: eq 20 itself."""
+    cap = conf.learner.max_covariance if conf.learner.max_covariance is not None else 1.0
+    return {
+        "paper_eq20": ("paper, eq 20", None),
+        "ours_capped": (f"ours, P capped at {cap:g}", st.RegressionSettings.from_conf(
+            conf, max_covariance=cap)),
+        "ours_uncapped": ("ours, eq 14 as printed (no cap)", st.RegressionSettings.from_conf(
+            conf, max_covariance=None)),
+        "ours_paper_settings": ("ours at the paper's d = 1, no cap",
+                                st.RegressionSettings.from_conf(conf, kernel_width=1.0,
+                                                                max_covariance=None)),
+    }
+
+
+def run(conf: CmpxConf, out_dir: Path) -> None:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    sc = conf.stability
+    band = (sc.band_low, sc.band_high)
+    lc = conf.learner
+    K = st.learning_gain(lc.alpha_t, lc.beta_t)
+
+    plant = st.identify_plant(conf)
+    P, C, T = plant.plant, plant.controller, plant.closed_loop
+    print(f"P identified on the simulated robot along {plant.axis} at the start pose "
+          f"({plant.seconds:.1f} s): Lambda_{plant.axis}{plant.axis} = "
+          f"{plant.task_inertia:.3f} kg, C = {C.num[1]:g} + {C.num[0]:.2f} s")
+    print(f"  T = P/(1+PC) = {T.tf}   fit {T.fit_estimation:.1f} % (estimation), "
+          f"{T.fit_validation:.1f} % (held out)")
+    print(f"  P = {P}   poles {_roots(P.poles)}")
+
+    qs: dict[str, tuple[str, st.Fit | None, st.TransferFunction]] = {}
+    own = st.RegressionSettings.from_conf(conf)
+    own_fit = None  # Q at the configuration's own settings, for the cache
+    for name, (label, settings) in q_variants(conf).items():
+        if settings is None:
+            qs[name] = (label, None, st.PAPER_Q)
+        else:
+            fit = st.identify_regression(settings, sc.bandwidth)
+            qs[name] = (label, fit, fit.tf)
+            own_fit = fit if settings == own else own_fit
+
+    w_plot = np.logspace(np.log10(band[0]), np.log10(max(10 * band[1], 500.0)), 1500)
+    margins = {name: st.gamma(P, C, K, Q, band) for name, (_, _, Q) in qs.items()}
+    ratios = {name: np.abs(st.convergence_ratio(w_plot, P, C, K, Q))
+              for name, (_, _, Q) in qs.items()}
+
+    print(f"\nQ, the recursive regression (N = {lc.n_kernels}, lambda = {lc.forgetting:g}, "
+          f"movement {st.RegressionSettings.from_conf(conf).duration:g} s; ours driven by "
+          f"noise up to {sc.bandwidth:g} rad/s)")
+    print(f"  {'Q':<36} {'fit est/val %':>14} {'DC':>7}  coefficients")
+    for label, fit, Q in qs.values():
+        fits = (f"{PAPER_Q_FIT:.1f} (paper)" if fit is None
+                else f"{fit.fit_estimation:.1f} / {fit.fit_validation:.1f}")
+        print(f"  {label:<36} {fits:>14} {Q.dc_gain:7.2f}  {Q}")
+    w_show = np.array([0.5, 1.0, 3.0, 10.0, 30.0])
+    print("  |Q| [dB] at " + ", ".join(f"{w:g}" for w in w_show) + " rad/s:")
+    for label, _, Q in qs.values():
+        mags = 20 * np.log10(np.abs(Q.freqresp(w_show)))
+        print(f"    {label:<34} " + "  ".join(f"{m:6.1f}" for m in mags))
+
+    # The same ratio with T measured without a model (Welch), at its frequencies in the band.
+    w_meas, T_meas = plant.measured_response()
+    in_band = (w_meas >= band[0]) & (w_meas <= band[1])
+    w_meas, T_meas = w_meas[in_band], T_meas[in_band]
+    measured = {name: np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q))
+                for name, (_, _, Q) in qs.items()}
+
+    print(f"\ngamma of eq 19 over {band[0]:g}-{band[1]:g} rad/s for alpha_t = {lc.alpha_t:g}, "
+          f"beta_t = {lc.beta_t:g} (K = {lc.alpha_t:g} + {lc.beta_t:g} s); last column: the "
+          "same with T measured (Welch), no model:")
+    for name, (label, _, _) in qs.items():
+        m = margins[name]
+        verdict = "met" if m.converges else "NOT met"
+        loop = "" if m.epoch_loop_stable else ", loop within an epoch UNSTABLE"
+        k = int(np.argmax(measured[name]))
+        print(f"  {label:<36} gamma = {m.gamma:.3f} at {m.omega_peak:5.1f} rad/s: "
+              f"criterion {verdict}{loop}   [measured T: {measured[name][k]:.3f} at "
+              f"{w_meas[k]:.1f} rad/s]")
+
+    pd.DataFrame({"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()}}).to_csv(
+        out_dir / "stability.csv", index=False, float_format="%.6g")
+    _fig1(out_dir / "fig1.png", w_plot, ratios, margins, qs, band, lc,
+          (w_meas, measured))
+    _q_bode(out_dir, qs)
+    _plant_figure(out_dir / "plant.png", plant)
+
+    cached = plant.fingerprint in st.CACHE["plant"]
+    record = {
+        "band": list(band), "alpha_t": lc.alpha_t, "beta_t": lc.beta_t,
+        "plant": plant.to_dict(),
+        "q": {name: {"label": label, **(fit.to_dict() if fit is not None else {
+            **Q.to_dict(), "fit_estimation": PAPER_Q_FIT, "dc_gain": Q.dc_gain})}
+            for name, (label, fit, Q) in qs.items()},
+        "gamma": {name: {"gamma": m.gamma, "omega_peak": m.omega_peak,
+                         "epoch_loop_stable": m.epoch_loop_stable,
+                         "gamma_measured_T": float(measured[name].max()),
+                         "omega_peak_measured_T": float(w_meas[np.argmax(measured[name])])}
+                  for name, m in margins.items()},
+        "cache": {"plant": {plant.fingerprint: {"closed_loop": T.tf.to_dict(),
+                                                "controller": C.to_dict()}},
+                  "regression": ({st.regression_key(own, sc.bandwidth): own_fit.tf.to_dict()}
+                                 if own_fit is not None else {})},
+    }
+    (out_dir / "identification.json").write_text(json.dumps(record, indent=2))
+    wall = time.perf_counter() - start
+    print(f"\nP {'matches' if cached else 'is NOT'} the cached identification "
+          f"(cmpx.stability.CACHE, fingerprint {plant.fingerprint})"
+          + ("" if cached else "; its 'cache' entry is in identification.json"))
+    print(f"wall time {wall:.1f} s; outputs in {out_dir}")
+
+
+def _roots(r: np.ndarray) -> str:
+    return ", ".join(f"{z.real:.3g}" if abs(z.imag) < 1e-9 else f"{z.real:.3g}{z.imag:+.3g}j"
+                     for z in r)
+
+
+def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
+    fig, ax = plt.subplots(figsize=(8, 5.6))
+    styles = {"paper_eq20": ("k", "-"), "ours_capped": ("C0", "-"),
+              "ours_uncapped": ("C3", "--"), "ours_paper_settings": ("C2", ":")}
+    for name, r in ratios.items():
+        color, ls = styles.get(name, (None, "-"))
+        m = margins[name]
+        fit = qs[name][1]
+        q_fit = (f" (Q fit {PAPER_Q_FIT:.1f} %)" if fit is None
+                 else f" (Q fit {fit.fit_validation:.0f} %)")
+        ax.semilogx(w, 20 * np.log10(r), color=color, ls=ls, lw=1.6,
+                    label=f"{qs[name][0]}{q_fit}: $\\gamma$ = {m.gamma:.3f}")
+    w_meas, mags = measured
+    for name in ("paper_eq20", "ours_capped"):
+        if name in mags:
+            ax.semilogx(w_meas, 20 * np.log10(mags[name]), ".", color=styles[name][0], ms=4,
+                        label=f"{qs[name][0]}, T measured (no model)")
+    ax.axhline(0.0, color="0.3", lw=1.0)
+    ax.axvspan(band[0], band[1], color="0.92", zorder=0, label=r"band $\Omega$")
+    ax.set_xlabel(r"$\omega$ [rad/s]")
+    ax.set_ylabel(r"$|(1 + PC)/(1 + PC + PKQ)|$ [dB]")
+    ax.set_title(f"Eq 19 with P identified in simulation, "
+                 f"$\\alpha_t$ = {lc.alpha_t:g}, $\\beta_t$ = {lc.beta_t:g}")
+    ax.set_xlim(w[0], w[-1])
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2,
+              frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _q_bode(out_dir: Path, qs) -> None:
+    w = np.logspace(-1, 3, 600)
+    cols = {"omega": w}
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, (label, fit, Q) in qs.items():
+        h = Q.freqresp(w)
+        cols[f"mag_{name}"] = np.abs(h)
+        cols[f"phase_deg_{name}"] = np.degrees(np.unwrap(np.angle(h)))
+        extra = "" if fit is None else f" (fit {fit.fit_validation:.0f} %)"
+        a1.semilogx(w, 20 * np.log10(np.abs(h)), label=label + extra)
+        a2.semilogx(w, cols[f"phase_deg_{name}"])
+    a1.set_ylabel("|Q| [dB]")
+    a2.set_ylabel("phase [deg]")
+    a2.set_xlabel(r"$\omega$ [rad/s]")
+    a1.legend(fontsize=8)
+    for a in (a1, a2):
+        a.grid(True, which="both", alpha=0.3)
+    a1.set_title(r"Q, the recursive regression: $\varepsilon \to \tau_f$")
+    fig.tight_layout()
+    fig.savefig(out_dir / "q_bode.png", dpi=110)
+    plt.close(fig)
+    pd.DataFrame(cols).to_csv(out_dir / "q_bode.csv", index=False, float_format="%.6g")
+
+
+def _plant_figure(path, plant: st.PlantIdentification) -> None:
+    dt = plant.t[1] - plant.t[0]
+    T = plant.closed_loop.tf
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8))
+    # Measured frequency response: Welch estimate from the two random forces.
+    w_meas, h = plant.measured_response()
+    sel = w_meas <= 100.0
+    w_meas, h = w_meas[sel], h[sel]
+    w = np.logspace(-1, 2.5, 400)
+    axes[0].loglog(w_meas, np.abs(h), "k.", ms=3, label="measured (Welch)")
+    axes[0].loglog(w, np.abs(T.freqresp(w)), "C0", label="fitted T, third order")
+    axes[0].set_ylabel("|T| [m/N]")
+    axes[0].legend(fontsize=8)
+    axes[0].set_title(f"T = Y/U' = P/(1+PC) along {plant.axis}: fit "
+                      f"{plant.closed_loop.fit_estimation:.1f} % / "
+                      f"{plant.closed_loop.fit_validation:.1f} % held out")
+    axes[1].semilogx(w_meas, np.degrees(np.angle(h)), "k.", ms=3)
+    axes[1].semilogx(w, np.degrees(np.unwrap(np.angle(T.freqresp(w)))), "C0")
+    axes[1].set_ylabel("phase [deg]")
+    axes[1].set_xlabel(r"$\omega$ [rad/s]")
+    n = min(len(plant.t), int(round(4.0 / dt)))
+    axes[2].plot(plant.t[:n], 1e3 * plant.y[:n, 2], "k", lw=1, label="simulated robot")
+    axes[2].plot(plant.t[:n], 1e3 * T.simulate(plant.u[:, 2], dt)[:n], "C0--", lw=1,
+                 label="model")
+    axes[2].set_xlabel("t [s]")
+    axes[2].set_ylabel("Y [mm]")
+    axes[2].legend(fontsize=8)
+    axes[2].set_title("held-out random force")
+    for a in axes:
+        a.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
