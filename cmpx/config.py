@@ -337,6 +337,24 @@ class BenchConf:
 
 
 @dataclass
+class NoiseConf:
+    """What differs from seed to seed: sensor noise and the arm's joint friction.
+
+    Each simulation draws its noise from its own generator, seeded by (seed,
+    hole, epoch), so a hole's numbers do not depend on its batch; the friction
+    is drawn once per seed (one robot) for all holes.
+    """
+
+    position_std: float = 5e-5  # m, white noise on the measured tip position (1 kHz)
+    velocity_std: float = 2e-3  # m/s, on the measured tip velocity
+    friction_spread: float = 0.1  # relative std of each joint's friction loss
+
+    def check(self, prefix: str) -> None:
+        for name in ("position_std", "velocity_std", "friction_spread"):
+            _non_negative(prefix, self, name)
+
+
+@dataclass
 class CmpxConf:
     """The whole configuration of one cmpx command."""
 
@@ -351,13 +369,14 @@ class CmpxConf:
     database: DatabaseConf = MISSING
     task: TaskConf = MISSING
     log: LogConf = field(default_factory=LogConf)
+    noise: NoiseConf = field(default_factory=NoiseConf)
     collide: CollideConf = field(default_factory=CollideConf)
     stability: StabilityConf = field(default_factory=StabilityConf)
     bench: BenchConf = field(default_factory=BenchConf)
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
-            "stability", "bench")
+            "stability", "bench", "noise")
 
 
 def _positive(prefix: str, obj: Any, name: str) -> None:

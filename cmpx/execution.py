@@ -86,6 +86,7 @@ def execute(
     tp: TorquePrimitive | None = None,
     learning: LearningGains | None = None,
     log_stride: int = 1,
+    noise: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Execution:
     """Run the reference once on every simulation of ``sim`` from the start pose.
 
@@ -98,6 +99,10 @@ def execute(
         learning: gains of eq 15 to update ``tp`` online (eqs 13-14); None to
             execute without learning.
         log_stride: record every this many steps (1: the full 1 kHz).
+        noise: sensor noise (position (T, B, 3) [m], velocity (T, B, 3) [m/s])
+            added to the measured tip position and velocity: the controller, the
+            learner and e_p all see the measured values, as on the real robot; the
+            logged ``p`` is the true position, the logged ``e`` the measured error.
     """
     B, T = sim.nsim, ref.n_steps
     if ref.p.shape[0] != B:
@@ -147,6 +152,9 @@ def execute(
         e_pos = np.subtract(ref_p[j], st.p, out=e[:, :3])
         orientation(st.R, out=e[:, 3:])
         np.subtract(ref_v[j], st.v, out=e_dot)
+        if noise is not None:
+            e_pos -= noise[0][j]
+            e_dot[:, :3] -= noise[1][j]
         tau_f = tp.predict_from(psi_n[j], out=tau_f_out) if tp is not None else tau_zero
         out = impedance_torque(gains, st.J, st.M, e, e_dot, zeros6, st.q_dot, tau_f,
                                sim.tau_limit, work=work)

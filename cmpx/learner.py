@@ -28,6 +28,9 @@ from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import compile_scene
 from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains, scene_params
 
+#: Stream id of the per-seed friction draw (sensor noise uses (seed, hole, epoch)).
+_FRICTION_STREAM = 0xF41C
+
 
 @dataclass
 class HoleResult:
@@ -75,6 +78,7 @@ class Setup:
     learning: LearningGains
     log_stride: int
     dmp_weights: np.ndarray  # (H, 3, N_dmp), each hole's position DMP (w_q of eq 22)
+    friction: np.ndarray  # (n,) [Nm], this seed's joint friction loss
     nthread: int = 0
 
     @classmethod
@@ -83,11 +87,32 @@ class Setup:
         dt = conf.robot.timestep
         reference, dmp = hole_reference(conf.task, holes, dt)
         stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
-        return cls(conf=conf, model=compile_scene(scene_params(conf)), holes=holes,
+        model = compile_scene(scene_params(conf))
+        # One robot per seed: its joints' friction drawn once (not per hole).
+        spread = conf.noise.friction_spread
+        draw = np.random.default_rng([conf.seed, _FRICTION_STREAM]).standard_normal(model.nv)
+        friction = model.dof_frictionloss * np.maximum(0.0, 1.0 + spread * draw)
+        return cls(conf=conf, model=model, holes=holes,
                    reference=reference, gains=impedance_gains(conf.controller),
-                   dmp_weights=np.array(dmp.weights_),
+                   dmp_weights=np.array(dmp.weights_), friction=friction,
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t),
                    log_stride=stride, nthread=conf.nthread)
+
+    def sensor_noise(self, holes: list[int], epoch: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Position and velocity noise (T, B, 3) for these holes in this epoch, each
+        from its own generator seeded by (seed, hole, epoch); None when noiseless."""
+        nc = self.conf.noise
+        if nc.position_std == 0 and nc.velocity_std == 0:
+            return None
+        T = self.reference.n_steps
+        draws = [np.random.default_rng([self.conf.seed, int(h), epoch]).standard_normal((2, T, 3))
+                 for h in holes]
+        d = np.stack(draws, axis=2)  # (2, T, B, 3)
+        return nc.position_std * d[0], nc.velocity_std * d[1]
+
+    def scene_batch(self, holes: list[int]) -> SceneBatch:
+        return SceneBatch(self.model, self.holes[holes], nthread=self.nthread,
+                          frictionloss=np.broadcast_to(self.friction, (len(holes), self.model.nv)))
 
     def torque_primitive(self, batch_size: int) -> TorquePrimitive:
         lc = self.conf.learner
@@ -132,14 +157,15 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     while active:
         epoch += 1
         idx = np.array(active)
-        sim = SceneBatch(setup.model, setup.holes[[holes[k] for k in active]],
-                         nthread=setup.nthread)
+        batch_holes = [holes[k] for k in active]
+        sim = setup.scene_batch(batch_holes)
         tp = setup.torque_primitive(len(active))
         tp.weights = weights[idx]
         if not lc.reset_covariance:
             tp.covariance = covariance[idx]
-        ref = setup.reference.take([holes[k] for k in active])
-        ex = execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride)
+        ref = setup.reference.take(batch_holes)
+        ex = execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride,
+                     noise=setup.sensor_noise(batch_holes, epoch))
         weights[idx] = tp.weights
         covariance[idx] = tp.covariance
         now_converged = np.zeros(len(active), dtype=bool)

@@ -14,6 +14,10 @@ defaults:
 seed: 0
 nthread: 0             # MuJoCo threads for the batch (0: all cores); results do not depend on it
 resume: false          # true (with hydra.run.dir=<an interrupted run>): continue it
+noise:                 # drawn per seed (seed=...): sensor noise and joint friction
+  position_std: 5.0e-5 # m, on the measured tip position
+  velocity_std: 2.0e-3 # m/s, on the measured tip velocity
+  friction_spread: 0.1 # relative std of each joint's friction loss, one draw per seed
 log:
   rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
   mcap: true

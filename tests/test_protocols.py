@@ -69,9 +69,11 @@ def test_mcap_messages_match_the_epochs_table(learn_run):
     assert len(summaries) == executions
     merged = summaries.merge(epochs, on=["hole", "epoch"], suffixes=("_mcap", ""))
     assert np.allclose(merged["e_p_mcap"], merged["e_p"])
-    # the logged error is p_d - p, and the first sample is the start pose
+    # the logged error is the measured p_d - p: the true one plus sensor noise
     ts = log["/task_space"]
-    assert np.allclose(ts["error"], ts["desired"] - ts["actual"])
+    noise = ts["error"] - (ts["desired"] - ts["actual"])
+    assert 0 < np.abs(noise).max() < 6 * 5e-5  # noise.position_std, 6 sigma
+    assert abs(noise.std() - 5e-5) < 1e-5
     js = log["/joint_state"]
     assert np.allclose(js["t"][: 2 * LOGGED : 2], np.arange(LOGGED) * 0.02)
 

@@ -105,11 +105,17 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
 
     ref = setup.reference.take([cc.hole])
     holes = setup.holes[[cc.hole]]
+    # The robot the TP was learned on (this seed's friction), with sensor noise
+    # of an execution after learning: the same draw for every controller.
+    friction = setup.friction[None, :]
+    noise = setup.sensor_noise([cc.hole], epoch=0)
     for r in runs:  # the TP is executed as learned: learning=None
-        r.free = execute(SceneBatch(setup.model, holes, nthread=conf.nthread), ref, r.gains,
-                         _torque_primitive(setup, r.weights))
-        sim = collision.ObstacleBatch(obstacle_model, holes, nthread=conf.nthread)
-        r.hit = execute(sim, ref, r.gains, _torque_primitive(setup, r.weights))
+        r.free = execute(SceneBatch(setup.model, holes, nthread=conf.nthread,
+                                    frictionloss=friction),
+                         ref, r.gains, _torque_primitive(setup, r.weights), noise=noise)
+        sim = collision.ObstacleBatch(obstacle_model, holes, nthread=conf.nthread,
+                                      frictionloss=friction)
+        r.hit = execute(sim, ref, r.gains, _torque_primitive(setup, r.weights), noise=noise)
         r.forces = sim.forces()
         if r.forces.normal.shape[1] != ref.n_steps:  # the hook: execute() steps sim.step
             raise RuntimeError(f"the obstacle's sensors recorded {r.forces.normal.shape[1]} "

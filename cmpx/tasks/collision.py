@@ -213,8 +213,9 @@ class ObstacleBatch(SceneBatch):
     """A :class:`SceneBatch` of a scene with an obstacle that records the
     obstacle's sensors after every step (:meth:`forces`)."""
 
-    def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0):
-        super().__init__(model, holes, nthread=nthread)
+    def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0,
+                 frictionloss: np.ndarray | None = None):
+        super().__init__(model, holes, nthread=nthread, frictionloss=frictionloss)
         self._obs_sensordata = self.batch.bind("sensordata")
         adr = {name: int(model.sensor_adr[model.sensor(name).id])
                for name in (TOUCH_SENSOR, FORCE_SENSOR, TOOL_FORCE_SENSOR, DEPTH_SENSOR,
