@@ -120,7 +120,7 @@ class LearnerConf:
     kernel_width: float | None = None
     # Threshold on e_p (eq 21, summed over the steps of one execution, m);
     # calibrated once by `make calibrate` and frozen (configs/learner/default.yaml).
-    e_c: float = 23.34
+    e_c: float = 23.59
     max_epochs: int = 20
     reset_covariance: bool = True  # P = 1 at the start of every epoch
     # Cap on every P of eq 14 (NOT in the paper; null: eq 14 as printed). With
