@@ -30,6 +30,8 @@ def test_learn_writes_the_contract_files(learn_run):
     for name in ("epochs.csv", "summary.csv", "database.npz", "run.mcap", ".hydra/config.yaml"):
         assert (out / name).exists(), name
     assert "protocol learn" in done.stdout  # the final table
+    # the stability check of eq 19 for the gains runs first and is logged
+    assert "stability (eq 19): gamma = " in (out / "learn.log").read_text()
 
 
 def test_epoch_counts_follow_the_epochs_table(learn_run):

@@ -3,18 +3,21 @@ print its table."""
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
 import numpy as np
 
-from cmpx import protocols
+from cmpx import protocols, stability
 from cmpx.commands import InputError
 from cmpx.config import CmpxConf
 from cmpx.database import Database, DatabaseError
 from cmpx.learner import HoleResult, Setup
 from cmpx.output.previous import Previous
 from cmpx.output.recorder import RunRecorder
+
+log = logging.getLogger("cmpx")
 
 
 def load_database(conf: CmpxConf, n_dofs: int = 7) -> Database:
@@ -41,6 +44,9 @@ def expand(conf: CmpxConf, out_dir: Path) -> None:
 def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
     given = load_database(conf) if protocol == "loo" and conf.database.path else None
     start = time.perf_counter()
+    warning = stability.check(conf).warning()  # the criterion of eq 19 for these gains
+    if warning:  # on the console and in the run's log file
+        log.warning(warning)
     setup = Setup.from_conf(conf)
     previous = _previous(out_dir, setup) if conf.resume else None
 
