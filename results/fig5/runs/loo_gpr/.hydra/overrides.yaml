@@ -1,0 +1,2 @@
+- seed=0
+- database.path=results/fig5/runs/learn/database.npz

@@ -1,0 +1,3 @@
+- seed=0
+- database.path=results/fig5/runs/learn/database.npz
+- database.generalizer=mean
