@@ -148,3 +148,23 @@ def test_joblib_multirun_runs_two_jobs(cmpx):
     assert done.returncode == 0, done.stderr
     tables = [pd.read_csv(sweep / str(job) / "summary.csv") for job in (0, 1)]
     assert [int(t["seed"].iloc[0]) for t in tables] == [0, 1]
+
+
+def test_a_sweep_aggregates_into_one_table(cmpx):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
+    import aggregate_sweep
+
+    sweep = cmpx.cwd / "sweep"
+    done = cmpx("learn", "-m", "seed=0,1", *TINY[:-1], "learner.max_epochs=2", "log.mcap=false",
+                f"hydra.sweep.dir={sweep}")
+    assert done.returncode == 0, done.stderr
+    assert aggregate_sweep.main([str(sweep), "--out", str(cmpx.cwd / "agg")]) == 0
+    rows = pd.read_csv(cmpx.cwd / "agg" / "summary.csv")
+    assert sorted(rows["seed"].unique()) == [0, 1] and len(rows) == 4
+    table = pd.read_csv(cmpx.cwd / "agg" / "table.csv")
+    learn = table[table["protocol"] == "learn"].iloc[0]
+    assert learn["n"] == 4 and learn["mean_epochs"] == pytest.approx(rows["epochs"].mean())
+    assert (cmpx.cwd / "agg" / "fig5.png").stat().st_size > 0
