@@ -21,7 +21,7 @@ learner:
   alpha_t: 20.0
   beta_t: 20.0
   kernel_width: null
-  e_c: 23.34
+  e_c: 23.59
   max_epochs: 20
   reset_covariance: true
   max_covariance: 1.0
@@ -85,6 +85,10 @@ log:
   rate_hz: 100.0
   mcap: true
   progress: true
+noise:
+  position_std: 5.0e-05
+  velocity_std: 0.002
+  friction_spread: 0.1
 collide:
   hole: 12
   at: 0.7
