@@ -169,3 +169,16 @@ def test_fuzzed_malformed_overrides_exit_2_with_one_line(override, command, caps
     err = out.err.strip()
     assert err.startswith(f"cmpx {command}: ") and err.count("\n") == 0, err
     assert "Traceback" not in err
+
+
+def test_another_seed_draws_other_noise_and_friction(cmpx):
+    runs = {}
+    for seed in (0, 1):
+        run = cmpx.cwd / f"seed{seed}"
+        done = cmpx("learn", *TINY, "learner.max_epochs=2", "log.mcap=false", f"seed={seed}",
+                    f"hydra.run.dir={run}")
+        assert done.returncode == 0, done.stderr
+        runs[seed] = pd.read_csv(run / "epochs.csv").sort_values(["hole", "epoch"])
+    a, b = runs[0]["e_p"].to_numpy(), runs[1]["e_p"].to_numpy()
+    assert not (a == b).any()
+    assert abs(a - b).max() < 0.1 * a.max()  # small perturbations, the same task
