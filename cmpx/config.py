@@ -375,6 +375,13 @@ class CmpxConf:
     bench: BenchConf = field(default_factory=BenchConf)
 
 
+def default_conf() -> CmpxConf:
+    """The default configuration as dataclasses (the same as the YAML defaults:
+    tests/test_config.py checks it), for notebooks and tests."""
+    return CmpxConf(robot=RobotConf(), controller=ControllerConf(), learner=LearnerConf(),
+                    database=DatabaseConf(), task=TaskConf())
+
+
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
             "stability", "bench", "noise")
 

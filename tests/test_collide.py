@@ -8,14 +8,10 @@ import pytest
 
 from cmpx.commands.collide import BARE, CMP, COLUMNS, STIFF
 from cmpx.config import (
-    CmpxConf,
     CollideConf,
     ConfigError,
     ControllerConf,
-    DatabaseConf,
-    LearnerConf,
-    RobotConf,
-    TaskConf,
+    default_conf,
     validate,
 )
 from cmpx.execution import execute
@@ -23,8 +19,7 @@ from cmpx.sim.lwr4 import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
 from cmpx.tasks import collision
 from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains, scene_params
 
-CONF = CmpxConf(robot=RobotConf(), controller=ControllerConf(), learner=LearnerConf(),
-                database=DatabaseConf(), task=TaskConf())
+CONF = default_conf()
 HOLE = np.array([CONF.task.holes[CONF.collide.hole]])
 COMPLIANT = impedance_gains(ControllerConf())  # 500 N/m
 STIFF_GAINS = impedance_gains(ControllerConf(name="stiff", kp_pos=2500.0, kp_rot=150.0))

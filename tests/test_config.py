@@ -6,13 +6,13 @@ import pytest
 from hydra import compose, initialize_config_module
 
 from cmpx.config import (
-    CmpxConf,
     ConfigError,
     ControllerConf,
     DatabaseConf,
     LearnerConf,
     RobotConf,
     TaskConf,
+    default_conf,
     default_holes,
     register,
     spanning_order,
@@ -65,8 +65,7 @@ def test_spanning_order_of_any_layout():
 
 
 def test_validation_names_nested_keys():
-    conf = CmpxConf(robot=RobotConf(), controller=ControllerConf(), learner=LearnerConf(),
-                    database=DatabaseConf(), task=TaskConf())
+    conf = default_conf()
     conf.task.dmp.alpha_s = -1.0
     with pytest.raises(ConfigError, match=r"^task\.dmp\.alpha_s: must be > 0"):
         validate(conf)

@@ -1,26 +1,14 @@
 """experiments/long_run.py and experiments/deviations.py on a reduced task: their
 CSVs (and figures) are written and read back with the expected columns and rows."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pandas as pd
+from conftest import load_experiment
 
-ROOT = Path(__file__).resolve().parents[1]
 QUICK = ["experiment=quick", "task.only=[0]", "log.mcap=false"]
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-long_run = _load("long_run")
-deviations = _load("deviations")
+long_run = load_experiment("long_run")
+deviations = load_experiment("deviations")
 
 
 def test_long_run_writes_curves_past_convergence(tmp_path):

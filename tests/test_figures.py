@@ -7,16 +7,15 @@ non-blank PNGs, and refuse inputs lacking a column with one line and exit 2.
 """
 
 import csv
-import importlib.util
 import math
 import statistics
-import sys
 from pathlib import Path
 
 import matplotlib.image as mpimg
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = ("protocol", "seed", "hole", "x", "y", "order", "epochs", "converged", "initial",
@@ -24,16 +23,8 @@ COLUMNS = ("protocol", "seed", "hole", "x", "y", "order", "epochs", "converged",
 HOLES = {0: (0.45, 0.0), 1: (0.5, -0.05), 2: (0.5, 0.05), 3: (0.55, 0.0)}
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-fig4 = _load("fig4")
-fig5 = _load("fig5")
+fig4 = load_experiment("fig4")
+fig5 = load_experiment("fig5")
 
 # epochs per (protocol, generalizer, seed), holes 0..3; None marks a not-converged
 # hole, which the learner records at max_epochs (10 here)

@@ -151,12 +151,9 @@ def test_joblib_multirun_runs_two_jobs(cmpx):
 
 
 def test_a_sweep_aggregates_into_one_table(cmpx):
-    import sys
-    from pathlib import Path
+    from conftest import load_experiment
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
-    import aggregate_sweep
-
+    aggregate_sweep = load_experiment("aggregate_sweep")
     sweep = cmpx.cwd / "sweep"
     done = cmpx("learn", "-m", "seed=0,1", *TINY[:-1], "learner.max_epochs=2", "log.mcap=false",
                 f"hydra.sweep.dir={sweep}")

@@ -10,20 +10,14 @@ from scipy import signal
 
 from cmpx import stability as st
 from cmpx.config import (
-    CmpxConf,
     ConfigError,
-    ControllerConf,
-    DatabaseConf,
-    LearnerConf,
-    RobotConf,
     StabilityConf,
-    TaskConf,
+    default_conf,
     validate,
 )
 
 TF = st.TransferFunction
-CONF = CmpxConf(robot=RobotConf(), controller=ControllerConf(), learner=LearnerConf(),
-                database=DatabaseConf(), task=TaskConf())
+CONF = default_conf()
 
 
 def test_ratio_is_exactly_one_without_learning():
