@@ -182,3 +182,40 @@ def test_another_seed_draws_other_noise_and_friction(cmpx):
     a, b = runs[0]["e_p"].to_numpy(), runs[1]["e_p"].to_numpy()
     assert not (a == b).any()
     assert abs(a - b).max() < 0.1 * a.max()  # small perturbations, the same task
+
+
+def test_a_diverging_hole_is_marked_failed_and_the_others_finish(tmp_path, monkeypatch):
+    """A simulation that goes bad (here: NaN torques injected at one hole) is
+    marked failed in both tables with its reason; the other holes learn on, and
+    the command ends with a run-time error (exit 1) after writing everything."""
+    import numpy as np
+    from hydra import compose, initialize_config_module
+
+    from cmpx.commands import protocols as command
+    from cmpx.config import register, to_conf
+    from cmpx.sim.batch import SceneBatch
+
+    register()
+    with initialize_config_module("cmpx.configs", version_base="1.3"):
+        conf = to_conf(compose("learn", overrides=[*TINY, "log.mcap=false"]))
+    step = SceneBatch.step
+
+    def failing_step(self, tau):
+        far = np.isclose(self.holes[:, 0], 0.65)
+        if self._steps == 50 and far.any():
+            tau = tau.copy()
+            tau[far] = np.nan
+        step(self, tau)
+
+    monkeypatch.setattr(SceneBatch, "step", failing_step)
+    with pytest.raises(RuntimeError, match="diverged"):
+        command.learn(conf, tmp_path)
+    rows = pd.read_csv(tmp_path / "epochs.csv")
+    bad = rows[rows["hole"] == 12]
+    assert len(bad) == 1 and bad["failed"].all()
+    assert "non-finite torque at step 50" in bad["reason"].iloc[0]
+    others = rows[rows["hole"] != 12]
+    assert not others["failed"].any() and set(others["hole"]) == {0, 6}
+    summary = pd.read_csv(tmp_path / "summary.csv").set_index("hole")
+    assert summary.loc[12, "failed"] and not summary.loc[12, "converged"]
+    assert not summary.loc[[0, 6], "failed"].any()
