@@ -102,7 +102,6 @@ def simulate(conf: CmpxConf, grid: list[tuple[float, float]], holes: list[int], 
     """Learn every (grid point, hole) for ``epochs`` epochs in one batch."""
     from cmpx.execution import LearningGains, execute
     from cmpx.learner import Setup
-    from cmpx.sim.batch import SceneBatch
 
     setup = Setup.from_conf(conf)
     cases = [(a, b, h) for (a, b) in grid for h in holes]
@@ -110,7 +109,7 @@ def simulate(conf: CmpxConf, grid: list[tuple[float, float]], holes: list[int], 
     alpha = np.array([c[0] for c in cases], dtype=float)[:, None]
     beta = np.array([c[1] for c in cases], dtype=float)[:, None]
     hole_idx = [c[2] for c in cases]
-    sim = SceneBatch(setup.model, setup.holes[hole_idx], nthread=setup.nthread)
+    sim = setup.scene_batch(hole_idx)  # this seed's robot (joint friction)
     ref = setup.reference.take(hole_idx)
     tp = setup.torque_primitive(B)
     gains = LearningGains(alpha, beta)
@@ -121,7 +120,8 @@ def simulate(conf: CmpxConf, grid: list[tuple[float, float]], holes: list[int], 
         t0 = time.perf_counter()
         if conf.learner.reset_covariance:
             tp.reset_covariance()
-        ex = execute(sim, ref, setup.gains, tp, gains, stride)
+        ex = execute(sim, ref, setup.gains, tp, gains, stride,
+                     noise=setup.sensor_noise(hole_idx, epoch))
         failed |= ex.failed
         for b, (a, be, h) in enumerate(cases):
             rows.append({"variant": variant, "alpha_t": a, "beta_t": be, "hole": h,
