@@ -171,6 +171,11 @@ def check_inputs(command: str, conf) -> None:
     """What only the model or a file can tell, checked now so that it is bad
     input (exit 2) and not a run-time failure: the database the command will
     read, and that the arm can reach every selected hole."""
+    if command == "collide":
+        n = len(conf.task.holes)
+        if not 0 <= conf.collide.hole < n:
+            raise BadInput(f"collide.hole: index {conf.collide.hole} out of range for {n} "
+                           f"holes (0..{n - 1})")
     if command not in ("learn", "loo", "expand"):
         return
     from cmpx.tasks.peg_in_hole import unreachable_holes

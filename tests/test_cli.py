@@ -81,6 +81,8 @@ BAD = [
     (["task.holes=[[0.45,0.0]]", "task.hole_top_z=0.45"], "task.holes[0]"),  # hits the arm
     (["task.start=[2.0,0.0,0.4]"], "task.start"),
 ]
+BAD_COLLIDE = [(["collide.hole=13"], "out of range for 13 holes"),
+               (["collide.hole=-1"], "must be >= 0")]
 
 
 @pytest.mark.parametrize(("overrides", "key"), BAD, ids=[b[1] + ":" + b[0][-1] for b in BAD])
@@ -94,6 +96,16 @@ def test_bad_input_exits_2_with_one_line_naming_the_key(overrides, key, capsys, 
     assert key in err
     assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []  # no output directory
+
+
+@pytest.mark.parametrize(("overrides", "reason"), BAD_COLLIDE)
+def test_collide_hole_is_checked_before_any_output(overrides, reason, capsys, tmp_path,
+                                                   monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["collide", *overrides]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "collide.hole" in err and reason in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_typo_in_a_group_file_is_caught(cmpx, tmp_path):
