@@ -70,15 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BadInput as exc:
             print(f"cmpx {command}: {exc}", file=sys.stderr)
             return 2
-        if COMMANDS[command].entry is None and not _prints_config(rest):
-            print(f"cmpx {command}: not implemented yet (see the {COMMANDS[command].issue} "
-                  "issue); nothing was run", file=sys.stderr)
-            return 1
     return _run_hydra_app(command, rest)
-
-
-def _prints_config(args: Sequence[str]) -> bool:
-    return any(a in ("--cfg", "-c") or a.startswith("--cfg=") for a in args)
 
 
 class BadInput(Exception):

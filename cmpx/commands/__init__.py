@@ -24,14 +24,9 @@ class InputError(ValueError):
 @dataclass(frozen=True)
 class Command:
     summary: str
-    # "module:function", imported only when the command runs; None until the
-    # command's issue lands (the dispatcher then refuses to run it).
-    entry: str | None
-    issue: str = ""
+    entry: str  # "module:function", imported only when the command runs
 
     def run(self, conf: CmpxConf, out_dir: Path) -> None:
-        if self.entry is None:
-            raise RuntimeError(f"not implemented yet (see the {self.issue} issue)")
         module, function = self.entry.split(":")
         run: Callable[[CmpxConf, Path], None] = getattr(importlib.import_module(module), function)
         run(conf, out_dir)
@@ -45,9 +40,9 @@ COMMANDS: dict[str, Command] = {
     "expand": Command("protocol (c): grow the database hole by hole in task.order",
                       "cmpx.commands.protocols:expand"),
     "stability": Command("the stability check of eqs 18-20 (Fig. 1)",
-                         "cmpx.commands.stability:run", "reproduce-the-paper"),
+                         "cmpx.commands.stability:run"),
     "collide": Command("compliant CMP vs stiff control hitting an unforeseen obstacle",
-                       "cmpx.commands.collide:run", "reproduce-the-paper"),
+                       "cmpx.commands.collide:run"),
     "bench": Command("throughput benchmark of the batched learning loop",
-                     "cmpx.commands.bench:run", "performance"),
+                     "cmpx.commands.bench:run"),
 }
