@@ -69,6 +69,9 @@ def spanning_order(holes: list[list[float]]) -> list[int]:
     return order
 
 
+#: The implementations of the 1 kHz loop (cmpx.execution.execute's ``engine``).
+ENGINES = ("auto", "native", "numpy")
+
 @dataclass
 class RobotConf:
     """The arm (issue: simulation). Friction and damping are what, with the tool,
@@ -360,6 +363,9 @@ class CmpxConf:
 
     seed: int = 0
     nthread: int = 0  # MuJoCo threads of the batch (0: all cores); results do not depend on it
+    # The 1 kHz loop: "native" (C, run inside MuJoCo's step, cmpx/native/),
+    # "numpy" (the reference), or "auto" (native when a C compiler is there).
+    engine: str = "auto"
     # Continue an interrupted protocol in its run directory (hydra.run.dir=...):
     # finished holes are kept, unfinished ones are learned again from the start.
     resume: bool = False
@@ -431,6 +437,8 @@ def validate(conf: CmpxConf) -> None:
     """Range checks no type can express; raises ConfigError naming the key."""
     if conf.nthread < 0:
         raise ConfigError("nthread", f"must be >= 0, got {conf.nthread}")
+    if conf.engine not in ENGINES:
+        raise ConfigError("engine", f"must be one of {', '.join(ENGINES)}, got {conf.engine!r}")
     for name in SECTIONS:
         section = getattr(conf, name)
         section.check(f"{name}.")

@@ -22,12 +22,17 @@ sequence of :func:`orientation_error`, :meth:`TorquePrimitive.predict`,
 
 from __future__ import annotations
 
+import itertools
+import sys
 from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
+from cmpx import native
+from cmpx.config import ENGINES
 from cmpx.control import ImpedanceGains, impedance_torque
-from cmpx.control.impedance import ImpedanceWork, OrientationError
+from cmpx.control.impedance import ImpedanceWork, OrientationError, _gain_vectors
 from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import PEG_DOWN_MAT
@@ -87,6 +92,7 @@ def execute(
     learning: LearningGains | None = None,
     log_stride: int = 1,
     noise: tuple[np.ndarray, np.ndarray] | None = None,
+    engine: str = "auto",
 ) -> Execution:
     """Run the reference once on every simulation of ``sim`` from the start pose.
 
@@ -103,7 +109,12 @@ def execute(
             added to the measured tip position and velocity: the controller, the
             learner and e_p all see the measured values, as on the real robot; the
             logged ``p`` is the true position, the logged ``e`` the measured error.
+        engine: ``"native"``: the loop in C inside MuJoCo's step
+            (:mod:`cmpx.native`); ``"numpy"``: the loop below in numpy;
+            ``"auto"`` (default): native when it is available and ``sim``
+            steps plainly (:meth:`SceneBatch.steps_plainly`), else numpy.
     """
+    native_run = _use_native(sim, engine)
     B, T = sim.nsim, ref.n_steps
     if ref.p.shape[0] != B:
         raise ValueError(f"reference has {ref.p.shape[0]} simulations, the batch {B}")
@@ -143,10 +154,16 @@ def execute(
         schedule = tp.gain_schedule(psi, active)
         step_gains = None if schedule is None else schedule[0]
 
-    sim.reset()
+    if native_run:
+        sim.reset()
+        _native_loop(sim, ref, gains, tp, learning, log_stride, n_log, noise, errors, force,
+                     saturated, log, None if tp is None else (psi_n, psi, active),
+                     None if schedule is None else schedule[0])
+    else:
+        sim.reset()
     views = sim.state(copy=False)  # SceneBatch hands out the same views at every step
     Jt_pos = np.swapaxes(views.J[:, :3], 1, 2)
-    for j in range(T):
+    for j in range(0 if native_run else T):
         st = sim.state(copy=False)
         e = errors[j]
         e_pos = np.subtract(ref_p[j], st.p, out=e[:, :3])
@@ -200,3 +217,122 @@ def execute(
         reason=list(sim.reason),
         log=log,
     )
+
+
+_cookies = itertools.count(1)
+_warned: list[str] = []
+
+
+def _use_native(sim: SceneBatch, engine: str) -> bool:
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "numpy":
+        return False
+    if not sim.steps_plainly():
+        if engine == "native":
+            raise ValueError("engine='native' steps inside MuJoCo: it needs a SceneBatch whose "
+                             "step is not overridden, of a scene with userdata slots")
+        return False
+    if native.load() is None:
+        if engine == "native":
+            raise RuntimeError(f"the native loop is unavailable: {native.unavailable()}")
+        if not _warned:
+            _warned.append(native.unavailable())
+            print(f"cmpx: the native loop is unavailable ({native.unavailable()}); "
+                  "running the numpy loop (same results up to rounding, slower)",
+                  file=sys.stderr, flush=True)
+        return False
+    return True
+
+
+def _pointer(a: np.ndarray | None, dtype) -> int | None:
+    if a is None:
+        return None
+    if a.dtype != dtype or not a.flags.c_contiguous or not a.flags.writeable:
+        raise ValueError(f"native loop: an array is not C-contiguous writable {dtype}")
+    return a.ctypes.data
+
+
+def _native_loop(sim, ref, gains, tp, learning, log_stride, n_log, noise, errors, force,
+                 saturated, log, phase, step_gains) -> None:
+    """One execution in :mod:`cmpx.native`'s loop: the same records as the numpy
+    loop of :func:`execute` (``errors``, ``force``, ``saturated``, ``log``), the
+    TP updated in place; the batch stepped through the whole reference in one
+    call, MuJoCo calling the loop's control callback at every step."""
+    B, T, nu = sim.nsim, ref.n_steps, sim.model.nu
+    f64, i32 = np.float64, np.int32
+    keep = []  # every array the struct points into, alive until the call returns
+
+    def arr(a, dtype=f64):
+        a = np.ascontiguousarray(a, dtype=dtype)
+        if not a.flags.writeable:
+            a = a.copy()
+        keep.append(a)
+        return _pointer(a, dtype)
+
+    L = native.Loop()
+    L.cookie = float(next(_cookies))
+    L.nsim, L.nv, L.nsteps, L.log_stride, L.nlog = B, nu, T, log_stride, n_log
+    L.tip_site, L.hole_top_site, L.root_body, L.sensor_adr = sim.native_ids
+    k, root, damping = _gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
+    L.kp[:], L.root[:], L.damping[:], L.kn = list(k), list(root), list(damping), gains.kn
+    if nu > native.NMAX:
+        raise ValueError(f"native loop: at most {native.NMAX} joints, got {nu}")
+    L.tau_limit[:nu] = [float(x) for x in sim.tau_limit]
+    L.orient_map[:] = OrientationError(PEG_DOWN_MAT)._map.ravel().tolist()
+    L.ref_p = arr(np.swapaxes(ref.p, 0, 1))
+    L.ref_v = arr(np.swapaxes(ref.pd, 0, 1))
+    if noise is not None:
+        L.noise_p, L.noise_v = arr(noise[0]), arr(noise[1])
+    if tp is not None:
+        psi_n, psi, active = phase
+        L.nkernels = tp.n_kernels
+        L.psi_n, L.active, L.psi = arr(psi_n), arr(active, np.uint8), arr(psi)
+        L.weights = _pointer(tp.weights, f64)
+        L.covariance = _pointer(tp.covariance, f64)
+        if learning is not None:
+            L.learn = 1
+            # scalars or per-simulation (B, 1) gains (a gain sweep in one batch)
+            L.alpha = arr(np.broadcast_to(np.asarray(learning.alpha_t, dtype=f64), (B, 3)))
+            L.beta = arr(np.broadcast_to(np.asarray(learning.beta_t, dtype=f64), (B, 3)))
+            L.forgetting = tp.forgetting
+            L.has_cap = tp.max_covariance is not None
+            L.cap = tp.max_covariance or 0.0
+            if step_gains is not None:
+                L.gain = arr(step_gains)
+    L.errors, L.force = _pointer(errors, f64), _pointer(force, f64)
+    L.saturated = _pointer(saturated, np.int64)
+    for name in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth"):
+        setattr(L, "log_" + {"q_dot": "qd", "contact_force": "force"}.get(name, name),
+                _pointer(log[name], f64))
+    step, fail_kind, fail_step = np.zeros(B, i32), np.zeros(B, i32), np.zeros(B, i32)
+    expected = np.zeros(B)
+    L.step, L.fail_kind, L.fail_step = arr(step, i32), arr(fail_kind, i32), arr(fail_step, i32)
+    L.expected_time, L.warnings = arr(expected), arr(np.zeros(B, i32), i32)
+    L.basis = arr(np.zeros((B, 36)))
+
+    sim.userdata[:, 0] = np.arange(B)
+    sim.userdata[:, 1] = L.cookie
+    if T:
+        with native.control_callback(L):
+            sim.batch.step(nstep=T, stage=mujoco.mjtStage.mjSTAGE_VEL)
+    sim.userdata[:, 1] = 0.0
+    if not np.all(step == T):
+        raise RuntimeError(f"native loop: MuJoCo ran the control callback {step.min()}.."
+                           f"{step.max()} times of {T}")
+    # as SceneBatch.step: the first failure of each simulation, with its step
+    for b in np.flatnonzero(fail_kind != native.FAIL_NONE):
+        if sim.failed[b]:
+            continue
+        sim.failed[b] = True
+        if fail_kind[b] == native.FAIL_TORQUE:
+            sim.reason[b] = f"non-finite torque at step {fail_step[b]}"
+        else:
+            sim.reason[b] = (f"MuJoCo found the state unstable at step {fail_step[b]} "
+                             "(NaN/Inf or huge qacc/qvel) and reset it")
+    after = (sim.time != expected) | ~np.all(np.isfinite(sim.qvel), axis=1)
+    for b in np.flatnonzero(after & ~sim.failed):
+        sim.failed[b] = True
+        sim.reason[b] = (f"MuJoCo found the state unstable at step {T} "
+                         "(NaN/Inf or huge qacc/qvel) and reset it")
+    sim._steps += T

@@ -80,6 +80,7 @@ class Setup:
     dmp_weights: np.ndarray  # (H, 3, N_dmp), each hole's position DMP (w_q of eq 22)
     friction: np.ndarray  # (n,) [Nm], this seed's joint friction loss
     nthread: int = 0
+    engine: str = "auto"  # the loop implementation, see cmpx.execution.execute
 
     @classmethod
     def from_conf(cls, conf: CmpxConf) -> Setup:
@@ -96,7 +97,7 @@ class Setup:
                    reference=reference, gains=impedance_gains(conf.controller),
                    dmp_weights=np.array(dmp.weights_), friction=friction,
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t),
-                   log_stride=stride, nthread=conf.nthread)
+                   log_stride=stride, nthread=conf.nthread, engine=conf.engine)
 
     def sensor_noise(self, holes: list[int], epoch: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Position and velocity noise (T, B, 3) for these holes in this epoch, each
@@ -165,7 +166,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
             tp.covariance = covariance[idx]
         ref = setup.reference.take(batch_holes)
         ex = execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride,
-                     noise=setup.sensor_noise(batch_holes, epoch))
+                     noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
         weights[idx] = tp.weights
         covariance[idx] = tp.covariance
         now_converged = np.zeros(len(active), dtype=bool)

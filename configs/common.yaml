@@ -13,6 +13,7 @@ defaults:
 
 seed: 0
 nthread: 0             # MuJoCo threads for the batch (0: all cores); results do not depend on it
+engine: auto           # the 1 kHz loop: native (C inside MuJoCo's step), numpy, or auto (native if a C compiler is found)
 resume: false          # true (with hydra.run.dir=<an interrupted run>): continue it
 noise:                 # drawn per seed (seed=...): sensor noise and joint friction
   position_std: 5.0e-5 # m, on the measured tip position

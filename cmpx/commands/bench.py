@@ -4,12 +4,16 @@ In one process, for each batch size of ``bench.sizes`` (the selected holes
 repeated, as holes x seeds: the seed does not change a simulation), on
 ``nthread`` MuJoCo threads:
 
-* ``bare``: the batch stepped and nothing else (:meth:`mujoco.batch.Batch.step`
-  with the stage the loop uses), replaying the torques the loop applied, so
-  that the physics (contacts included) is the loop's own;
+* ``bare``: the batch stepped and nothing else, replaying the torques the
+  loop applied, so that the physics (contacts included) is the loop's own;
+  the faster of MuJoCo's two ways, a Python loop of
+  :meth:`mujoco.batch.Batch.step` (with the stage the loop uses) and one
+  :meth:`mujoco.batch.Batch.rollout` of the whole torque sequence;
 * ``loop``: the full learning loop, :func:`cmpx.execution.execute` with the
   TP learning online (controller, TP update, error, logging at the default
-  ``log.rate_hz``), from a fresh TP;
+  ``log.rate_hz``), from a fresh TP, in the configured ``engine`` (native:
+  the loop in C inside MuJoCo's step; the numpy loop is timed once more at
+  ``sizes[0]`` for reference);
 
 and once, at ``sizes[0]`` simulations,
 
@@ -35,6 +39,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from cmpx import native
 from cmpx.config import CmpxConf
 from cmpx.control import impedance_torque, orientation_error
 from cmpx.execution import execute
@@ -55,9 +60,10 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     full_steps = setup.reference.n_steps
     steps = full_steps if bc.steps is None else min(bc.steps, full_steps)
     dt = setup.conf.robot.timestep
+    engine = "native" if conf.engine != "numpy" and native.load() is not None else "numpy"
     print(f"cmpx bench: {len(selected)} holes, {steps} steps of {dt * 1e3:g} ms per measurement "
           f"(an epoch is {full_steps}), best of {bc.repeats}, nthread={conf.nthread}"
-          f"{' (all cores)' if conf.nthread == 0 else ''}", flush=True)
+          f"{' (all cores)' if conf.nthread == 0 else ''}, loop engine {engine}", flush=True)
 
     # The torques the loop applies, recorded once for the distinct holes (a
     # simulation's trajectory does not depend on its batch-mates).
@@ -77,11 +83,14 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
                          nthread=setup.nthread)
         nthread = sim.batch.nthread
         tau = np.ascontiguousarray(np.swapaxes(recorded[which], 0, 1))  # (steps, size, n)
-        bare, loop = [], []
+        stepped, rolled, loop = [], [], []
         for _ in range(bc.repeats):
-            bare.append(_time_bare(sim, tau))
-            loop.append(_time_loop(sim, ref, setup))
-        best_bare, best_loop = min(bare), min(loop)
+            stepped.append(_time_bare(sim, tau))
+            rolled.append(_time_rollout(sim, tau))
+            loop.append(_time_loop(sim, ref, setup, engine))
+        best_bare, best_loop = min(min(stepped), min(rolled)), min(loop)
+        print(f"  {'':<6} {'':>5} bare by Batch.step {size * steps / min(stepped):.0f}, "
+              f"by Batch.rollout {size * steps / min(rolled):.0f} sim-steps/s")
         per_step[size] = best_loop / steps
         for case, seconds in (("bare", best_bare), ("loop", best_loop)):
             rows.append({"case": case, "nsim": size, "nthread": nthread,
@@ -94,14 +103,20 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
 
     size0 = bc.sizes[0]
     which = np.resize(np.arange(len(selected)), size0)
-    # Where the loop's time goes: once more at sizes[0], timing MuJoCo's step inside it.
-    sim = SceneBatch(setup.model, setup.holes[[selected[k] for k in which]], nthread=setup.nthread)
-    ref = _first_steps(setup.reference.take([selected[k] for k in which]), steps)
-    physics, total = _time_loop_split(sim, ref, setup)
-    print(f"  in the loop at nsim={size0}: MuJoCo's step {physics / steps * 1e6:.1f} us/step, "
-          f"the rest (controller, TP, errors, logging, checks) "
-          f"{(total - physics) / steps * 1e6:.1f} us/step")
-    del sim
+    bare0 = next(r["sim_steps_per_s"] for r in rows if r["case"] == "bare" and r["nsim"] == size0)
+    loop0 = next(r["sim_steps_per_s"] for r in rows if r["case"] == "loop" and r["nsim"] == size0)
+    overhead = (size0 / loop0 - size0 / bare0) * 1e6
+    print(f"  at nsim={size0}: the physics {size0 / bare0 * 1e6:.1f} us per batch step, the "
+          f"controller, TP, errors and logging on top of it {overhead:.1f} us")
+    if engine == "native":  # the reference implementation, for comparison
+        sim = SceneBatch(setup.model, setup.holes[[selected[k] for k in which]],
+                         nthread=setup.nthread)
+        ref = _first_steps(setup.reference.take([selected[k] for k in which]), steps)
+        plain = min(_time_loop(sim, ref, setup, "numpy") for _ in range(bc.repeats))
+        rate = size0 * steps / plain
+        print(f"  {'numpy':<6} {size0:>5} {rate:>12.0f} {plain / steps * 1e6:>14.1f} "
+              f"{rate / bare0:>10.3f}   (engine=numpy, for reference; not in the CSV)")
+        del sim
     naive_steps = min(bc.naive_steps, steps)
     naive = _time_naive(setup, [selected[k] for k in which], naive_steps)
     naive_rate = size0 * naive_steps / naive
@@ -154,30 +169,23 @@ def _time_bare(sim: SceneBatch, tau: np.ndarray) -> float:
     return time.perf_counter() - start
 
 
-def _time_loop(sim: SceneBatch, ref: Reference, setup: Setup) -> float:
-    """Seconds of one learning execution from a fresh TP."""
-    tp = setup.torque_primitive(sim.nsim)
+def _time_rollout(sim: SceneBatch, tau: np.ndarray) -> float:
+    """Seconds of one Batch.rollout through the recorded torques (steps, B, n)."""
+    sim.reset()
+    control = np.ascontiguousarray(np.swapaxes(tau, 0, 1))  # (B, steps, n)
+    out = {"qpos": np.zeros((sim.nsim, len(tau), sim.model.nq))}  # the smallest record
     start = time.perf_counter()
-    execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride)
+    sim.batch.rollout(nstep=len(tau), control=control,
+                      control_spec=int(mujoco.mjtState.mjSTATE_CTRL), record=["qpos"], out=out)
     return time.perf_counter() - start
 
 
-def _time_loop_split(sim: SceneBatch, ref: Reference, setup: Setup) -> tuple[float, float]:
-    """(seconds inside MuJoCo's step, seconds in all) of one learning execution."""
-    batch = sim.batch
-    step, inside = batch.step, [0.0]
-
-    def timed(*args, **kwargs):
-        start = time.perf_counter()
-        step(*args, **kwargs)
-        inside[0] += time.perf_counter() - start
-
-    batch.step = timed
-    try:
-        total = _time_loop(sim, ref, setup)
-    finally:
-        del batch.step
-    return inside[0], total
+def _time_loop(sim: SceneBatch, ref: Reference, setup: Setup, engine: str) -> float:
+    """Seconds of one learning execution from a fresh TP."""
+    tp = setup.torque_primitive(sim.nsim)
+    start = time.perf_counter()
+    execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride, engine=engine)
+    return time.perf_counter() - start
 
 
 def _time_naive(setup: Setup, holes: list[int], steps: int) -> float:

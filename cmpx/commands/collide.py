@@ -112,10 +112,13 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     for r in runs:  # the TP is executed as learned: learning=None
         r.free = execute(SceneBatch(setup.model, holes, nthread=conf.nthread,
                                     frictionloss=friction),
-                         ref, r.gains, _torque_primitive(setup, r.weights), noise=noise)
+                         ref, r.gains, _torque_primitive(setup, r.weights), noise=noise,
+                         engine=conf.engine)
         sim = collision.ObstacleBatch(obstacle_model, holes, nthread=conf.nthread,
                                       frictionloss=friction)
-        r.hit = execute(sim, ref, r.gains, _torque_primitive(setup, r.weights), noise=noise)
+        # the obstacle's forces are recorded step by step in Python: its own loop
+        r.hit = execute(sim, ref, r.gains, _torque_primitive(setup, r.weights), noise=noise,
+                        engine="numpy" if conf.engine == "numpy" else "auto")
         r.forces = sim.forces()
         if r.forces.normal.shape[1] != ref.n_steps:  # the hook: execute() steps sim.step
             raise RuntimeError(f"the obstacle's sensors recorded {r.forces.normal.shape[1]} "

@@ -21,6 +21,7 @@ from cmpx.database import Database
 from cmpx.learner import EpochReport, HoleResult
 from cmpx.output.mcap_log import McapLog
 from cmpx.output.previous import Previous
+from cmpx.output.signals import deferred_interrupts
 from cmpx.output.tables import EPOCH_COLUMNS, SUMMARY_COLUMNS, AppendCsv, write_csv_atomic
 
 log = logging.getLogger("cmpx")
@@ -90,13 +91,15 @@ class RunRecorder:
                 "saturated_steps": int(ex.saturated_steps[b]),
                 "failed": bool(ex.failed[b]), "reason": ex.reason[b],
             })
-        # The MCAP first: a row in epochs.csv then means its epoch is flushed there too.
-        if self.mcap is not None:
-            start = time.perf_counter()
-            self.mcap.write_execution(report.holes, report.epochs, ex.log, rows,
-                                      report.duration)
-            self.logging_seconds += time.perf_counter() - start
-        self.epochs_csv.write(rows)
+        # The MCAP first: a row in epochs.csv then means its epoch is flushed there
+        # too; an interrupt waits until both have the epoch.
+        with deferred_interrupts():
+            if self.mcap is not None:
+                start = time.perf_counter()
+                self.mcap.write_execution(report.holes, report.epochs, ex.log, rows,
+                                          report.duration)
+                self.logging_seconds += time.perf_counter() - start
+            self.epochs_csv.write(rows)
         learning = len(report.holes) - int(report.converged.sum())
         self.progress.show(
             f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "

@@ -36,6 +36,7 @@ from cmpx.sim.scene import (
     PEG_TIP_SITE,
     START_KEY,
     TOOL_BODY,
+    USERDATA_SLOTS,
     hole_body_id,
     hole_body_positions,
 )
@@ -134,6 +135,8 @@ class SceneBatch:
         self._cdof, self._subtree_com = b.bind("cdof"), b.bind("subtree_com")
         self._M, self._sensordata = b.bind("M"), b.bind("sensordata")
         self._M_dense = np.zeros((self.nsim, model.nv, model.nv))
+        # (simulation index, cookie) per simulation, for the native loop's callback
+        self.userdata = b.bind("userdata") if model.nuserdata >= USERDATA_SLOTS else None
         # Views into the bound fields and the work arrays, made once: bound fields
         # are updated in place by every call, so these stay live.
         B = self.nsim
@@ -150,6 +153,18 @@ class SceneBatch:
         self.failed = np.zeros(self.nsim, dtype=bool)
         self.reason = [""] * self.nsim
         self._steps = 0
+
+    @property
+    def native_ids(self) -> tuple[int, int, int, int]:
+        """(peg tip site, hole top site, arm root body, contact sensor address):
+        where the native loop reads the tip, the depth and the contact force."""
+        return self._tip, self._hole_top, self._root, int(self._sensor)
+
+    def steps_plainly(self) -> bool:
+        """True if stepping is :meth:`SceneBatch.step` itself (not overridden or
+        patched, e.g. to record per-step sensors) and the model has the userdata
+        slots: then the native loop, which steps inside MuJoCo, may run it."""
+        return self.userdata is not None and type(self).step is _PLAIN_STEP
 
     def reset(self) -> None:
         """Every simulation to the start keyframe (peg tip at the start pose, at rest)."""
@@ -232,3 +247,6 @@ class SceneBatch:
             self.failed[k] = True
             self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
                               "(NaN/Inf or huge qacc/qvel) and reset it")
+
+
+_PLAIN_STEP = SceneBatch.step

@@ -51,6 +51,7 @@ TOOL_TOUCH_SITE = "tool_touch"
 CONTACT_SENSOR = "tool_contact_force"
 TABLE_GEOM = "table"
 START_KEY = "start"
+USERDATA_SLOTS = 2
 
 #: Centre of the 13-hole diamond in the base frame [m] and its grid spacing [m].
 DEFAULT_HOLE_CENTRE = (0.55, 0.0)
@@ -182,6 +183,9 @@ def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
     c = p.contact
     spec = new_spec(c.timestep)
     spec.modelname = "lwr4_peg_in_hole"
+    # Two userdata slots (simulation index, execution cookie): how the native
+    # loop's control callback tells which simulation MuJoCo is stepping.
+    spec.nuserdata = USERDATA_SLOTS
     opt = spec.option
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC  # true Coulomb cone for the sliding peg
     opt.impratio = c.impratio

@@ -1,0 +1,34 @@
+"""Holding Ctrl-C and SIGTERM back while one epoch's records are written.
+
+An interrupt raises KeyboardInterrupt wherever the main thread is; landing
+between the MCAP messages of an epoch and its row in epochs.csv it would
+leave the two files disagreeing about which epochs finished. Inside
+:func:`deferred_interrupts` a SIGINT or SIGTERM is remembered instead and
+raised as KeyboardInterrupt when the block ends (a few milliseconds later).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def deferred_interrupts():
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals only reach the main thread's handlers
+        return
+    received: list[int] = []
+    before = {s: signal.getsignal(s) for s in _SIGNALS}
+    for s in _SIGNALS:
+        signal.signal(s, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+    if received:
+        raise KeyboardInterrupt(f"signal {received[0]} while writing an epoch's records")

@@ -1,0 +1,185 @@
+"""The native loop (cmpx/native/loop.c, run by MuJoCo as its control callback)
+against the numpy loop of cmpx.execution: the same numbers up to rounding, on
+every path the learner uses; and its failure handling and fallback."""
+
+import numpy as np
+import pytest
+
+from cmpx import native
+from cmpx.config import ControllerConf, TaskConf
+from cmpx.execution import LearningGains, execute
+from cmpx.primitives import TorquePrimitive
+from cmpx.sim import DEFAULT_HOLES, compile_scene
+from cmpx.sim.batch import SceneBatch
+from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
+
+pytestmark = pytest.mark.skipif(native.load() is None, reason="no C compiler")
+
+HOLES = DEFAULT_HOLES[[0, 6, 12]]
+
+
+@pytest.fixture(scope="module")
+def scene():
+    model = compile_scene()
+    task = TaskConf(t_approach=0.3, t_insert=0.2, t_hold=0.1)
+    ref = hole_reference(task, HOLES, 0.001)[0]
+    return model, ref, impedance_gains(ControllerConf())
+
+
+def _tp(ref, B=3):
+    return TorquePrimitive(batch_size=B, s_eps=float(ref.s[-1]), max_covariance=1.0)
+
+
+def _noise(T, B, seed=3):
+    rng = np.random.default_rng(seed)
+    return 5e-5 * rng.standard_normal((T, B, 3)), 2e-3 * rng.standard_normal((T, B, 3))
+
+
+def _both(scene, prepare=None, learning=LearningGains(20.0, 20.0), noise=True, tp=True,
+          stride=1):
+    model, ref, gains = scene
+    holes = HOLES
+    out = {}
+    for engine in ("numpy", "native"):
+        torque = _tp(ref, len(holes)) if tp else None
+        if prepare is not None:
+            prepare(torque)
+        ex = execute(SceneBatch(model, holes, nthread=1), ref, gains, torque,
+                     learning if tp else None, log_stride=stride,
+                     noise=_noise(ref.n_steps, len(holes)) if noise else None, engine=engine)
+        out[engine] = (ex, torque)
+    return out
+
+
+def _agree(out, rtol=1e-9):
+    (a, tp_a), (b, tp_b) = out["numpy"], out["native"]
+    np.testing.assert_allclose(b.e_p, a.e_p, rtol=rtol)
+    np.testing.assert_allclose(b.max_error, a.max_error, rtol=rtol)
+    np.testing.assert_array_equal(b.saturated_steps, a.saturated_steps)
+    for name in a.log:
+        scale = max(1.0, float(np.abs(a.log[name]).max()))
+        np.testing.assert_allclose(b.log[name], a.log[name], rtol=0, atol=1e-9 * scale,
+                                   err_msg=name)
+    if tp_a is not None:
+        np.testing.assert_allclose(tp_b.weights, tp_a.weights, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(tp_b.covariance, tp_a.covariance, rtol=1e-12)
+    assert not a.failed.any() and not b.failed.any()
+
+
+def test_the_native_loop_computes_what_the_numpy_loop_computes(scene):
+    out = _both(scene)
+    _agree(out)
+    ex, tp = out["native"]
+    assert np.abs(tp.weights).max() > 0.1  # it learned something
+    assert ex.log["tau_f"].any()
+
+
+def test_without_a_torque_primitive_and_noise(scene):
+    _agree(_both(scene, tp=False, noise=False))
+
+
+def test_a_covariance_that_differs_over_the_batch_takes_eq_14_step_by_step(scene):
+    def prepare(tp):  # not uniform: gain_schedule() cannot run eq 14 ahead
+        tp.covariance = np.random.default_rng(1).uniform(0.2, 1.0, tp.covariance.shape)
+        tp.weights = 0.5
+    out = _both(scene, prepare=prepare)
+    _agree(out)
+    assert not np.allclose(out["native"][1].covariance, 1.0)
+
+
+def test_per_simulation_learning_gains(scene):
+    gains = LearningGains(np.array([[5.0], [20.0], [40.0]]), np.array([[20.0], [5.0], [0.0]]))
+    out = _both(scene, learning=gains, stride=7)
+    _agree(out)
+    # the gains reach the simulations they belong to: another order, other weights
+    w = out["native"][1].weights
+    assert not np.allclose(w[0], w[1])
+
+
+def test_results_are_bit_identical_at_any_thread_count_and_batch(scene):
+    model, ref, gains = scene
+
+    def run(holes, nthread):
+        tp = _tp(ref, len(holes))
+        r = ref.take([int(np.flatnonzero((HOLES == h).all(axis=1))[0]) for h in holes])
+        ex = execute(SceneBatch(model, holes, nthread=nthread), r, gains, tp,
+                     LearningGains(20.0, 20.0), engine="native")
+        return ex, tp
+
+    (one, tp1), (two, tp2) = run(HOLES, 1), run(HOLES, 2)
+    (alone, tp_alone) = run(HOLES[2:], 1)
+    for name in one.log:
+        assert np.array_equal(one.log[name], two.log[name]), name
+        assert np.array_equal(one.log[name][2:], alone.log[name]), name
+    assert np.array_equal(tp1.weights, tp2.weights)
+    assert np.array_equal(tp1.weights[2:], tp_alone.weights)
+
+
+def test_a_non_finite_torque_fails_that_simulation_only(scene):
+    model, ref, gains = scene
+    tp = _tp(ref)
+    tp.weights[1, :, 3] = np.nan
+    sim = SceneBatch(model, HOLES, nthread=2)
+    ex = execute(sim, ref, gains, tp, LearningGains(20.0, 20.0), engine="native")
+    assert ex.failed.tolist() == [False, True, False]
+    assert ex.reason[1] == "non-finite torque at step 0"
+    clean = _tp(ref)
+    ok = execute(SceneBatch(model, HOLES, nthread=1), ref, gains, clean,
+                 LearningGains(20.0, 20.0), engine="native")
+    assert np.array_equal(ex.e_p[[0, 2]], ok.e_p[[0, 2]])
+    # MuJoCo's callback slot is given back
+    assert native._mjcb_control().value is None
+
+
+def test_an_overridden_step_runs_the_numpy_loop(scene):
+    model, ref, gains = scene
+    calls = []
+
+    class Recording(SceneBatch):
+        def step(self, tau):
+            calls.append(1)
+            super().step(tau)
+
+    execute(Recording(model, HOLES, nthread=1), ref, gains, engine="auto")
+    assert len(calls) == ref.n_steps
+    with pytest.raises(ValueError, match="native"):
+        execute(Recording(model, HOLES, nthread=1), ref, gains, engine="native")
+    with pytest.raises(ValueError, match="engine"):
+        execute(SceneBatch(model, HOLES, nthread=1), ref, gains, engine="fortran")
+
+
+def test_without_a_compiler_auto_falls_back_to_numpy(scene, tmp_path, monkeypatch, capsys):
+    from cmpx import execution
+
+    model, ref, gains = scene
+    monkeypatch.setattr(native, "_state", {})
+    monkeypatch.setattr(execution, "_warned", [])
+    monkeypatch.setenv("CMPX_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("CC", "no-such-cc")
+    monkeypatch.setenv("PATH", str(tmp_path))  # and no cc/gcc/clang either
+    assert native.load() is None
+    assert "no C compiler" in native.unavailable()
+    ex = execute(SceneBatch(model, HOLES, nthread=1), ref, gains, engine="auto")
+    assert not ex.failed.any()
+    assert "numpy loop" in capsys.readouterr().err
+    with pytest.raises(RuntimeError, match="unavailable"):
+        execute(SceneBatch(model, HOLES, nthread=1), ref, gains, engine="native")
+    assert not list(tmp_path.glob("*.so"))
+
+
+def test_the_library_is_built_once_into_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setattr(native, "_state", {})
+    monkeypatch.setenv("CMPX_CACHE_DIR", str(tmp_path))
+    assert native.load() is not None
+    built = list(tmp_path.glob("loop-*.so"))
+    assert len(built) == 1
+    stamp = built[0].stat().st_mtime_ns
+    monkeypatch.setattr(native, "_state", {})
+    assert native.load() is not None
+    assert built[0].stat().st_mtime_ns == stamp and len(list(tmp_path.iterdir())) == 1
+
+
+def test_engine_is_checked_at_start(cmpx):
+    out = cmpx("learn", "engine=fortran")
+    assert out.returncode == 2
+    assert "engine" in out.stderr and len(out.stderr.strip().splitlines()) == 1
