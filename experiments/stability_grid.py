@@ -121,7 +121,7 @@ def simulate(conf: CmpxConf, grid: list[tuple[float, float]], holes: list[int], 
         if conf.learner.reset_covariance:
             tp.reset_covariance()
         ex = execute(sim, ref, setup.gains, tp, gains, stride,
-                     noise=setup.sensor_noise(hole_idx, epoch))
+                     noise=setup.sensor_noise(hole_idx, epoch), engine=setup.engine)
         failed |= ex.failed
         for b, (a, be, h) in enumerate(cases):
             rows.append({"variant": variant, "alpha_t": a, "beta_t": be, "hole": h,
