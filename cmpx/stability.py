@@ -720,8 +720,9 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
 #: ("cache" entry) here.
 CACHE: dict[str, dict[str, dict[str, Any]]] = {
     "plant": {
-        # identified 2026-12-13 at the defaults: T fit 91.5 % (88.9 % held out)
-        "56f8b97d9f3d1530": {
+        # identified 2026-12-13 at the defaults: T fit 91.5 % (88.9 % held out); the same
+        # numbers since the scene got its userdata slots (a new fingerprint)
+        "e102c414fee48fd5": {
             "closed_loop": {"num": [35.944018802053094],
                             "den": [1.0, 204.20365464554206, 5405.601355050078,
                                     19673.9639578327]},

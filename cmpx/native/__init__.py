@@ -4,7 +4,8 @@
 (so the struct layout is the one the running library has) with the system C
 compiler, once per source / MuJoCo / compiler combination, into a cache
 directory (``$CMPX_CACHE_DIR``, else ``$XDG_CACHE_HOME/cmpx``, else
-``~/.cache/cmpx``), and loads it with ctypes. Without a compiler it returns
+``~/.cache/cmpx``; a temporary directory if that is read-only), and loads it
+with ctypes. Without a compiler it returns
 None and says why: :mod:`cmpx.execution` then runs its numpy loop, which
 computes the same numbers up to rounding.
 
@@ -121,9 +122,15 @@ def load():
         for header in sorted((_include_dir() / "mujoco").glob("*.h")):
             key.update(header.read_bytes())
         key.update(" ".join([*cc, *CFLAGS, mujoco.__version__, sys.platform]).encode())
-        target = cache_dir() / f"loop-{key.hexdigest()[:16]}.so"
+        name = f"loop-{key.hexdigest()[:16]}.so"
+        target = cache_dir() / name
         if not target.exists():
-            _build(target, cc)
+            try:
+                _build(target, cc)
+            except PermissionError:  # a read-only home: the temporary directory
+                target = Path(tempfile.gettempdir()) / f"cmpx-{os.getuid()}" / name
+                if not target.exists():
+                    _build(target, cc)
         lib = ctypes.CDLL(str(target))
         if lib.cmpx_abi() != ctypes.sizeof(Loop):
             raise OSError(f"{target}: struct size {lib.cmpx_abi()} != {ctypes.sizeof(Loop)}")
