@@ -1,5 +1,6 @@
 seed: 0
 nthread: 0
+engine: auto
 resume: false
 robot:
   name: lwr4
