@@ -19,7 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from cmpx.config import spanning_order
-from cmpx.database import Database, estimate_initial, make_generalizer
+from cmpx.database import Database
 from cmpx.learner import EpochReport, HoleResult, Setup, learn_holes
 
 
@@ -67,6 +67,8 @@ def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol:
 
 
 def generalizer(setup: Setup):
+    from cmpx.database.generalize import make_generalizer  # scikit-learn, on first use
+
     d = setup.conf.database
     params = {"gpr": {"n_restarts_optimizer": d.gpr_restarts, "random_state": setup.conf.seed},
               "lwr": {"bandwidth": d.lwr_bandwidth}, "mean": {}}[d.generalizer]
@@ -104,6 +106,8 @@ def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None =
 def loo(setup: Setup, recorder: Recorder, db: Database,
         done: dict[int, HoleResult] | None = None) -> list[HoleResult]:
     """Protocol (b) on the database ``db`` of protocol (a)'s TPs."""
+    from cmpx.database.generalize import estimate_initial
+
     done = dict(done or {})
     holes = [k for k in selected_holes(setup) if k not in done]
     name = setup.conf.database.generalizer
@@ -124,6 +128,8 @@ def expand(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None 
            db: Database | None = None) -> tuple[list[HoleResult], Database]:
     """Protocol (c): sequential over ``expansion_order``; the database grows.
     ``done``/``db``: the holes already finished and the database they built."""
+    from cmpx.database.generalize import estimate_initial
+
     done = done or {}
     db = db if db is not None else new_database(setup)
     results = []

@@ -77,7 +77,7 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy import linalg, optimize, signal
+from scipy import linalg, optimize
 
 if TYPE_CHECKING:
     from cmpx.config import CmpxConf
@@ -150,6 +150,7 @@ class TransferFunction:
         """Response to u (T,) or (T, R) sampled every dt [s], input held over each
         sample (zero-order hold), zero initial state."""
         numd, dend = zoh_discretize(self, dt)
+        from scipy import signal  # imported when needed: ~0.3 s
         return signal.lfilter(numd, dend, np.asarray(u, dtype=float), axis=0)
 
     def to_dict(self) -> dict[str, list[float]]:
@@ -470,6 +471,7 @@ def frequency_response_estimate(u: np.ndarray, y: np.ndarray, dt: float,
     u = np.asarray(u, float).reshape(len(u), -1)
     y = np.asarray(y, float).reshape(len(y), -1)
     nperseg = min(int(nperseg), len(u))
+    from scipy import signal  # imported when needed: ~0.3 s
     f, puu = signal.welch(u, 1 / dt, nperseg=nperseg, axis=0)
     _, puy = signal.csd(u, y, 1 / dt, nperseg=nperseg, axis=0)
     h = puy.sum(axis=1) / puu.sum(axis=1)
@@ -489,6 +491,7 @@ def band_limited_noise(n: int, bandwidth: float, dt: float, realisations: int = 
     ``bandwidth`` [rad/s], unit standard deviation per column, (n, realisations)."""
     rng = np.random.default_rng(seed)
     wn = min(float(bandwidth) * dt / math.pi, 0.99)
+    from scipy import signal  # imported when needed: ~0.3 s
     sos = signal.butter(4, wn, output="sos")
     x = signal.sosfilt(sos, rng.standard_normal((n, realisations)), axis=0)
     return x / x.std(axis=0, keepdims=True)
@@ -661,6 +664,7 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
     dt = float(model.opt.timestep)
     n0, n = int(round(settle / dt)), int(round(st_conf.chirp_duration / dt))
     t = np.arange(n) * dt
+    from scipy import signal  # imported when needed: ~0.3 s
     chirp = st_conf.amplitude * signal.chirp(t, f0=st_conf.chirp_f0, t1=t[-1],
                                              f1=st_conf.chirp_f1, method="logarithmic",
                                              phi=-90.0)
