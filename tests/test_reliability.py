@@ -18,6 +18,9 @@ from cmpx.output.mcap_log import SIGNAL_GROUPS, read_log, recover
 TINY = ["task.only=[0,6,12]", "task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1",
         "learner.max_epochs=4", "learner.e_c=8.0", "nthread=1", "log.rate_hz=50"]
 LOGGED = 51
+#: TINY, with every hole learning for 12 epochs: long enough (a few seconds) that a
+#: signal sent when the first hole is done reaches the run before it ends.
+STOPPABLE = [*TINY, "learner.max_epochs=12", "learner.e_c=1e-6"]
 
 
 def start(args, cwd):
@@ -48,11 +51,22 @@ def uninterrupted(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def uninterrupted_long(tmp_path_factory):
+    from conftest import run_cmpx
+
+    out = tmp_path_factory.mktemp("expand_long") / "run"
+    done = run_cmpx("expand", *STOPPABLE, f"hydra.run.dir={out}", cwd=out.parent)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterrupted, tmp_path,
-                                                                       sig):
+def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterrupted_long,
+                                                                       tmp_path, sig):
+    uninterrupted = uninterrupted_long
     run = tmp_path / "run"
-    proc = start(["expand", *TINY, f"hydra.run.dir={run}"], tmp_path)
+    proc = start(["expand", *STOPPABLE, f"hydra.run.dir={run}"], tmp_path)
     wait_for(run / "summary.csv")  # the first hole is finished
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
@@ -67,7 +81,7 @@ def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterru
     finished = pd.read_csv(run / "summary.csv")
     assert 1 <= len(finished) < 3
 
-    done = subprocess.run([sys.executable, "-m", "cmpx.cli", "expand", *TINY,
+    done = subprocess.run([sys.executable, "-m", "cmpx.cli", "expand", *STOPPABLE,
                            f"hydra.run.dir={run}", "resume=true"], cwd=tmp_path,
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
