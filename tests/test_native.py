@@ -13,7 +13,12 @@ from cmpx.sim import DEFAULT_HOLES, compile_scene
 from cmpx.sim.batch import SceneBatch
 from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
 
-pytestmark = pytest.mark.skipif(native.load() is None, reason="no C compiler")
+# Only a machine without a C compiler skips these; with one, a failed build fails.
+pytestmark = pytest.mark.skipif(native._compiler() is None, reason="no C compiler")
+
+
+def test_the_native_loop_builds_here():
+    assert native.load() is not None, native.unavailable()
 
 HOLES = DEFAULT_HOLES[[0, 6, 12]]
 
