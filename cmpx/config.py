@@ -327,7 +327,7 @@ class BenchConf:
     sizes: list[int] = field(default_factory=lambda: [13, 52, 130])
     steps: int | None = None  # steps of each measured epoch; null: a whole epoch of the task
     naive_steps: int = 400  # steps of the per-simulation Python loop (at sizes[0] simulations)
-    repeats: int = 3  # measurements of bare and loop per size; the fastest is reported
+    repeats: int = 5  # measurements of bare and loop per size; the fastest is reported
 
     def check(self, prefix: str) -> None:
         if not self.sizes or any(n < 1 for n in self.sizes):

@@ -245,11 +245,12 @@ def _use_native(sim: SceneBatch, engine: str) -> bool:
     return True
 
 
-def _pointer(a: np.ndarray | None, dtype) -> int | None:
+def _pointer(a: np.ndarray | None, dtype, writable: bool = True) -> int | None:
     if a is None:
         return None
-    if a.dtype != dtype or not a.flags.c_contiguous or not a.flags.writeable:
-        raise ValueError(f"native loop: an array is not C-contiguous writable {dtype}")
+    if a.dtype != dtype or not a.flags.c_contiguous or (writable and not a.flags.writeable):
+        raise ValueError(f"native loop: an array is not C-contiguous {dtype}"
+                         f"{' and writable' if writable else ''}")
     return a.ctypes.data
 
 
@@ -263,12 +264,10 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, n_log, noise, errors
     f64, i32 = np.float64, np.int32
     keep = []  # every array the struct points into, alive until the call returns
 
-    def arr(a, dtype=f64):
+    def arr(a, dtype=f64, writable=False):  # the loop's inputs are const
         a = np.ascontiguousarray(a, dtype=dtype)
-        if not a.flags.writeable:
-            a = a.copy()
         keep.append(a)
-        return _pointer(a, dtype)
+        return _pointer(a, dtype, writable)
 
     L = native.Loop()
     L.cookie = float(next(_cookies))
@@ -307,9 +306,9 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, n_log, noise, errors
                 _pointer(log[name], f64))
     step, fail_kind, fail_step = np.zeros(B, i32), np.zeros(B, i32), np.zeros(B, i32)
     expected = np.zeros(B)
-    L.step, L.fail_kind, L.fail_step = arr(step, i32), arr(fail_kind, i32), arr(fail_step, i32)
-    L.expected_time, L.warnings = arr(expected), arr(np.zeros(B, i32), i32)
-    L.basis = arr(np.zeros((B, 36)))
+    L.step, L.fail_kind, L.fail_step = (_pointer(a, i32) for a in (step, fail_kind, fail_step))
+    L.expected_time, L.warnings = _pointer(expected, f64), arr(np.zeros(B, i32), i32, True)
+    L.basis = arr(np.zeros((B, 36)), f64, True)
 
     sim.userdata[:, 0] = np.arange(B)
     sim.userdata[:, 1] = L.cookie

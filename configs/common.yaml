@@ -27,7 +27,7 @@ bench:                 # `cmpx bench` (cmpx/commands/bench.py)
   sizes: [13, 52, 130] # batch sizes: the holes repeated (holes x seeds)
   steps: null          # steps per measured epoch (null: the task's whole epoch)
   naive_steps: 400     # steps of the per-simulation Python loop, for reference
-  repeats: 3           # measurements per case; the fastest counts
+  repeats: 5           # measurements per case; the fastest counts (other processes share the cores)
 stability:             # `cmpx stability` (Section III-C, eqs 18-20; cmpx/stability.py)
   band_low: 0.1        # rad/s, the band Omega of eq 19
   band_high: 50.0      # rad/s

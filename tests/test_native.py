@@ -40,8 +40,10 @@ def _noise(T, B, seed=3):
     return 5e-5 * rng.standard_normal((T, B, 3)), 2e-3 * rng.standard_normal((T, B, 3))
 
 
-def _both(scene, prepare=None, learning=LearningGains(20.0, 20.0), noise=True, tp=True,
-          stride=1):
+PAPER_GAINS = LearningGains(20.0, 20.0)
+
+
+def _both(scene, prepare=None, learning=PAPER_GAINS, noise=True, tp=True, stride=1):
     model, ref, gains = scene
     holes = HOLES
     out = {}

@@ -118,6 +118,22 @@ def test_after_sigkill_the_rows_are_intact_and_the_mcap_recovers(tmp_path):
         assert len(fixed[group.topic]) == len(log[group.topic])
 
 
+def test_a_new_run_into_an_old_run_directory_sets_the_old_files_aside(cmpx):
+    """Not resumed: the earlier run's tables, log and database move to previous-1/
+    whole, and the new epochs.csv holds the new run's rows only (not appended)."""
+    run = cmpx.cwd / "run"
+    args = ["learn", *TINY, "learner.max_epochs=2", f"hydra.run.dir={run}"]
+    for _ in range(2):
+        done = cmpx(*args)
+        assert done.returncode == 0, done.stderr
+    first, second = pd.read_csv(run / "previous-1" / "epochs.csv"), pd.read_csv(run / "epochs.csv")
+    assert len(second) == len(first) == 6
+    pd.testing.assert_frame_equal(first, second)  # same seed, same numbers
+    for name in ("summary.csv", "run.mcap", "database.npz"):
+        assert (run / "previous-1" / name).exists() and (run / name).exists(), name
+    assert len(read_log(run / "run.mcap")["/epoch_summary"]) == 6
+
+
 def test_resume_without_a_run_is_bad_input(cmpx):
     done = cmpx("learn", *TINY, "resume=true", f"hydra.run.dir={cmpx.cwd / 'nothing'}")
     assert done.returncode == 2

@@ -280,3 +280,26 @@ def test_invalid_fit_arguments():
         tp.fit(s, np.zeros((50, 3)))
     with pytest.raises(ValueError, match="s_eps"):
         tp.fit(np.full(50, 0.01), np.zeros((50, 2)))
+
+
+def test_phase_features_and_the_gain_schedule_are_remembered_by_their_inputs():
+    """Every epoch of a run has the same phases and starts from the same P: both
+    tables are computed once (read-only, shared), and other inputs miss."""
+    s = np.exp(-2.0 * np.linspace(0, 1.1, 500))
+    a = TorquePrimitive(batch_size=2, s_eps=float(np.exp(-2.0)), max_covariance=1.0)
+    first = a.phase_features(s)
+    again = a.phase_features(s.copy())
+    assert all(x is y for x, y in zip(first, again, strict=True))
+    assert not first[0].flags.writeable
+    gains, final = a.gain_schedule(first[1], first[2])
+    assert a.gain_schedule(first[1], first[2])[0] is gains
+    a.reset_covariance(0.5)  # another start: another schedule, as computed afresh
+    half, _ = a.gain_schedule(first[1], first[2])
+    assert half is not gains and not np.array_equal(half, gains)
+    fresh = TorquePrimitive(batch_size=2, s_eps=float(np.exp(-2.0)), max_covariance=1.0)
+    fresh.reset_covariance(0.5)
+    from cmpx.primitives import torque_primitive
+    torque_primitive._CACHE.clear()
+    np.testing.assert_array_equal(fresh.gain_schedule(*fresh.phase_features(s)[1:])[0], half)
+    other = a.phase_features(s[:-1])  # other phases: computed, not the cached ones
+    assert other[0].shape[0] == 499

@@ -49,6 +49,27 @@ class Progress:
             self._shown = False
 
 
+#: The files a protocol run writes into its directory (what resume reads back).
+RUN_FILES = ("epochs.csv", "summary.csv", "run.mcap", DATABASE_FILE, "epochs.before-resume-*.csv",
+             "run.resume-*.mcap", "run.recovered.mcap")
+
+
+def _set_aside_earlier_run(out_dir: Path) -> None:
+    """A new (not resumed) run into a directory that holds an earlier run's
+    files: those move into ``previous-<n>/`` whole, so the new tables start
+    empty (appending to the old epochs.csv would mix two runs) and nothing
+    written before is lost."""
+    earlier = [f for pattern in RUN_FILES for f in sorted(out_dir.glob(pattern))]
+    if not earlier:
+        return
+    n = 1 + sum(1 for _ in out_dir.glob("previous-*"))
+    aside = out_dir / f"previous-{n}"
+    aside.mkdir()
+    for f in earlier:
+        os.replace(f, aside / f.name)
+    log.info("an earlier run's files in %s moved to %s", out_dir, aside)
+
+
 class RunRecorder:
     """Writes a protocol run's outputs into ``out_dir`` (see the module doc)."""
 
@@ -59,6 +80,8 @@ class RunRecorder:
         self.holes = holes
         self.summary: list[dict[str, Any]] = []
         mcap_name = "run.mcap"
+        if previous is None:
+            _set_aside_earlier_run(self.out_dir)
         if previous is not None:
             # Resuming: the old table is kept aside whole, and epochs.csv restarts
             # from the rows of the finished holes; a new MCAP file beside the old.

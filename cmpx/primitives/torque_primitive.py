@@ -22,12 +22,29 @@ returning the learned ``tau_f(s_eps)``.
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from .basis import PhaseKernels
 from .regression import global_least_squares, recursive_update, weighted_least_squares
 
 TP_FIT_METHODS = ("lstsq", "lwr")
+
+#: What phase_features and gain_schedule computed for the last few executions,
+#: by a hash of their inputs (the arrays are returned read-only and shared).
+_CACHE: dict[tuple, tuple] = {}
+_CACHE_SIZE = 8
+
+
+def _remember(key: tuple, value: tuple) -> tuple:
+    for a in value:
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = value
+    return value
 
 
 def feedback_error(J, p_d, p, pd_dot, p_dot, alpha_t, beta_t):
@@ -217,9 +234,14 @@ class TorquePrimitive:
             ``s >= s_eps``: not in the hold.
         """
         s = np.asarray(s, dtype=float)
+        k = self.kernels
+        key = ("features", k.centers.tobytes(), k.widths.tobytes(), self.s_eps, s.shape,
+               hashlib.blake2b(s.tobytes(), digest_size=16).digest())
+        if key in _CACHE:  # every epoch of a run has the same phases
+            return _CACHE[key]
         active = s >= self.s_eps
         psi = np.where(active[..., None], self.kernels.kernels(s), 0.0)
-        return self.kernels.normalized(self._held_phase(s)), psi, active
+        return _remember(key, (self.kernels.normalized(self._held_phase(s)), psi, active))
 
     def predict_from(self, psi_n, out=None):
         """:meth:`predict` from normalised kernels ``psi_n`` (N,) of one phase
@@ -276,6 +298,12 @@ class TorquePrimitive:
         P0 = self._P[:1, :, :1]
         if not np.array_equal(np.broadcast_to(P0, self._P.shape), self._P):
             return None
+        # the same for every epoch that starts from the same P (reset_covariance)
+        key = ("schedule", self.forgetting, self.max_covariance, P0.tobytes(), psi.shape,
+               hashlib.blake2b(psi.tobytes(), digest_size=16).digest(),
+               hashlib.blake2b(np.asarray(active).tobytes(), digest_size=16).digest())
+        if key in _CACHE:
+            return _CACHE[key]
         P = P0[0, :, 0].copy()
         gains = np.zeros((len(active), self.n_kernels))
         lam, cap = self.forgetting, self.max_covariance
@@ -285,7 +313,7 @@ class TorquePrimitive:
             if cap is not None:
                 np.minimum(P, cap, out=P)
             np.multiply(psi_t, P, out=gains[t])
-        return gains, P
+        return _remember(key, (gains, P))
 
     def update_from_gain(self, gain, error, work=None):
         """:meth:`update` with the covariance of eq 14 run ahead
