@@ -129,4 +129,4 @@ bench:
   - 130
   steps: null
   naive_steps: 400
-  repeats: 3
+  repeats: 5
