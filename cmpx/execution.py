@@ -110,7 +110,7 @@ def execute(
             learner and e_p all see the measured values, as on the real robot; the
             logged ``p`` is the true position, the logged ``e`` the measured error.
         engine: ``"native"``: the loop in C inside MuJoCo's step
-            (:mod:`cmpx.native`); ``"numpy"``: the loop below in numpy;
+            (:mod:`cmpx.native`); ``"numpy"``: :func:`_numpy_loop`;
             ``"auto"`` (default): native when it is available and ``sim``
             steps plainly (:meth:`SceneBatch.steps_plainly`), else numpy.
     """
@@ -132,6 +132,46 @@ def execute(
     errors = np.zeros((T, B, 6))
     force = np.zeros((T, B))
     saturated = np.zeros((B, nu), dtype=np.int64)
+    phase = tp.phase_features(ref.s) if tp is not None else None
+    # eq 14 does not depend on the errors: run it ahead when P allows
+    schedule = tp.gain_schedule(*phase[1:]) if learning is not None else None
+    records = (errors, force, saturated, log)
+    loop = _native_loop if native_run else _numpy_loop
+    sim.reset()
+    loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase,
+         None if schedule is None else schedule[0])
+    final = sim.state()
+    if schedule is not None:
+        tp.set_covariance_after(schedule[1])
+    # eq 21: the norms summed step by step, in step order (an accumulation,
+    # whatever the batch size, as e_p += ||e|| at every step would)
+    e_pos = errors[:, :, :3]
+    norms = np.sqrt(np.add.reduce(e_pos * e_pos, axis=-1))
+    e_p = np.add.accumulate(norms, axis=0)[-1] if T else np.zeros(B)
+    log["t"] = np.broadcast_to(ref.t[logged], (B, n_log)).copy()
+    log["p_d"] = ref.p[:, logged].copy()
+    log["e"] = np.swapaxes(errors[logged, :, :3], 0, 1).copy()
+    log["e_rot"] = np.swapaxes(errors[logged, :, 3:], 0, 1).copy()
+    log = {k: log[k] for k in LOG_FIELDS}
+    return Execution(
+        e_p=e_p,
+        mean_error=e_p / T,
+        max_error=norms.max(axis=0, initial=0.0),
+        max_contact_force=force.max(axis=0, initial=0.0),
+        final_depth=final.depth,
+        saturated_steps=saturated.sum(axis=1),
+        failed=sim.failed.copy(),
+        reason=list(sim.reason),
+        log=log,
+    )
+
+
+def _numpy_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase,
+                step_gains) -> None:
+    """The 1 kHz loop in numpy over the batch (see the module docstring): fills
+    ``records`` = (errors, force, saturated, log) and updates ``tp`` in place."""
+    errors, force, saturated, log = records
+    B, T, nu = sim.nsim, ref.n_steps, sim.model.nu
     zeros6 = np.zeros((B, 6))
     tau_zero = np.zeros((B, nu))
     orientation = OrientationError(PEG_DOWN_MAT)
@@ -142,28 +182,16 @@ def execute(
     ref_p = np.ascontiguousarray(np.swapaxes(ref.p, 0, 1))
     e_dot = np.zeros((B, 6))
     if tp is not None:
-        psi_n, psi, active = tp.phase_features(ref.s)
+        psi_n, psi, active = phase
         tau_f_out = np.zeros((B, 1, nu))
         tp_work = np.empty_like(tp.covariance)
-    schedule = None
     if learning is not None:
         alpha, beta = learning.alpha_t, learning.beta_t
         wrench, eps = np.zeros((B, 3, 1)), np.zeros((B, nu, 1))
         wrench_col, eps_col, e_vel = wrench[:, :, 0], eps[:, :, 0], e_dot[:, :3]
-        # eq 14 does not depend on the errors: run it ahead when P allows
-        schedule = tp.gain_schedule(psi, active)
-        step_gains = None if schedule is None else schedule[0]
-
-    if native_run:
-        sim.reset()
-        _native_loop(sim, ref, gains, tp, learning, log_stride, n_log, noise, errors, force,
-                     saturated, log, None if tp is None else (psi_n, psi, active),
-                     None if schedule is None else schedule[0])
-    else:
-        sim.reset()
     views = sim.state(copy=False)  # SceneBatch hands out the same views at every step
     Jt_pos = np.swapaxes(views.J[:, :3], 1, 2)
-    for j in range(0 if native_run else T):
+    for j in range(T):
         st = sim.state(copy=False)
         e = errors[j]
         e_pos = np.subtract(ref_p[j], st.p, out=e[:, :3])
@@ -193,30 +221,6 @@ def execute(
             log["p"][:, k] = st.p
             log["contact_force"][:, k], log["depth"][:, k] = st.contact_force, st.depth
         sim.step(out.tau_u)
-    final = sim.state()
-    if schedule is not None:
-        tp.set_covariance_after(schedule[1])
-    # eq 21: the norms summed step by step, in step order (an accumulation,
-    # whatever the batch size, as e_p += ||e|| at every step would)
-    e_pos = errors[:, :, :3]
-    norms = np.sqrt(np.add.reduce(e_pos * e_pos, axis=-1))
-    e_p = np.add.accumulate(norms, axis=0)[-1] if T else np.zeros(B)
-    log["t"] = np.broadcast_to(ref.t[logged], (B, n_log)).copy()
-    log["p_d"] = ref.p[:, logged].copy()
-    log["e"] = np.swapaxes(errors[logged, :, :3], 0, 1).copy()
-    log["e_rot"] = np.swapaxes(errors[logged, :, 3:], 0, 1).copy()
-    log = {k: log[k] for k in LOG_FIELDS}
-    return Execution(
-        e_p=e_p,
-        mean_error=e_p / T,
-        max_error=norms.max(axis=0, initial=0.0),
-        max_contact_force=force.max(axis=0, initial=0.0),
-        final_depth=final.depth,
-        saturated_steps=saturated.sum(axis=1),
-        failed=sim.failed.copy(),
-        reason=list(sim.reason),
-        log=log,
-    )
 
 
 _cookies = itertools.count(1)
@@ -254,13 +258,15 @@ def _pointer(a: np.ndarray | None, dtype, writable: bool = True) -> int | None:
     return a.ctypes.data
 
 
-def _native_loop(sim, ref, gains, tp, learning, log_stride, n_log, noise, errors, force,
-                 saturated, log, phase, step_gains) -> None:
+def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase,
+                 step_gains) -> None:
     """One execution in :mod:`cmpx.native`'s loop: the same records as the numpy
     loop of :func:`execute` (``errors``, ``force``, ``saturated``, ``log``), the
     TP updated in place; the batch stepped through the whole reference in one
     call, MuJoCo calling the loop's control callback at every step."""
+    errors, force, saturated, log = records
     B, T, nu = sim.nsim, ref.n_steps, sim.model.nu
+    n_log = log["q"].shape[1]
     f64, i32 = np.float64, np.int32
     keep = []  # every array the struct points into, alive until the call returns
 
