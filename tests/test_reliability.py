@@ -41,24 +41,24 @@ def sorted_rows(path):
     return df.sort_values(["protocol", "hole", "epoch"]).reset_index(drop=True)
 
 
-@pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory):
+def _expand_run(tmp_path_factory, name, args):
+    """The run directory of one uninterrupted ``cmpx expand`` with ``args``."""
     from conftest import run_cmpx
 
-    out = tmp_path_factory.mktemp("expand") / "run"
-    done = run_cmpx("expand", *TINY, f"hydra.run.dir={out}", cwd=out.parent)
+    out = tmp_path_factory.mktemp(name) / "run"
+    done = run_cmpx("expand", *args, f"hydra.run.dir={out}", cwd=out.parent)
     assert done.returncode == 0, done.stderr
     return out
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    return _expand_run(tmp_path_factory, "expand", TINY)
 
 
 @pytest.fixture(scope="module")
 def uninterrupted_long(tmp_path_factory):
-    from conftest import run_cmpx
-
-    out = tmp_path_factory.mktemp("expand_long") / "run"
-    done = run_cmpx("expand", *STOPPABLE, f"hydra.run.dir={out}", cwd=out.parent)
-    assert done.returncode == 0, done.stderr
-    return out
+    return _expand_run(tmp_path_factory, "expand_long", STOPPABLE)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
