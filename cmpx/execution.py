@@ -267,6 +267,8 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phas
     errors, force, saturated, log = records
     B, T, nu = sim.nsim, ref.n_steps, sim.model.nu
     n_log = log["q"].shape[1]
+    if nu > native.NMAX:
+        raise ValueError(f"native loop: at most {native.NMAX} joints, got {nu}")
     f64, i32 = np.float64, np.int32
     keep = []  # every array the struct points into, alive until the call returns
 
@@ -281,8 +283,6 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phas
     L.tip_site, L.hole_top_site, L.root_body, L.sensor_adr = sim.native_ids
     k, root, damping = _gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
     L.kp[:], L.root[:], L.damping[:], L.kn = list(k), list(root), list(damping), gains.kn
-    if nu > native.NMAX:
-        raise ValueError(f"native loop: at most {native.NMAX} joints, got {nu}")
     L.tau_limit[:nu] = [float(x) for x in sim.tau_limit]
     L.orient_map[:] = OrientationError(PEG_DOWN_MAT)._map.ravel().tolist()
     L.ref_p = arr(np.swapaxes(ref.p, 0, 1))
@@ -322,22 +322,4 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phas
         with native.control_callback(L):
             sim.batch.step(nstep=T, stage=mujoco.mjtStage.mjSTAGE_VEL)
     sim.userdata[:, 1] = 0.0
-    if not np.all(step == T):
-        raise RuntimeError(f"native loop: MuJoCo ran the control callback {step.min()}.."
-                           f"{step.max()} times of {T}")
-    # as SceneBatch.step: the first failure of each simulation, with its step
-    for b in np.flatnonzero(fail_kind != native.FAIL_NONE):
-        if sim.failed[b]:
-            continue
-        sim.failed[b] = True
-        if fail_kind[b] == native.FAIL_TORQUE:
-            sim.reason[b] = f"non-finite torque at step {fail_step[b]}"
-        else:
-            sim.reason[b] = (f"MuJoCo found the state unstable at step {fail_step[b]} "
-                             "(NaN/Inf or huge qacc/qvel) and reset it")
-    after = (sim.time != expected) | ~np.all(np.isfinite(sim.qvel), axis=1)
-    for b in np.flatnonzero(after & ~sim.failed):
-        sim.failed[b] = True
-        sim.reason[b] = (f"MuJoCo found the state unstable at step {T} "
-                         "(NaN/Inf or huge qacc/qvel) and reset it")
-    sim._steps += T
+    sim.stepped_natively(T, step, fail_kind, fail_step, expected)

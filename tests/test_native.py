@@ -190,3 +190,21 @@ def test_engine_is_checked_at_start(cmpx):
     out = cmpx("learn", "engine=fortran")
     assert out.returncode == 2
     assert "engine" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the numpy loop's NaN of that hole
+def test_a_simulation_mujoco_resets_is_marked_and_the_others_go_on(scene):
+    """Negative joint damping at one hole blows it up at once: MuJoCo resets it
+    (which clears its userdata, so the callback stops controlling it); it is
+    marked unstable at the same step as by the numpy loop, the others finish."""
+    model, ref, gains = scene
+    out = {}
+    for engine in ("numpy", "native"):
+        sim = SceneBatch(model, HOLES, nthread=2)
+        sim.batch.expand("dof_damping")[1] = -1e4
+        out[engine] = execute(sim, ref, gains, _tp(ref), PAPER_GAINS, engine=engine)
+    native_run, numpy_run = out["native"], out["numpy"]
+    assert native_run.failed.tolist() == [False, True, False]
+    assert native_run.reason[1] == numpy_run.reason[1]
+    assert "unstable at step 1 " in native_run.reason[1]
+    np.testing.assert_allclose(native_run.e_p[[0, 2]], numpy_run.e_p[[0, 2]], rtol=1e-9)

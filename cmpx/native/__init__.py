@@ -61,8 +61,6 @@ class Loop(ctypes.Structure):
     ]
 
 
-FAIL_NONE, FAIL_TORQUE, FAIL_UNSTABLE = 0, 1, 2
-
 _state: dict[str, object] = {}
 
 

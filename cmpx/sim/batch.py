@@ -41,6 +41,9 @@ from cmpx.sim.scene import (
     hole_body_positions,
 )
 
+_NONFINITE = "non-finite torque at step {step}"
+_UNSTABLE = ("MuJoCo found the state unstable at step {step} (NaN/Inf or huge qacc/qvel) "
+             "and reset it")
 #: MuJoCo's mjMAXVAL: a state component beyond it makes mj_step reset the simulation.
 _MAX_VALUE = 1e10
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
@@ -217,17 +220,11 @@ class SceneBatch:
         # per-simulation checks below needed.
         fine = math.isfinite(np.add.reduce(tau, axis=None))
         if not fine:
-            bad = ~np.all(np.isfinite(tau), axis=1) & ~self.failed
-            for k in np.flatnonzero(bad):
-                self.failed[k], self.reason[k] = True, f"non-finite torque at step {self._steps}"
+            self._fail(~np.all(np.isfinite(tau), axis=1), _NONFINITE, self._steps)
         # mj_checkVel's test, made here too: at time 0 its reset leaves no trace in time.
         if not (np.maximum.reduce(qvel, axis=None) < _MAX_VALUE
                 and np.minimum.reduce(qvel, axis=None) > -_MAX_VALUE):
-            huge = ~np.all(np.abs(qvel) < _MAX_VALUE, axis=1) & ~self.failed
-            for k in np.flatnonzero(huge):
-                self.failed[k] = True
-                self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
-                                  "(NaN/Inf or huge qvel) and reset it")
+            self._fail(~np.all(np.abs(qvel) < _MAX_VALUE, axis=1), _UNSTABLE, self._steps)
         if fine:
             self.ctrl[...] = tau
         else:
@@ -241,12 +238,34 @@ class SceneBatch:
         if (np.logical_and.reduce(np.equal(self.time, expected, out=self._time_ok))
                 and math.isfinite(np.add.reduce(qvel, axis=None))):
             return
-        diverged = ~np.isclose(self.time, expected, rtol=0, atol=1e-9) & ~self.failed
-        diverged |= ~np.all(np.isfinite(qvel), axis=1) & ~self.failed
-        for k in np.flatnonzero(diverged):
+        diverged = ~np.isclose(self.time, expected, rtol=0, atol=1e-9)
+        diverged |= ~np.all(np.isfinite(qvel), axis=1)
+        self._fail(diverged, _UNSTABLE, self._steps)
+
+    def stepped_natively(self, nsteps: int, controlled: np.ndarray, first_failure: np.ndarray,
+                         at_step: np.ndarray, expected_time: np.ndarray) -> None:
+        """Book ``nsteps`` steps that the native loop made inside one
+        ``batch.step``, with what its callback saw, per simulation: the steps
+        it controlled, the first failure (0 none, 1 a non-finite torque, 2
+        MuJoCo's reset: loop.c's FAIL_NONE, FAIL_TORQUE, FAIL_UNSTABLE) and its
+        step, and the time MuJoCo's last step should have reached. Marks the
+        failures as :meth:`step` does."""
+        for kind, reason in ((1, _NONFINITE), (2, _UNSTABLE)):
+            for k in np.flatnonzero((first_failure == kind) & ~self.failed):
+                self._fail(np.arange(self.nsim) == k, reason, int(at_step[k]))
+        # MuJoCo's reset clears a simulation's userdata, and with it the
+        # callback's mark: it stepped on uncontrolled from there
+        for k in np.flatnonzero((controlled < nsteps) & ~self.failed):
+            self._fail(np.arange(self.nsim) == k, _UNSTABLE, int(controlled[k]))
+        self._steps += nsteps
+        last = (self.time != expected_time) | ~np.all(np.isfinite(self.qvel), axis=1)
+        self._fail(last, _UNSTABLE, self._steps)
+
+    def _fail(self, which: np.ndarray, reason: str, step: int) -> None:
+        """Mark the simulations in ``which`` (B,) bool failed, unless they already are."""
+        for k in np.flatnonzero(which & ~self.failed):
             self.failed[k] = True
-            self.reason[k] = (f"MuJoCo found the state unstable at step {self._steps} "
-                              "(NaN/Inf or huge qacc/qvel) and reset it")
+            self.reason[k] = reason.format(step=step)
 
 
 _PLAIN_STEP = SceneBatch.step
