@@ -25,8 +25,16 @@ STOPPABLE = [*TINY, "learner.max_epochs=12", "learner.e_c=1e-6"]
 
 def start(args, cwd):
     env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    # SIGINT's default back in the child: a shell without job control starts
+    # background commands (`make test &`) with SIGINT ignored, and Python then
+    # keeps ignoring it; the test would send Ctrl-C to a run that cannot hear it.
     return subprocess.Popen([sys.executable, "-m", "cmpx.cli", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+
+
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def wait_for(path, timeout=120.0):
