@@ -1,5 +1,6 @@
 """The configs ship inside the wheel: an installed cmpx works outside the checkout."""
 
+import os
 import subprocess
 import sys
 import sysconfig
@@ -8,6 +9,8 @@ from pathlib import Path
 
 import yaml
 from conftest import ROOT
+
+from cmpx import native
 
 
 def _sh(*cmd, cwd, **kw):
@@ -24,6 +27,7 @@ def test_wheel_installs_and_finds_its_configs(tmp_path):
     for config in ("learn.yaml", "common.yaml", "task/peg_in_hole.yaml", "controller/stiff.yaml",
                    "experiment/quick.yaml", "__init__.py"):
         assert f"cmpx/configs/{config}" in names
+    assert "cmpx/native/loop.c" in names  # the native loop is built from it on first use
 
     # A fresh venv with only the wheel; its dependencies are borrowed from this
     # interpreter's site-packages through a .pth (paths in a .pth are not
@@ -46,3 +50,9 @@ def test_wheel_installs_and_finds_its_configs(tmp_path):
     assert len(cfg["task"]["holes"]) == 13
     assert _sh(str(cmpx_script), "--help", cwd=elsewhere).stdout.count("protocol") == 3
     assert list(elsewhere.iterdir()) == []
+    # the installed copy builds its native loop (into a cache of its own here)
+    built = _sh(str(py), "-c", "from cmpx import native; print(native.load() is not None, "
+                "native.SOURCE)", cwd=elsewhere, env={**os.environ,
+                                                      "CMPX_CACHE_DIR": str(tmp_path / "c")})
+    if native._compiler() is not None:
+        assert built.stdout.startswith("True") and str(venv) in built.stdout
