@@ -258,8 +258,9 @@ class SceneBatch:
         for k in np.flatnonzero((controlled < nsteps) & ~self.failed):
             self._fail(np.arange(self.nsim) == k, _UNSTABLE, int(controlled[k]))
         self._steps += nsteps
-        last = (self.time != expected_time) | ~np.all(np.isfinite(self.qvel), axis=1)
-        self._fail(last, _UNSTABLE, self._steps)
+        if nsteps:
+            last = (self.time != expected_time) | ~np.all(np.isfinite(self.qvel), axis=1)
+            self._fail(last, _UNSTABLE, self._steps)
 
     def _fail(self, which: np.ndarray, reason: str, step: int) -> None:
         """Mark the simulations in ``which`` (B,) bool failed, unless they already are."""
