@@ -54,6 +54,21 @@ LOG_FIELDS = {
 }
 
 
+#: The window of Execution.peak_contact_force [s].
+PEAK_WINDOW = 0.01
+
+
+def windowed_peak(signal: np.ndarray, window: int) -> np.ndarray:
+    """The largest mean of ``window`` consecutive samples, per column of
+    ``signal`` (T, B); the mean of all T if there are fewer. (B,)"""
+    T = len(signal)
+    if T == 0:
+        return np.zeros(signal.shape[1:])
+    window = min(max(1, int(window)), T)
+    total = np.concatenate([np.zeros((1, *signal.shape[1:])), np.cumsum(signal, axis=0)])
+    return ((total[window:] - total[:-window]) / window).max(axis=0)
+
+
 @dataclass(frozen=True)
 class LearningGains:
     """alpha_t, beta_t of eq 15."""
@@ -67,7 +82,10 @@ class Execution:
     """What one execution of B simulations produced.
 
     e_p: eq 21 per simulation (B,) [m, summed over steps]; mean_error,
-    max_error: (B,) [m]; max_contact_force: (B,) [N]; final_depth: (B,) [m];
+    max_error: (B,) [m]; max_contact_force: (B,) [N], the largest single-step
+    value (a 1 ms impact spike when the tip hits the hole's floor);
+    peak_contact_force: (B,) [N], the largest mean over :data:`PEAK_WINDOW`,
+    the force a force-torque sensor's ~100 Hz reading would show; final_depth: (B,) [m];
     saturated_steps: (B,) joint-steps whose torque hit a limit; failed (B,) and
     reason: simulations that diverged; log: per-step arrays (B, K, ...) every
     ``log_stride`` steps, keys LOG_FIELDS.
@@ -77,6 +95,7 @@ class Execution:
     mean_error: np.ndarray
     max_error: np.ndarray
     max_contact_force: np.ndarray
+    peak_contact_force: np.ndarray
     final_depth: np.ndarray
     saturated_steps: np.ndarray
     failed: np.ndarray
@@ -158,6 +177,7 @@ def execute(
         mean_error=e_p / T,
         max_error=norms.max(axis=0, initial=0.0),
         max_contact_force=force.max(axis=0, initial=0.0),
+        peak_contact_force=windowed_peak(force, round(PEAK_WINDOW / sim.model.opt.timestep)),
         final_depth=final.depth,
         saturated_steps=saturated.sum(axis=1),
         failed=sim.failed.copy(),

@@ -63,6 +63,10 @@ def test_contact_force_zero_in_free_motion_and_nonzero_in_the_hole(runs, referen
     force = log["contact_force"][:, hold]
     assert np.all(force.mean(axis=1) > 1.0), force.mean(axis=1)
     assert np.all((force > 0).mean(axis=1) > 0.7)
+    # the largest 10 ms mean lies between the resting force and the 1 ms impact peak
+    ex = runs["stiff"]
+    assert np.all(ex.peak_contact_force <= ex.max_contact_force)
+    assert np.all(ex.peak_contact_force >= force.mean(axis=1))
 
 
 def test_no_torque_saturation_at_the_default_gains(runs):
@@ -144,3 +148,14 @@ def test_a_diverging_simulation_is_marked_and_the_others_go_on(model, reference)
 def test_gains_follow_the_controller_config():
     assert STIFF == ImpedanceGains(kp_pos=2500.0, kp_rot=150.0)
     assert COMPLIANT.kp_pos == 500.0
+
+
+def test_the_windowed_contact_peak_reads_through_a_one_step_impact():
+    from cmpx.execution import windowed_peak
+
+    force = np.full((200, 2), 10.0)
+    force[50, 0] = 400.0  # a 1 ms impact on a 10 N press
+    peak = windowed_peak(force, 10)
+    np.testing.assert_allclose(peak, [10.0 + 390.0 / 10, 10.0])
+    assert windowed_peak(force[:4], 10).tolist() == [10.0, 10.0]  # shorter: the mean
+    assert windowed_peak(np.zeros((0, 3)), 10).shape == (3,)

@@ -17,6 +17,7 @@ import numpy as np
 
 from cmpx.database import Database
 from cmpx.learner import HoleResult
+from cmpx.output.tables import EPOCH_COLUMNS
 
 
 def _bool(text: str) -> bool:
@@ -69,4 +70,6 @@ class Previous:
     def kept_epoch_rows(self) -> list[dict[str, str]]:
         """The epochs.csv rows of finished holes (the rest will be redone)."""
         done = {(r["protocol"], r["hole"]) for r in self.summary}
-        return [r for r in self.epochs if (r["protocol"], r["hole"]) in done]
+        # a column an older cmpx did not write stays empty
+        blank = dict.fromkeys(EPOCH_COLUMNS, "")
+        return [{**blank, **r} for r in self.epochs if (r["protocol"], r["hole"]) in done]

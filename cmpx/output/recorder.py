@@ -110,6 +110,7 @@ class RunRecorder:
                 "mean_error_mm": float(ex.mean_error[b] * 1e3),
                 "max_error_mm": float(ex.max_error[b] * 1e3),
                 "max_contact_force_n": float(ex.max_contact_force[b]),
+                "peak_contact_force_10ms_n": float(ex.peak_contact_force[b]),
                 "final_depth_mm": float(ex.final_depth[b] * 1e3),
                 "saturated_steps": int(ex.saturated_steps[b]),
                 "failed": bool(ex.failed[b]), "reason": ex.reason[b],

@@ -5,7 +5,8 @@ Both read straight into pandas (``pd.read_csv``). Columns (CONTRACT.md plus
 what helps to read a run):
 
 epochs.csv   protocol, seed, hole, x, y, epoch, e_p, e_c, converged,
-             mean_error_mm, max_error_mm, max_contact_force_n, final_depth_mm,
+             mean_error_mm, max_error_mm, max_contact_force_n,
+             peak_contact_force_10ms_n, final_depth_mm,
              saturated_steps, failed, reason
 summary.csv  protocol, seed, hole, x, y, order, epochs, converged, initial,
              e_p_first, e_p_last, failed, reason
@@ -27,7 +28,8 @@ from typing import Any
 
 EPOCH_COLUMNS = (
     "protocol", "seed", "hole", "x", "y", "epoch", "e_p", "e_c", "converged",
-    "mean_error_mm", "max_error_mm", "max_contact_force_n", "final_depth_mm",
+    "mean_error_mm", "max_error_mm", "max_contact_force_n", "peak_contact_force_10ms_n",
+    "final_depth_mm",
     "saturated_steps", "failed", "reason",
 )
 SUMMARY_COLUMNS = (
