@@ -125,6 +125,9 @@ class LearnerConf:
     # calibrated once by `make calibrate` and frozen (configs/learner/default.yaml).
     e_c: float = 23.59
     max_epochs: int = 20
+    # true: stop at the first e_p <= e_c (the paper); false: learn on to
+    # max_epochs, every epoch recorded, `epochs` still counting to the first e_p <= e_c.
+    stop_at_e_c: bool = True
     reset_covariance: bool = True  # P = 1 at the start of every epoch
     # Cap on every P of eq 14 (NOT in the paper; null: eq 14 as printed). With
     # forgetting, a kernel inactive for most of an epoch winds its P up by

@@ -11,5 +11,6 @@ kernel_width: null     # null: h_i = 1/(c_{i+1}-c_i)^2; a number: the constant d
 # gives the same counts. Frozen here, not recomputed.
 e_c: 23.59
 max_epochs: 20
+stop_at_e_c: true      # false: learn on to max_epochs (epochs still counts to the first e_p <= e_c)
 reset_covariance: true # P = 1 at the start of every epoch
 max_covariance: 1.0    # cap on P (not in the paper; null: eq 14 as printed) -- README, deviations
