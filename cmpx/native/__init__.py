@@ -30,6 +30,8 @@ from pathlib import Path
 
 import mujoco
 
+from cmpx.cache import cache_dir
+
 SOURCE = Path(__file__).with_name("loop.c")
 #: Plain IEEE arithmetic (no fast-math, no contraction into FMA): the same
 #: rounding on every machine and at every optimisation level.
@@ -62,13 +64,6 @@ class Loop(ctypes.Structure):
 
 
 _state: dict[str, object] = {}
-
-
-def cache_dir() -> Path:
-    if os.environ.get("CMPX_CACHE_DIR"):
-        return Path(os.environ["CMPX_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "cmpx"
 
 
 def _include_dir() -> Path:
