@@ -12,8 +12,9 @@ Conventions
 * Centres ``c_i = exp(-alpha_s (i - 1) / (N - 1))``, ``i = 1..N``: equally
   spaced in time over ``[0, v]``.
 * Widths: eq 5 prints one constant ``d`` (= 1 in the paper). On
-  ``s in [exp(-2), 1]`` a width of 1 makes every kernel almost flat (the
-  feasibility probe found learning failed), so by default (``width=None``)
+  ``s in [exp(-2), 1]`` a width of 1 makes every kernel almost flat and
+  learning does not converge (variant ``width_d1`` in
+  results/deviations/deviations.csv), so by default (``width=None``)
   each kernel gets ``h_i = 1 / (c_{i+1} - c_i)^2``: a kernel has fallen to
   ``exp(-1)`` at its neighbour's centre. The last kernel reuses the previous
   spacing. A float ``width`` gives eq 5's constant ``d`` exactly.

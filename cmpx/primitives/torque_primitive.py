@@ -10,8 +10,9 @@ simulation), each over ``M`` joints:
   per unit kernel activation
 
 Eq 13 is used as printed, ``w_i <- w_i + psi_i P_i epsilon`` with the
-feedback error of eq 15 (the feasibility probe found that reading learns;
-a residual ``tau_f + epsilon - w_i`` stalled).
+feedback error of eq 15, read as the increment it drives (the alternative
+reading, a residual ``tau_f + epsilon - w_i``, stalls: the error it is
+driven with is already the part of the torque still missing).
 
 Hold (eq 12): for ``s < s_eps`` the TP returns ``tau_f(s_eps)``. In the
 hold :meth:`TorquePrimitive.update` changes nothing (neither ``w`` nor
@@ -98,8 +99,9 @@ class TorquePrimitive:
         so it takes near-unit gain on errors it barely influences
         (covariance windup). In a perfect-plant test the epoch-to-epoch
         map of the literal rule then has spectral radius > 1 (the error
-        falls for a few epochs, then creeps up, as the feasibility probe
-        saw); ``max_covariance=1`` (the start value) makes it < 1.
+        falls for a few epochs, then creeps up: variant ``uncapped_b20`` in
+        results/deviations/deviations.csv); ``max_covariance=1`` (the start
+        value) makes it < 1.
 
     Attributes
     ----------
@@ -166,8 +168,8 @@ class TorquePrimitive:
 
         Call at the start of every epoch: while a kernel is inactive its
         ``P`` grows by ``1 / lambda`` per step, and without a reset its
-        gain jumps when it becomes active in the next epoch (the probe saw
-        the error drift and, at low stiffness, diverge).
+        gain jumps when it becomes active in the next epoch, and the error
+        drifts and, at low stiffness, diverges.
         """
         self._P[...] = value
 
