@@ -10,9 +10,9 @@ simulation), each over ``M`` joints:
   per unit kernel activation
 
 Eq 13 is used as printed, ``w_i <- w_i + psi_i P_i epsilon`` with the
-feedback error of eq 15, read as the increment it drives (the alternative
-reading, a residual ``tau_f + epsilon - w_i``, stalls: the error it is
-driven with is already the part of the torque still missing).
+feedback error of eq 15 as the increment (the other reading, a residual
+``tau_f + epsilon - w_i``, stalled when it was tried early on; no result of
+it is kept in this repository).
 
 Hold (eq 12): for ``s < s_eps`` the TP returns ``tau_f(s_eps)``. In the
 hold :meth:`TorquePrimitive.update` changes nothing (neither ``w`` nor
