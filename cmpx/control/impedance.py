@@ -55,8 +55,29 @@ except Exception:  # another numpy: the public functions (the same LAPACK calls)
 
 @dataclass(frozen=True)
 class ImpedanceGains:
-    """Gains of eq 11. Translational [N/m] and rotational [Nm/rad] stiffness,
-    damping ratio, acceleration-error gain K_i [kg], null-space damping K_n [Nm s/rad]."""
+    """Constant gains of the impedance law of eq 11.
+
+    Parameters
+    ----------
+    kp_pos : float
+        Translational stiffness, the position diagonal of ``K_p`` [N/m] (> 0).
+    kp_rot : float
+        Rotational stiffness, the orientation diagonal of ``K_p`` [Nm/rad] (> 0).
+    damping_ratio : float
+        Damping ratio ``zeta`` of every task-space mode (> 0; 1 is critical):
+        ``K_d`` is not a constant but follows from ``K_p`` and the task-space
+        inertia at every step (:func:`critical_damping`).
+    ki : float
+        Acceleration-error gain ``K_i`` of eq 11 [kg] (>= 0; 0 skips the term).
+    kn : float
+        Null-space damping ``K_n`` of eq 11 [Nm s/rad] (>= 0).
+
+    Raises
+    ------
+    ValueError
+        If a stiffness or the damping ratio is not > 0, or ``ki`` or ``kn`` is
+        negative.
+    """
 
     kp_pos: float
     kp_rot: float
@@ -74,16 +95,29 @@ class ImpedanceGains:
 
     @property
     def stiffness(self) -> np.ndarray:
-        """Diagonal of K_p, (6,)."""
+        """Diagonal of ``K_p``, shape (6,): [N/m] x 3 then [Nm/rad] x 3."""
         return np.array([self.kp_pos] * 3 + [self.kp_rot] * 3)
 
 
 def orientation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Rotation vector taking R to R_d, in the world frame, (B, 3) [rad].
+    """Rotation vector taking ``R`` to ``R_d`` (world frame): the orientation part of eq 11's ``e``.
 
-    R_d and R are (B, 3, 3) or broadcastable. The log map of R_d R^T is used
-    rather than the small-angle cross-product form, so a large error is not
-    under-reported.
+    Parameters
+    ----------
+    R_d : ndarray, shape (B, 3, 3) or broadcastable
+        Desired orientation (rotation matrices).
+    R : ndarray, shape (B, 3, 3) or broadcastable
+        Actual orientation.
+
+    Returns
+    -------
+    ndarray, shape (B, 3)
+        Rotation vector [rad], norm in [0, pi].
+
+    Notes
+    -----
+    The log map of ``R_d R^T`` is used rather than the small-angle
+    cross-product form, so a large error is not under-reported.
     """
     E = np.matmul(R_d, np.swapaxes(R, -1, -2))
     vee = 0.5 * np.stack(
@@ -99,15 +133,26 @@ def orientation_error(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 
 class OrientationError:
-    """:func:`orientation_error` against a fixed R_d, in few numpy calls (for a
-    control loop).
+    """:func:`orientation_error` against a fixed ``R_d``, in few numpy calls (for a control loop).
 
-    E = R_d R^T is linear in R, and so are the vee of E's skew part and its
-    trace: one matmul of the flattened R (B, 9) with a (9, 4) map gives both.
-    For a signed permutation R_d (the peg-down orientation) every entry of the
-    map is 0 or +-0.5 (vee) or +-1 (trace), so the vee is bit-identical to
-    :func:`orientation_error`'s and the trace differs at most by the order of
-    its three-term sum.
+    Parameters
+    ----------
+    R_d : ndarray, shape (3, 3)
+        The desired orientation, fixed for the object's life.
+
+    Raises
+    ------
+    ValueError
+        If ``R_d`` is not (3, 3).
+
+    Notes
+    -----
+    ``E = R_d R^T`` is linear in ``R``, and so are the vee of E's skew part
+    and its trace: one matmul of the flattened ``R`` (B, 9) with a (9, 4) map
+    gives both. For a signed permutation ``R_d`` (the peg-down orientation)
+    every entry of the map is 0 or +-0.5 (vee) or +-1 (trace), so the vee is
+    bit-identical to :func:`orientation_error`'s and the trace differs at
+    most by the order of its three-term sum.
     """
 
     def __init__(self, R_d: np.ndarray):
@@ -126,7 +171,20 @@ class OrientationError:
         self._map = np.stack(cols, axis=1)  # (9, 4)
 
     def __call__(self, R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """The rotation vector taking R (B, 3, 3) to R_d, (B, 3) [rad], into ``out``."""
+        """Rotation vector taking ``R`` to ``R_d``.
+
+        Parameters
+        ----------
+        R : ndarray, shape (B, 3, 3)
+            Actual orientation.
+        out : ndarray, shape (B, 3), optional
+            Array to write the result into.
+
+        Returns
+        -------
+        ndarray, shape (B, 3)
+            Rotation vector [rad] (``out`` if given).
+        """
         R = np.asarray(R)
         # (..., 1, 9) @ (9, 4): one vector-matrix product per rotation, so a
         # rotation's result does not depend on how many are stacked with it
@@ -144,16 +202,45 @@ class OrientationError:
 
 
 def task_inertia(J: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(Lambda, M^-1 J^T): the task-space inertia (B, 6, 6) and M^-1 J^T (B, n, 6)."""
+    """Task-space inertia ``Lambda = (J M^-1 J^T)^-1`` of the null-space projector of eq 11.
+
+    Parameters
+    ----------
+    J : ndarray, shape (B, 6, n)
+        Task Jacobian, position rows first ([m/rad] in the position rows,
+        dimensionless in the orientation rows).
+    M : ndarray, shape (B, n, n)
+        Joint-space inertia [kg m^2].
+
+    Returns
+    -------
+    Lambda : ndarray, shape (B, 6, 6)
+        Task-space inertia ([kg] in the position block).
+    Minv_Jt : ndarray, shape (B, n, 6)
+        ``M^-1 J^T``, reused by :func:`null_space_projector`.
+    """
     Minv_Jt = np.linalg.solve(M, np.swapaxes(J, -1, -2))
     Lambda = np.linalg.inv(np.matmul(J, Minv_Jt))
     return Lambda, Minv_Jt
 
 
 def null_space_projector(J: np.ndarray, Lambda: np.ndarray, Minv_Jt: np.ndarray) -> np.ndarray:
-    """Dynamically consistent torque projector N = I - J^T Jbar^T, (B, n, n).
+    """Dynamically consistent torque projector ``N = I - J^T Jbar^T`` of eq 11.
 
-    A torque N tau produces no task-space acceleration: J M^-1 N = 0.
+    Parameters
+    ----------
+    J : ndarray, shape (B, 6, n)
+        Task Jacobian.
+    Lambda : ndarray, shape (B, 6, 6)
+        Task-space inertia, from :func:`task_inertia`.
+    Minv_Jt : ndarray, shape (B, n, 6)
+        ``M^-1 J^T``, from :func:`task_inertia`.
+
+    Returns
+    -------
+    N : ndarray, shape (B, n, n)
+        Dimensionless. A torque ``N tau`` produces no task-space
+        acceleration: ``J M^-1 N = 0``.
     """
     Jbar = np.matmul(Minv_Jt, Lambda)  # (B, n, 6)
     n = J.shape[-1]
@@ -161,13 +248,30 @@ def null_space_projector(J: np.ndarray, Lambda: np.ndarray, Minv_Jt: np.ndarray)
 
 
 def critical_damping(Lambda: np.ndarray, stiffness: np.ndarray, zeta: float) -> np.ndarray:
-    """Critically damped K_d for inertia Lambda (B, 6, 6) and diagonal stiffness (6,).
+    """Damping ``K_d`` of eq 11 for a damping ratio ``zeta`` of every task-space mode.
 
-    Double diagonalisation (Albu-Schaeffer et al. 2003): with Lambda = L L^T and
-    L^-1 K L^-T = U diag(omega^2) U^T, Q = L U gives Lambda = Q Q^T and
-    K = Q diag(omega^2) Q^T, and each of the six decoupled modes gets
-    2 zeta omega: K_d = Q diag(2 zeta omega) Q^T, symmetric positive definite.
-    For Lambda = m I and K = k I this is 2 zeta sqrt(m k) I.
+    Parameters
+    ----------
+    Lambda : ndarray, shape (B, 6, 6)
+        Task-space inertia, from :func:`task_inertia`.
+    stiffness : ndarray, shape (6,)
+        Diagonal of ``K_p`` [N/m, Nm/rad] (:attr:`ImpedanceGains.stiffness`).
+    zeta : float
+        Damping ratio (1: critical).
+
+    Returns
+    -------
+    K_d : ndarray, shape (B, 6, 6)
+        Symmetric positive definite [N s/m, Nm s/rad].
+
+    Notes
+    -----
+    Double diagonalisation (Albu-Schaeffer et al. 2003): with
+    ``Lambda = L L^T`` and ``L^-1 K L^-T = U diag(omega^2) U^T``, ``Q = L U``
+    gives ``Lambda = Q Q^T`` and ``K = Q diag(omega^2) Q^T``, and each of the
+    six decoupled modes gets ``2 zeta omega``:
+    ``K_d = Q diag(2 zeta omega) Q^T``. For ``Lambda = m I`` and ``K = k I``
+    this is ``2 zeta sqrt(m k) I``.
     """
     L = np.linalg.cholesky(0.5 * (Lambda + np.swapaxes(Lambda, -1, -2)))
     Linv = np.linalg.inv(L)
@@ -182,9 +286,17 @@ def critical_damping(Lambda: np.ndarray, stiffness: np.ndarray, zeta: float) -> 
 class ControlOutput:
     """One step of eq 11 over the batch.
 
-    tau_u: the saturated joint torque sent to the motors, (B, n) [Nm];
-    tau_task, tau_null: its task-space and null-space parts before saturation;
-    saturated: (B, n) bool, which joints hit their limit this step.
+    Attributes
+    ----------
+    tau_u : ndarray, shape (B, n)
+        The saturated joint torque sent to the motors [Nm].
+    tau_task : ndarray, shape (B, n)
+        Its task-space part ``J^T (K_p e + K_d e_dot + K_i e_ddot)`` before
+        saturation [Nm].
+    tau_null : ndarray, shape (B, n)
+        Its null-space part ``N K_n q_dot_n`` before saturation [Nm].
+    saturated : ndarray of bool, shape (B, n)
+        Which joints hit their torque limit this step.
     """
 
     tau_u: np.ndarray
@@ -200,11 +312,18 @@ _AUGMENT = 1e150
 
 
 class ImpedanceWork:
-    """Work arrays of :func:`impedance_torque` for one batch shape, allocated
-    once and reused by every call that is given them (a control loop).
+    """Work arrays of :func:`impedance_torque` for one batch shape.
 
-    The :class:`ControlOutput` of such a call is made of these arrays: the
-    next call overwrites it.
+    Allocated once and reused by every call that is given them (a control
+    loop), so the 1 kHz loop allocates nothing. The :class:`ControlOutput`
+    of such a call is made of these arrays: the next call overwrites it.
+
+    Parameters
+    ----------
+    batch_shape : tuple of int
+        The leading batch shape, ``(B,)`` for a batch of B simulations.
+    n : int
+        Number of joints.
     """
 
     def __init__(self, batch_shape: tuple[int, ...], n: int):
@@ -240,10 +359,23 @@ class ImpedanceWork:
         self._limit_of: np.ndarray | None = None
 
     def fits(self, J: np.ndarray) -> bool:
+        """Whether these arrays fit a Jacobian ``J`` of shape (*batch_shape, 6, n)."""
         return J.shape[:-2] == self.batch_shape and J.shape[-1] == self.n
 
     def limits(self, tau_limit) -> tuple[np.ndarray, np.ndarray]:
-        """(limit, -limit) as float arrays, kept while the same array is passed."""
+        """The torque limits and their negatives as float arrays.
+
+        Parameters
+        ----------
+        tau_limit : array_like, shape (n,)
+            The actuators' torque limits [Nm].
+
+        Returns
+        -------
+        limit, neg_limit : ndarray, shape (n,)
+            ``limit`` and ``-limit`` [Nm], kept (not rebuilt) while the same
+            array object is passed.
+        """
         if tau_limit is not self._limit_of:
             self._limit = np.array(tau_limit, dtype=float)
             self._neg_limit = -self._limit
@@ -254,8 +386,7 @@ class ImpedanceWork:
 @lru_cache(maxsize=16)
 def _gain_vectors(kp_pos: float, kp_rot: float, zeta: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For :func:`impedance_torque`: K_p's diagonal k, S = sqrt(k) and 2 zeta S,
-    read-only."""
+    """For :func:`impedance_torque`: K_p's diagonal k, S = sqrt(k) and 2 zeta S, read-only."""
     k = np.array([kp_pos] * 3 + [kp_rot] * 3)
     root = np.sqrt(k)
     damping = 2.0 * zeta * root
@@ -276,22 +407,46 @@ def impedance_torque(
     tau_limit: np.ndarray,
     work: ImpedanceWork | None = None,
 ) -> ControlOutput:
-    """Eq 11 for a batch of simulations.
+    """Joint torque ``tau_u`` of eq 11 for a batch of simulations, saturated at the limits.
 
-    Args:
-        gains: the constant gains.
-        J: task Jacobian at the controlled point, (B, 6, n).
-        M: joint-space inertia, (B, n, n).
-        e, e_dot, e_ddot: desired minus actual task pose, velocity and
-            acceleration, (B, 6) (position [m] then orientation [rad]).
-            e_ddot is not read when K_i = 0.
-        q_dot: joint velocities, (B, n) [rad/s].
-        tau_f: feed-forward torques of the torque primitive (eq 12), (B, n) [Nm].
-        tau_limit: the actuators' torque limits, (n,) [Nm].
-        work: optional :class:`ImpedanceWork` of this batch shape to compute
-            in (then the output is overwritten by the next call with it).
+    ``tau_u = J^T (K_p e + K_d e_dot + K_i e_ddot) + N K_n q_dot_n + tau_f``
+    with ``q_dot_n = -q_dot`` and ``K_d`` critically damped for the
+    task-space inertia (see the module docstring).
 
-    How: the same quantities as :func:`task_inertia`, :func:`critical_damping`
+    Parameters
+    ----------
+    gains : ImpedanceGains
+        The constant gains.
+    J : ndarray, shape (B, 6, n)
+        Task Jacobian at the controlled point, position rows first.
+    M : ndarray, shape (B, n, n)
+        Joint-space inertia [kg m^2]; only its lower triangle is read.
+    e : ndarray, shape (B, 6)
+        Desired minus actual task pose (position [m] then orientation [rad]).
+    e_dot : ndarray, shape (B, 6)
+        Desired minus actual task velocity [m/s, rad/s].
+    e_ddot : ndarray, shape (B, 6)
+        Desired minus actual task acceleration [m/s^2, rad/s^2]; not read
+        when ``K_i = 0``.
+    q_dot : ndarray, shape (B, n)
+        Joint velocities [rad/s].
+    tau_f : ndarray, shape (B, n)
+        Feed-forward torques of the torque primitive (eq 12) [Nm].
+    tau_limit : ndarray, shape (n,)
+        The actuators' torque limits [Nm].
+    work : ImpedanceWork, optional
+        Work arrays of this batch shape to compute in (then the output is
+        overwritten by the next call with them).
+
+    Returns
+    -------
+    ControlOutput
+        ``tau_u`` (B, n) [Nm], its task and null-space parts, and which
+        joints saturated.
+
+    Notes
+    -----
+    The same quantities as :func:`task_inertia`, :func:`critical_damping`
     and :func:`null_space_projector`, equal in exact arithmetic, in fewer
     numpy calls and without forming Lambda, K_d or N.
 
