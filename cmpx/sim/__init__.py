@@ -1,5 +1,9 @@
-"""MuJoCo models: the KUKA LWR-4 (:mod:`cmpx.sim.lwr4`) and the peg-in-hole scene
-(:mod:`cmpx.sim.scene`), both built with ``mujoco.MjSpec``."""
+"""MuJoCo models of the experiment, both built with ``mujoco.MjSpec``.
+
+* :mod:`cmpx.sim.lwr4` -- the KUKA LWR-4 arm.
+* :mod:`cmpx.sim.scene` -- the peg-in-hole scene around it.
+* :mod:`cmpx.sim.batch` -- many scenes stepped in lockstep (imported on its own).
+"""
 
 from cmpx.sim.lwr4 import (
     FLANGE_HEIGHT_Q0,

@@ -53,11 +53,26 @@ _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
 class TipState:
     """The peg tip and the arm over the batch, at the current state.
 
-    p: tip position (B, 3) [m]; R: tip orientation (B, 3, 3); v: tip linear and
-    angular velocity (B, 6) [m/s, rad/s]; J: task Jacobian (B, 6, n), linear rows
-    first; M: joint-space inertia (B, n, n) [kg m^2]; q, q_dot: (B, n);
-    contact_force: the tool's summed contact normal force (B,) [N], from the
-    last physics step; depth: how far the tip is below the hole's top (B,) [m].
+    Attributes
+    ----------
+    p : ndarray, shape (B, 3)
+        Tip position [m], world frame.
+    R : ndarray, shape (B, 3, 3)
+        Tip orientation (rotation matrix).
+    v : ndarray, shape (B, 6)
+        Tip linear then angular velocity [m/s, rad/s], ``J q_dot``.
+    J : ndarray, shape (B, 6, n)
+        Task Jacobian at the tip, linear rows first.
+    M : ndarray, shape (B, n, n)
+        Joint-space inertia [kg m^2], dense and symmetric.
+    q : ndarray, shape (B, n)
+        Joint positions [rad].
+    q_dot : ndarray, shape (B, n)
+        Joint velocities [rad/s].
+    contact_force : ndarray, shape (B,)
+        The tool's summed contact normal force [N], from the last physics step.
+    depth : ndarray, shape (B,)
+        How far the tip is below the hole's top [m].
     """
 
     p: np.ndarray
@@ -74,11 +89,44 @@ class TipState:
 class SceneBatch:
     """B peg-in-hole simulations of one model, stepped together.
 
-    Args:
-        model: the compiled scene (:func:`cmpx.sim.scene.compile_scene`).
-        holes: hole positions (B, 2) [m], one per simulation.
-        nthread: MuJoCo worker threads (0: all CPUs). Results do not depend on it.
-        frictionloss: optional per-simulation joint friction (B, n) [Nm].
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene (:func:`cmpx.sim.scene.compile_scene`): a 7-dof
+        arm with 7 motors.
+    holes : array_like, shape (B, 2)
+        Hole positions (x, y) [m], one per simulation.
+    nthread : int
+        MuJoCo worker threads (0: all CPUs). Results do not depend on it.
+    frictionloss : ndarray, shape (B, n) or broadcastable, optional
+        Per-simulation joint friction [Nm].
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+        The model every simulation shares.
+    holes : ndarray, shape (B, 2)
+        Hole positions [m].
+    nsim : int
+        ``B``, the number of simulations.
+    batch : mujoco.batch.Batch
+        The B simulations.
+    qpos, qvel, ctrl : ndarray, shape (B, n)
+        MuJoCo's bound fields (joint positions [rad], velocities [rad/s],
+        motor torques [Nm]), updated in place by every step.
+    time : ndarray, shape (B,)
+        Simulated time of each simulation [s], bound likewise.
+    tau_limit : ndarray, shape (n,)
+        The motors' torque limits [Nm], from the model's ``ctrlrange``.
+    failed : ndarray of bool, shape (B,)
+        Which simulations failed since the last :meth:`reset`.
+    reason : list of str, length B
+        Why each failed simulation failed ("" if it did not).
+
+    Raises
+    ------
+    ValueError
+        If the model is not a 7-dof arm with 7 motors.
     """
 
     def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0,
@@ -159,14 +207,25 @@ class SceneBatch:
 
     @property
     def native_ids(self) -> tuple[int, int, int, int]:
-        """(peg tip site, hole top site, arm root body, contact sensor address):
-        where the native loop reads the tip, the depth and the contact force."""
+        """Where the native loop reads the tip, the depth and the contact force.
+
+        Returns
+        -------
+        tuple of int
+            (peg tip site, hole top site, arm root body, contact sensor address).
+        """
         return self._tip, self._hole_top, self._root, int(self._sensor)
 
     def steps_plainly(self) -> bool:
-        """True if stepping is :meth:`SceneBatch.step` itself (not overridden or
-        patched, e.g. to record per-step sensors) and the model has the userdata
-        slots: then the native loop, which steps inside MuJoCo, may run it."""
+        """Whether the native loop, which steps inside MuJoCo, may run this batch.
+
+        Returns
+        -------
+        bool
+            True if stepping is :meth:`SceneBatch.step` itself (not overridden
+            or patched, e.g. to record per-step sensors) and the model has the
+            userdata slots.
+        """
         return self.userdata is not None and type(self).step is _PLAIN_STEP
 
     def reset(self) -> None:
@@ -180,10 +239,20 @@ class SceneBatch:
     def state(self, copy: bool = True) -> TipState:
         """The quantities eq 11 needs, at the current state (after reset or step).
 
-        With ``copy=False`` the same :class:`TipState` of views is returned every
-        time: views of MuJoCo's fields and of this batch's work arrays, which the
-        next :meth:`step` or ``state`` call overwrites (J is a transposed view of
-        J^T). The default returns copies.
+        Parameters
+        ----------
+        copy : bool
+            True (default): return copies, valid for good. False: return the
+            same :class:`TipState` of views every time, views of MuJoCo's
+            fields and of this batch's work arrays, which the next
+            :meth:`step` or ``state`` call overwrites (``J`` is a transposed
+            view of ``J^T``); the 1 kHz loop uses it to copy nothing.
+
+        Returns
+        -------
+        TipState
+            Tip pose, velocity, Jacobian, inertia, joint state, contact force
+            and depth, each with a leading batch axis B.
         """
         np.subtract(self._tip_pos, self._com, out=self._offset1[:, :3])
         np.matmul(self._offset1, self._x_map, out=self._X_flat)
@@ -206,12 +275,20 @@ class SceneBatch:
                         depth=views.depth.copy())
 
     def step(self, tau: np.ndarray) -> None:
-        """Apply joint torques (B, n) [Nm] for one timestep and advance every simulation.
+        """Apply joint torques for one timestep and advance every simulation.
 
-        A simulation whose torques are not finite, or that MuJoCo resets for an
-        unstable state (its time falls back), is marked failed with its reason;
-        it keeps stepping from its reset state so the batch stays in lockstep,
-        and its results are not to be used.
+        Parameters
+        ----------
+        tau : ndarray, shape (B, n)
+            Joint torques [Nm], e.g. ``tau_u`` of eq 11.
+
+        Notes
+        -----
+        A simulation whose torques are not finite, or that MuJoCo resets for
+        an unstable state (its time falls back), is marked failed with its
+        reason (:attr:`failed`, :attr:`reason`); it keeps stepping from its
+        reset state so the batch stays in lockstep, and its results are not
+        to be used.
         """
         tau = np.asarray(tau, dtype=float)
         qvel = self.qvel
@@ -244,12 +321,26 @@ class SceneBatch:
 
     def stepped_natively(self, nsteps: int, controlled: np.ndarray, first_failure: np.ndarray,
                          at_step: np.ndarray, expected_time: np.ndarray) -> None:
-        """Book ``nsteps`` steps that the native loop made inside one
-        ``batch.step``, with what its callback saw, per simulation: the steps
-        it controlled, the first failure (0 none, 1 a non-finite torque, 2
-        MuJoCo's reset: loop.c's FAIL_NONE, FAIL_TORQUE, FAIL_UNSTABLE) and its
-        step, and the time MuJoCo's last step should have reached. Marks the
-        failures as :meth:`step` does."""
+        """Book the steps that the native loop made inside one ``batch.step``.
+
+        Marks the failures as :meth:`step` does, from what the loop's
+        callback saw.
+
+        Parameters
+        ----------
+        nsteps : int
+            Steps the native loop made.
+        controlled : ndarray of int, shape (B,)
+            Steps the callback controlled, per simulation (fewer than
+            ``nsteps`` when MuJoCo's reset cleared the simulation's userdata).
+        first_failure : ndarray of int, shape (B,)
+            The first failure: 0 none, 1 a non-finite torque, 2 MuJoCo's
+            reset (loop.c's FAIL_NONE, FAIL_TORQUE, FAIL_UNSTABLE).
+        at_step : ndarray of int, shape (B,)
+            The step of that failure.
+        expected_time : ndarray, shape (B,)
+            The time [s] MuJoCo's last step should have reached.
+        """
         for kind, reason in ((1, _NONFINITE), (2, _UNSTABLE)):
             for k in np.flatnonzero((first_failure == kind) & ~self.failed):
                 self._fail(np.arange(self.nsim) == k, reason, int(at_step[k]))
