@@ -84,11 +84,22 @@ _REDUCE_MINDIST, _REDUCE_NETFORCE = 1, 3
 class Obstacle:
     """A static box in the world frame.
 
-    centre: (3,) [m]; half_size: (3,) [m] along the box's own axes, x along
-    the approach direction; yaw: rotation about the world z axis [rad] (the
-    box's x axis is the approach direction); solref (time constant [s],
-    damping ratio), solimp (dmin, dmax, width [m], midpoint, power) and the
-    sliding friction coefficient of its contacts.
+    Attributes
+    ----------
+    centre : tuple of 3 float
+        Centre of the box [m].
+    half_size : tuple of 3 float
+        Half sizes along the box's own axes [m], x along the approach
+        direction.
+    yaw : float
+        Rotation about the world z axis [rad] (the box's x axis is the
+        approach direction).
+    solref : tuple of 2 float
+        MuJoCo solref of its contacts: (time constant [s], damping ratio).
+    solimp : tuple of 5 float
+        MuJoCo solimp of its contacts: (dmin, dmax, width [m], midpoint, power).
+    friction : float
+        Sliding friction coefficient of its contacts (dimensionless).
     """
 
     centre: tuple[float, float, float]
@@ -115,9 +126,24 @@ class Obstacle:
 
 
 def approach_path(task: TaskConf, hole_xy) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end (3,) [m] of the demonstrated approach to a hole: a straight
-    line (the minimum-jerk blend is the same for x, y and z) from task.start
-    to approach_height above the hole's top."""
+    """Start and end of the demonstrated approach to a hole.
+
+    The approach is a straight line (the minimum-jerk blend is the same for
+    x, y and z) from ``task.start`` to ``task.approach_height`` above the
+    hole's top.
+
+    Parameters
+    ----------
+    task : TaskConf
+        The task (start pose, hole top height, approach height).
+    hole_xy : array_like, shape (2,)
+        The hole's position (x, y) [m].
+
+    Returns
+    -------
+    start, end : ndarray, shape (3,)
+        Positions of the peg tip [m], world frame.
+    """
     start = np.asarray(task.start, dtype=float)
     end = np.array([hole_xy[0], hole_xy[1], task.hole_top_z + task.approach_height])
     return start, end
@@ -128,12 +154,34 @@ def place_obstacle(task: TaskConf, hole_xy, at: float, thickness: float, width: 
                    solimp=(0.9, 0.95, 0.001, 0.5, 2.0), friction: float = 0.3) -> Obstacle:
     """A box standing on the table across the approach path of the hole at ``hole_xy``.
 
-    Args:
-        at: where along the approach (0: start, 1: above the hole) the peg's
-            leading face meets the near face: the near face is peg_size / 2
-            beyond the path point there, horizontally.
-        thickness: along the approach direction [m]; width: across it [m].
-        above_path: the top face's height above the path at that point [m].
+    Parameters
+    ----------
+    task : TaskConf
+        The task (start pose, hole geometry, peg size).
+    hole_xy : array_like, shape (2,)
+        The hole's position (x, y) [m].
+    at : float
+        Where along the approach (0: start, 1: above the hole) the peg's
+        leading face meets the near face: the near face is ``peg_size / 2``
+        beyond the path point there, horizontally.
+    thickness : float
+        Size along the approach direction [m].
+    width : float
+        Size across the approach direction [m].
+    above_path : float
+        The top face's height above the path at that point [m].
+    solref, solimp, friction :
+        Contact parameters, see :class:`Obstacle`.
+
+    Returns
+    -------
+    Obstacle
+
+    Raises
+    ------
+    ValueError
+        If the approach is vertical (no side to block) or the box's top
+        would not be above the table.
     """
     start, end = approach_path(task, hole_xy)
     point = start + at * (end - start)
@@ -155,7 +203,15 @@ def place_obstacle(task: TaskConf, hole_xy, at: float, thickness: float, width: 
 
 
 def add_obstacle(spec: mujoco.MjSpec, obstacle: Obstacle) -> None:
-    """Add the obstacle body, its geom, a site and its four sensors to a scene spec."""
+    """Add the obstacle body, its geom, a site and its four sensors to a scene spec.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        The scene, e.g. from :func:`cmpx.sim.scene.build_scene`; modified in place.
+    obstacle : Obstacle
+        The box to add.
+    """
     half_yaw = obstacle.yaw / 2
     body = spec.worldbody.add_body(name=OBSTACLE_BODY, pos=list(obstacle.centre),
                                    quat=[np.cos(half_yaw), 0.0, 0.0, np.sin(half_yaw)])
@@ -183,7 +239,19 @@ def add_obstacle(spec: mujoco.MjSpec, obstacle: Obstacle) -> None:
 
 
 def compile_with_obstacle(params: SceneParams, obstacle: Obstacle) -> mujoco.MjModel:
-    """The peg-in-hole scene of ``params`` with the obstacle added, compiled."""
+    """The peg-in-hole scene of ``params`` with the obstacle added, compiled.
+
+    Parameters
+    ----------
+    params : SceneParams
+        The scene.
+    obstacle : Obstacle
+        The box to add.
+
+    Returns
+    -------
+    mujoco.MjModel
+    """
     spec = build_scene(params)
     add_obstacle(spec, obstacle)
     return spec.compile()
@@ -191,15 +259,25 @@ def compile_with_obstacle(params: SceneParams, obstacle: Obstacle) -> mujoco.MjM
 
 @dataclass
 class ObstacleForces:
-    """Per-step forces of an execution, (B, T) [N]: ``normal`` the sum of the
-    normal forces of the obstacle's contacts (every body); ``total`` the
-    magnitude of the net contact force on the obstacle (every body, friction
-    included; contacts on different faces partly cancel), ``tool`` and ``arm``
-    the tool's and the arm links' shares of it (magnitudes of the net force
-    vectors); ``tool_touch`` the tool's own touch sensor (normal force of all
-    its contacts, the table's and the hole's included); ``depth`` the
-    penetration of the obstacle's deepest contact [m] (0: none). Index j is
-    the force of the physics step from state j."""
+    """Per-step forces of an execution; index j is the force of the physics step from state j.
+
+    Attributes
+    ----------
+    normal : ndarray, shape (B, T)
+        Sum of the normal forces of the obstacle's contacts, every body [N].
+    total : ndarray, shape (B, T)
+        Magnitude of the net contact force on the obstacle (every body,
+        friction included; contacts on different faces partly cancel) [N].
+    tool : ndarray, shape (B, T)
+        The tool's share of it: magnitude of the net force vector [N].
+    arm : ndarray, shape (B, T)
+        The arm links' share of it: magnitude of the net force vector [N].
+    tool_touch : ndarray, shape (B, T)
+        The tool's own touch sensor: normal force of all its contacts, the
+        table's and the hole's included [N].
+    depth : ndarray, shape (B, T)
+        Penetration of the obstacle's deepest contact [m] (0: none).
+    """
 
     normal: np.ndarray
     total: np.ndarray
@@ -210,8 +288,20 @@ class ObstacleForces:
 
 
 class ObstacleBatch(SceneBatch):
-    """A :class:`SceneBatch` of a scene with an obstacle that records the
-    obstacle's sensors after every step (:meth:`forces`)."""
+    """A :class:`SceneBatch` of a scene with an obstacle, recording its sensors after every step.
+
+    The recording is made in :meth:`step`, which therefore is not the plain
+    :meth:`SceneBatch.step`: :meth:`SceneBatch.steps_plainly` is False and
+    the native loop, which would step inside MuJoCo and bypass it, is not
+    used for this batch. Read the recording with :meth:`forces`.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A scene with an obstacle (:func:`compile_with_obstacle`).
+    holes, nthread, frictionloss :
+        As for :class:`SceneBatch`.
+    """
 
     def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0,
                  frictionloss: np.ndarray | None = None):
@@ -227,15 +317,23 @@ class ObstacleBatch(SceneBatch):
         self._obs_rows: list[np.ndarray] = []
 
     def reset(self) -> None:
+        """:meth:`SceneBatch.reset`, and forget what the sensors recorded."""
         super().reset()
         self._obs_rows = []
 
     def step(self, tau: np.ndarray) -> None:
+        """:meth:`SceneBatch.step` with torques ``tau`` (B, n) [Nm], then record the sensors."""
         super().step(tau)
         self._obs_rows.append(np.array(self._obs_sensordata, copy=True))
 
     def forces(self) -> ObstacleForces:
-        """What the sensors recorded since the last reset."""
+        """What the sensors recorded since the last reset.
+
+        Returns
+        -------
+        ObstacleForces
+            Arrays of shape (B, T), T the steps since the last reset.
+        """
         data = np.stack(self._obs_rows, axis=1) if self._obs_rows else np.zeros(
             (self.nsim, 0, self.model.nsensordata))
         total, tool = data[..., self._obs_all], data[..., self._obs_tool]
@@ -252,10 +350,20 @@ class ObstacleBatch(SceneBatch):
 class CollisionMetrics:
     """The forces of one collision.
 
-    onset: time of the first contact [s] (nan: none); duration: first to last
-    contact [s]; peak: max force [N]; impact_peak: max force in the first
-    ``impact_window`` s after the onset [N]; mean: mean force from the first to
-    the last contact [N]; impulse: integral of the force over the execution [N s].
+    Attributes
+    ----------
+    onset : float
+        Time of the first contact [s] (nan: none).
+    duration : float
+        First to last contact [s].
+    peak : float
+        Maximum force [N].
+    impact_peak : float
+        Maximum force in the first ``impact_window`` seconds after the onset [N].
+    mean : float
+        Mean force from the first to the last contact [N].
+    impulse : float
+        Integral of the force over the execution [N s].
     """
 
     onset: float
@@ -268,7 +376,27 @@ class CollisionMetrics:
 
 def collision_metrics(force: np.ndarray, dt: float, impact_window: float = 0.05
                       ) -> CollisionMetrics:
-    """Metrics of a force signal (T,) [N] sampled every dt [s] (rectangle rule)."""
+    """Metrics of one force signal.
+
+    Parameters
+    ----------
+    force : ndarray, shape (T,)
+        Force [N], e.g. a row of :attr:`ObstacleForces.normal`.
+    dt : float
+        Sampling interval [s]; the impulse is integrated by the rectangle rule.
+    impact_window : float
+        Length of the window after the onset for ``impact_peak`` [s].
+
+    Returns
+    -------
+    CollisionMetrics
+        All zeros (onset nan) if the force is never positive.
+
+    Raises
+    ------
+    ValueError
+        If the force is not finite.
+    """
     force = np.asarray(force, dtype=float)
     if not np.all(np.isfinite(force)):
         raise ValueError("force is not finite")
@@ -284,9 +412,24 @@ def collision_metrics(force: np.ndarray, dt: float, impact_window: float = 0.05
 
 
 def contact_stiffness(force: np.ndarray, depth: np.ndarray, min_force: float = 20.0) -> float:
-    """Median of force / penetration [N/m] over the steps that push with at least
-    ``min_force`` [N] and penetrate: the obstacle's effective quasi-static
-    stiffness (nan when no step qualifies)."""
+    """The obstacle's effective quasi-static stiffness, force over penetration.
+
+    Parameters
+    ----------
+    force : ndarray, any shape
+        Contact force [N] (e.g. :attr:`ObstacleForces.normal`).
+    depth : ndarray, the shape of ``force``
+        Penetration [m] (:attr:`ObstacleForces.depth`).
+    min_force : float
+        Only steps that push with at least this force [N] and penetrate
+        count.
+
+    Returns
+    -------
+    float
+        Median of force / penetration over those steps [N/m]; nan when no
+        step qualifies.
+    """
     force, depth = np.ravel(force), np.ravel(depth)
     use = (force >= min_force) & (depth > 1e-7)
     return float(np.median(force[use] / depth[use])) if use.any() else float("nan")
