@@ -1,1 +1,7 @@
-"""Tasks that use the simulation: the peg-in-hole kinematics and its scene from a config."""
+"""Tasks that use the simulation.
+
+* :mod:`cmpx.tasks.peg_in_hole` -- the peg-in-hole kinematics (one DMP of
+  eqs 2-4 per hole) and its scene from a config.
+* :mod:`cmpx.tasks.collision` -- an unforeseen obstacle on the approach path
+  and the forces on it (``cmpx collide``).
+"""
