@@ -54,6 +54,22 @@ COLUMNS = ("case", "nsim", "nthread", "sim_steps_per_s")
 
 
 def run(conf: CmpxConf, out_dir: Path) -> None:
+    """Run ``cmpx bench``: time bare stepping, the learning loop and the naive loop.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+        The composed config; ``conf.bench`` holds the batch sizes, steps
+        and repeats, ``conf.nthread`` and ``conf.engine`` the threads and
+        the loop engine.
+    out_dir : Path
+        The run directory, which gets a copy of ``bench.csv``.
+
+    Notes
+    -----
+    Rates are simulation-steps per wall-clock second (a batch step of B
+    simulations counts B).
+    """
     bc = conf.bench
     setup = Setup.from_conf(conf)
     selected = list(conf.task.only) if conf.task.only is not None else list(range(len(setup.holes)))
@@ -154,12 +170,13 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
 
 
 def _first_steps(ref: Reference, steps: int) -> Reference:
+    """The first ``steps`` steps of a reference (every hole)."""
     return Reference(ref.t[:steps], ref.s[:steps], ref.p[:, :steps], ref.pd[:, :steps],
                      ref.pdd[:, :steps], ref.hole_top)
 
 
 def _time_bare(sim: SceneBatch, tau: np.ndarray) -> float:
-    """Seconds to step the batch through the recorded torques (steps, B, n)."""
+    """Seconds to step the batch through the recorded torques ``tau`` (steps, B, n) [Nm]."""
     sim.reset()
     batch, ctrl, stage = sim.batch, sim.ctrl, mujoco.mjtStage.mjSTAGE_VEL
     start = time.perf_counter()
@@ -170,7 +187,7 @@ def _time_bare(sim: SceneBatch, tau: np.ndarray) -> float:
 
 
 def _time_rollout(sim: SceneBatch, tau: np.ndarray) -> float:
-    """Seconds of one Batch.rollout through the recorded torques (steps, B, n)."""
+    """Seconds of one Batch.rollout through the recorded torques ``tau`` (steps, B, n) [Nm]."""
     sim.reset()
     control = np.ascontiguousarray(np.swapaxes(tau, 0, 1))  # (B, steps, n)
     out = {"qpos": np.zeros((sim.nsim, len(tau), sim.model.nq))}  # the smallest record
@@ -191,11 +208,27 @@ def _time_loop(sim: SceneBatch, ref: Reference, setup: Setup, engine: str) -> fl
 def _time_naive(setup: Setup, holes: list[int], steps: int) -> float:
     """Seconds of ``steps`` steps of the learning loop, one simulation at a time.
 
+    Parameters
+    ----------
+    setup : Setup
+        The learning setup (model, reference, gains, learning rates).
+    holes : list of int
+        Indices of the holes, one simulation each.
+    steps : int
+        Number of control steps to time.
+
+    Returns
+    -------
+    float
+        Wall-clock seconds.
+
+    Notes
+    -----
     Each simulation has its own model (its hole moved there) and MjData; per
     step and simulation: mj_step1 (positions and velocities at the current
     state, as the batch's stage), the Jacobian and inertia from MuJoCo's
-    functions, eq 11 by :func:`impedance_torque`, the TP's predict and update
-    with eq 15, then mj_step2.
+    functions, eq 11 by :func:`impedance_torque`, the TP's predict (eq 12)
+    and update (eqs 13-14) with the error of eq 15, then mj_step2.
     """
     base = setup.model
     tip = base.site(PEG_TIP_SITE).id

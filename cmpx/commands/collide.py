@@ -54,7 +54,25 @@ CMP, STIFF, CANDIDATE, BARE = "cmp", "stiff", "stiff candidate", "compliant, no 
 
 @dataclass
 class Run:
-    """One controller, executed without and with the obstacle."""
+    """One controller, executed without and with the obstacle.
+
+    Attributes
+    ----------
+    role : str
+        One of ``CMP``, ``STIFF``, ``CANDIDATE``, ``BARE``.
+    name : str
+        The controller's name in the table.
+    gains : ImpedanceGains
+        Its gains of eq 11.
+    weights : ndarray, shape (N, M), or None
+        Its torque primitive's weights (eq 12) [Nm], or None for none.
+    free : Execution or None
+        The execution without the obstacle (one simulation).
+    hit : Execution or None
+        The execution with the obstacle.
+    forces : ObstacleForces or None
+        What the obstacle's sensors recorded during ``hit``, shape (1, T).
+    """
 
     role: str
     name: str
@@ -66,14 +84,35 @@ class Run:
 
     @property
     def failed(self) -> bool:
+        """Whether either execution diverged."""
         return bool(self.free.failed[0] or self.hit.failed[0])
 
     @property
     def reason(self) -> str:
+        """Why the first diverged execution diverged ("" if none did)."""
         return self.free.reason[0] or self.hit.reason[0]
 
 
 def run(conf: CmpxConf, out_dir: Path) -> None:
+    """Run ``cmpx collide``: learn the TP, execute every controller, write the CSV and figure.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+        The composed config; ``conf.collide`` describes the obstacle and the
+        stiff gains.
+    out_dir : Path
+        The run directory; ``collide.csv`` and ``collide.png`` go there.
+
+    Raises
+    ------
+    InputError
+        If ``collide.hole`` is out of range or the obstacle cannot be placed.
+    RuntimeError
+        If learning diverges, the obstacle's sensors missed steps, or an
+        execution diverged (after the outputs are written, with the failed
+        rows marked).
+    """
     start = time.perf_counter()
     cc = conf.collide
     if cc.hole >= len(conf.task.holes):
@@ -192,6 +231,26 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 def format_table(rows: list[dict], conf: CmpxConf, obstacle: collision.Obstacle,
                  learned: HoleResult) -> str:
+    """The table ``cmpx collide`` prints.
+
+    Parameters
+    ----------
+    rows : list of dict
+        The rows of ``collide.csv`` (keys ``COLUMNS``), the compared CMP and
+        stiff pair first.
+    conf : CmpxConf
+        The config of the run.
+    obstacle : Obstacle
+        The obstacle.
+    learned : HoleResult
+        The learning of the CMP's torque primitive.
+
+    Returns
+    -------
+    str
+        The table, lines joined by newlines; forces in [N], impulse in
+        [N s], errors in [mm].
+    """
     cc = conf.collide
     x, y = conf.task.holes[cc.hole]
     hx, hy, hz = obstacle.half_size
@@ -226,7 +285,23 @@ def format_table(rows: list[dict], conf: CmpxConf, obstacle: collision.Obstacle,
 
 def plot(path: Path, cmp: Run, stiff: Run, t: np.ndarray, dt: float,
          obstacle: collision.Obstacle, conf: CmpxConf) -> None:
-    """Contact force over the run and zoomed on the impact, and the tracking error."""
+    """Plot the contact force over the run and zoomed on the impact, and the tracking error.
+
+    Parameters
+    ----------
+    path : Path
+        The PNG file to write.
+    cmp, stiff : Run
+        The compared pair, each executed without and with the obstacle.
+    t : ndarray, shape (T,)
+        Times of the reference [s].
+    dt : float
+        Timestep [s].
+    obstacle : Obstacle
+        The obstacle (for the title).
+    conf : CmpxConf
+        The config of the run (``collide.hole``, ``collide.impact_window``).
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 7.5), layout="constrained")
