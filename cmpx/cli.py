@@ -3,20 +3,28 @@
 Hydra has no sub-commands, so this dispatcher reads the command from argv[1]
 and hands the rest to one Hydra app per command (``configs/<command>.yaml``).
 Before Hydra runs, the config of every job is composed once and validated
-(:func:`preflight`): bad input exits 2 with one line naming the problem and no
-output directory is created. ``HYDRA_FULL_ERROR=1`` shows tracebacks.
+(:func:`preflight`): bad input, an output directory that cannot be written
+included, exits 2 with one line naming the problem and no output directory is
+created. ``HYDRA_FULL_ERROR=1`` shows tracebacks. Every run starts its log with
+the versions of the libraries that decide its numbers
+(:func:`cmpx.provenance.library_versions`).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import logging
 import os
 import signal
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 from cmpx.commands import COMMANDS, InputError
+from cmpx.provenance import library_versions
 
 CONFIG_MODULE = "cmpx.configs"
 
@@ -36,6 +44,13 @@ _INFO_FLAGS = ("--help", "-h", "--hydra-help", "--version", "--info", "-i", "--s
 
 
 def usage() -> str:
+    """The text of ``cmpx --help``: the commands, one line each.
+
+    Returns
+    -------
+    str
+        Several lines, without a trailing newline.
+    """
     width = max(len(name) for name in COMMANDS)
     lines = [
         "usage: cmpx <command> [hydra overrides] [-m] [--cfg job] [--help]",
@@ -54,6 +69,18 @@ def usage() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one ``cmpx`` command line.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The command and its Hydra overrides and flags (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit code: 0 done, 1 a run-time fault, 2 bad input.
+    """
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):
         print(usage())
@@ -77,8 +104,33 @@ class BadInput(Exception):
     """Bad input found before any run: exit 2 with this one-line message."""
 
 
-def split_overrides(args: Sequence[str]) -> tuple[bool, list[str], str | None]:
-    """(multirun?, overrides, config dir) from a command's argv, Hydra's flags removed."""
+class CommandLine(NamedTuple):
+    """A command's argv with Hydra's flags told apart from the overrides."""
+
+    multirun: bool
+    overrides: list[str]
+    config_dir: str | None
+    cfg: str | None  # --cfg job|hydra|all: print the config, run nothing
+
+
+def split_overrides(args: Sequence[str]) -> CommandLine:
+    """Tell Hydra's flags apart from the overrides of a command's argv.
+
+    Parameters
+    ----------
+    args : sequence of str
+        The command line after the command's name.
+
+    Returns
+    -------
+    CommandLine
+        Multirun or not, the overrides, ``--config-dir`` and ``--cfg``.
+
+    Raises
+    ------
+    BadInput
+        An unknown flag, a flag missing its value, or two modes at once.
+    """
     parser = argparse.ArgumentParser(add_help=False, allow_abbrev=False)
     parser.add_argument("--multirun", "-m", action="store_true")
     parser.add_argument("--run", "-r", action="store_true")
@@ -97,14 +149,33 @@ def split_overrides(args: Sequence[str]) -> tuple[bool, list[str], str | None]:
                                    ("--cfg", ns.cfg is not None)) if on]
     if len(modes) > 1:
         raise BadInput(f"{' and '.join(modes)} cannot be combined (Hydra runs one mode at a time)")
-    return ns.multirun, list(ns.overrides), ns.config_dir
+    return CommandLine(ns.multirun, list(ns.overrides), ns.config_dir, ns.cfg)
 
 
 def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
-    """The override lists to validate: without sweeps, the overrides as given;
-    with sweeps (multirun), one list per value of each swept key with the other
-    keys at their first value, so every value is composed once (linear, not the
-    full product)."""
+    """The override lists to validate, one per job to compose.
+
+    Without sweeps, the overrides as given; with sweeps (multirun), one list per
+    value of each swept key with the other keys at their first value, so every
+    value is composed once (linear in the values, not their product).
+
+    Parameters
+    ----------
+    overrides : sequence of str
+        Hydra overrides, e.g. ``["seed=0,1", "learner.e_c=5"]``.
+    multirun : bool
+        Whether ``-m`` was given; without it a sweep is left for Hydra to reject.
+
+    Returns
+    -------
+    list of list of str
+        The jobs' override lists, the first one with every key at its first value.
+
+    Raises
+    ------
+    BadInput
+        An override Hydra cannot parse.
+    """
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     try:
@@ -134,40 +205,119 @@ def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
 
 
 def preflight(command: str, args: Sequence[str]) -> None:
-    """Compose and validate the config of every job of this command line."""
+    """Compose and validate the config of every job of this command line.
+
+    Parameters
+    ----------
+    command : str
+        A key of :data:`cmpx.commands.COMMANDS`.
+    args : sequence of str
+        The command line after the command's name.
+
+    Raises
+    ------
+    BadInput
+        The first problem found, as one line: a key, a value, a file or the
+        output directory.
+    """
     from hydra import compose, initialize_config_module
 
     from cmpx.config import register, to_conf
 
-    multirun, overrides, config_dir = split_overrides(args)
-    if config_dir is not None:
+    line = split_overrides(args)
+    overrides = line.overrides
+    if line.config_dir is not None:
         # Hydra adds --config-dir to its search path; the compose API takes it
         # as the equivalent override.
-        path = Path(config_dir).resolve()
+        path = Path(line.config_dir).resolve()
         if not path.is_dir():
-            raise BadInput(f"--config-dir {config_dir}: not a directory")
+            raise BadInput(f"--config-dir {line.config_dir}: not a directory")
         overrides = [*overrides, f"hydra.searchpath=[file://{path}]"]
     register()
     with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
-        for job in expand_sweeps(overrides, multirun):
+        for k, job in enumerate(expand_sweeps(overrides, line.multirun)):
             try:
                 cfg = compose(command, overrides=job, return_hydra_config=True)
                 check_inputs(command, to_conf(cfg))
+                if k == 0 and line.cfg is None:  # --cfg prints and writes nothing
+                    key = "hydra.sweep.dir" if line.multirun else "hydra.run.dir"
+                    check_output_dir(key, str(cfg.hydra.sweep.dir if line.multirun
+                                              else cfg.hydra.run.dir))
+            except BadInput:
+                raise
             except Exception as exc:
                 if os.environ.get("HYDRA_FULL_ERROR") == "1":
                     raise
                 raise BadInput(_one_line(exc)) from exc
 
 
+def check_output_dir(key: str, directory: str) -> None:
+    """Bad input, before any output, if the run directory cannot be made.
+
+    The nearest existing folder on the way to ``directory`` (the directory
+    itself if it exists) must be a folder this process can create entries in.
+    That is tried by making and removing an empty temporary folder there:
+    ``os.access`` answers yes for root on a read-only pseudo file system such as
+    ``/proc``.
+
+    Parameters
+    ----------
+    key : str
+        The config key that sets the directory, for the message
+        (``hydra.run.dir`` or ``hydra.sweep.dir``).
+    directory : str
+        The directory as composed, relative to the current directory or absolute.
+
+    Raises
+    ------
+    BadInput
+        The directory, or a part of its path, is a file; or the nearest
+        existing folder cannot be written.
+    """
+    target = Path(directory).absolute()
+    existing = target
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise BadInput(f"{key}={directory}: {existing} is a file, not a directory")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".cmpx-", dir=existing))
+    except OSError as exc:
+        # /proc answers ENOENT to a mkdir, which would only confuse here.
+        why = "" if exc.errno == errno.ENOENT or not exc.strerror else f" ({exc.strerror})"
+        made = "" if existing == target else "cannot be created, "
+        raise BadInput(f"{key}={directory}: {made}{existing} is not writable{why}") from exc
+
+
 def check_inputs(command: str, conf) -> None:
     """What only the model or a file can tell, checked now so that it is bad
-    input (exit 2) and not a run-time failure: the database the command will
-    read, and that the arm can reach every selected hole."""
+    input (exit 2) and not a run-time failure.
+
+    Parameters
+    ----------
+    command : str
+        The command about to run.
+    conf : cmpx.config.CmpxConf
+        Its validated config.
+
+    Raises
+    ------
+    BadInput
+        ``collide.hole`` out of range, or a selected hole the arm cannot reach.
+    cmpx.commands.InputError
+        The database ``loo`` would read cannot be read.
+    """
     if command == "collide":
         n = len(conf.task.holes)
         if not 0 <= conf.collide.hole < n:
             raise BadInput(f"collide.hole: index {conf.collide.hole} out of range for {n} "
                            f"holes (0..{n - 1})")
+    if conf.engine == "native":
+        from cmpx import native
+
+        if native.load() is None:  # e.g. a cache directory others can write
+            raise BadInput(f"engine=native: the native loop is unavailable: "
+                           f"{native.unavailable()}")
     if command not in ("learn", "loo", "expand"):
         return
     from cmpx.tasks.peg_in_hole import unreachable_holes
@@ -184,8 +334,19 @@ def check_inputs(command: str, conf) -> None:
 
 
 def _one_line(exc: BaseException) -> str:
-    """Fold Hydra's and OmegaConf's multi-line messages into one line, keeping
-    the innermost cause (the one that names the key) and the full key."""
+    """Fold Hydra's and OmegaConf's multi-line messages into one line.
+
+    Parameters
+    ----------
+    exc : BaseException
+        The error raised while composing or validating.
+
+    Returns
+    -------
+    str
+        The innermost cause's message (the one that names the key), led by
+        the full key when the message does not name it.
+    """
     inner = exc
     while inner.__cause__ is not None:
         inner = inner.__cause__
@@ -206,6 +367,20 @@ def _one_line(exc: BaseException) -> str:
 
 
 def _run_hydra_app(command: str, rest: list[str]) -> int:
+    """Run the command's Hydra app on its argv.
+
+    Parameters
+    ----------
+    command : str
+        A key of :data:`cmpx.commands.COMMANDS`.
+    rest : list of str
+        Its overrides and Hydra flags.
+
+    Returns
+    -------
+    int
+        The exit code (Hydra's own, or that of :func:`_fail`).
+    """
     import hydra
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig
@@ -217,6 +392,9 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
 
     def task(cfg: DictConfig) -> None:
         out_dir = Path(HydraConfig.get().runtime.output_dir)
+        # First line of every run's log: what its numbers depend on besides the config.
+        versions = ", ".join(f"{name} {v or 'absent'}" for name, v in library_versions().items())
+        logging.getLogger("cmpx").info("%s: library versions: %s", command, versions)
         try:
             conf = to_conf(cfg)
             spec.run(conf, out_dir)
@@ -247,10 +425,12 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
 
 
 def _raise_interrupt(signum, frame) -> None:
+    """SIGTERM handler: stop the run the way Ctrl-C does."""
     raise KeyboardInterrupt
 
 
 def _fail(command: str, exc: BaseException | str, code: int) -> None:
+    """Print ``cmpx <command>: <reason>`` on stderr and exit with ``code``."""
     print(f"cmpx {command}: {exc}", file=sys.stderr)
     sys.exit(code)
 

@@ -16,6 +16,10 @@ topic                     fields (``cmpx_msgs/msg/<Name>``, ROS 2 ``ros2msg`` sc
                           ``epochs.csv``
 ========================  ==============================================================
 
+A metadata record, :data:`VERSIONS_METADATA` (``library_versions``), holds the
+versions of the libraries that decide the numbers
+(:func:`cmpx.provenance.library_versions`); :func:`read_metadata` reads it back.
+
 ``hole`` is the index into ``task.holes``; ``t`` the time within the execution
 [s]. ``log_time`` is a run clock in ns: executions are laid end to end, so a
 hole's epochs follow each other in Foxglove's timeline. Every field is
@@ -40,14 +44,30 @@ from typing import Any
 import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from cmpx.provenance import library_versions
+
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
+#: Name of the metadata record with the library versions.
+VERSIONS_METADATA = "library_versions"
 
 
 @dataclass(frozen=True)
 class SignalGroup:
-    """One channel: topic, message name and fields (name, numpy dtype, count)."""
+    """One channel of per-step signals.
+
+    Parameters
+    ----------
+    topic : str
+        MCAP topic, e.g. ``"/joint_state"``.
+    name : str
+        Message name, ``cmpx_msgs/msg/<name>``.
+    fields : tuple of (str, str, int)
+        Field name, numpy type code (``"i4"``, ``"f8"``) and element count.
+    """
 
     topic: str
     name: str
@@ -55,10 +75,12 @@ class SignalGroup:
 
     @property
     def dtype(self) -> np.dtype:
+        """The packed little-endian record of one message (the CDR payload)."""
         return np.dtype([(n, "<" + k, (c,)) if c > 1 else (n, "<" + k) for n, k, c in self.fields])
 
     @property
     def schema_text(self) -> str:
+        """The ``ros2msg`` schema, one field a line."""
         ros = {"i4": "int32", "f8": "float64"}
         return "\n".join(f"{ros[k]}[{c}] {n}" if c > 1 else f"{ros[k]} {n}"
                          for n, k, c in self.fields)
@@ -95,8 +117,18 @@ _SUMMARY_SCHEMA = {
 
 
 class McapLog:
-    """Writes executions to ``run.mcap``; use as a context manager so the file is
-    finished (summary and index written) however the run ends."""
+    """Writes executions to ``run.mcap``.
+
+    Use it as a context manager, so that the file is finished (summary and
+    index written) however the run ends.
+
+    Parameters
+    ----------
+    path : Path
+        The file to write (truncated if it exists).
+    chunk_size : int, optional
+        Bytes of messages per compressed chunk before one is closed early.
+    """
 
     def __init__(self, path: Path, chunk_size: int = 1 << 20):
         self.path = Path(path)
@@ -104,6 +136,7 @@ class McapLog:
         self._writer = Writer(self._file, chunk_size=chunk_size,
                               compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="cmpx")
+        self._writer.add_metadata(VERSIONS_METADATA, library_versions())
         self._channels: dict[str, int] = {}
         for group in SIGNAL_GROUPS:
             schema = self._writer.register_schema(
@@ -121,11 +154,24 @@ class McapLog:
 
     def write_execution(self, holes: np.ndarray, epochs: np.ndarray, log: dict[str, np.ndarray],
                         summaries: list[dict[str, Any]], duration: float) -> None:
-        """One execution of a batch: B simulations, K logged steps each.
+        """Write one execution of a batch: B simulations, K logged steps each.
 
-        holes, epochs: (B,) ints; log: the execution's per-step arrays (B, K, ...);
-        summaries: B rows for the per-epoch channel; duration: the execution's length [s].
-        The file is flushed afterwards.
+        The file is flushed afterwards (a finished chunk), so the execution
+        survives a killed run.
+
+        Parameters
+        ----------
+        holes : numpy.ndarray, shape (B,), int
+            Index of each simulation's hole into ``task.holes``.
+        epochs : numpy.ndarray, shape (B,), int
+            Each simulation's epoch.
+        log : dict of str to numpy.ndarray
+            The execution's per-step records (``cmpx.execution.LOG_FIELDS``),
+            each of shape (B, K, ...); ``log["t"]`` (B, K) [s].
+        summaries : list of dict
+            B rows for ``/epoch_summary``, one per simulation.
+        duration : float
+            The execution's length [s].
         """
         B, K = log["t"].shape
         stamps = self._clock_ns + np.round(log["t"][0] * 1e9).astype(np.int64)  # (K,)
@@ -154,6 +200,7 @@ class McapLog:
         self._writer.flush()
 
     def close(self) -> None:
+        """Finish the file (summary section and index) and close it; idempotent."""
         if not self.closed:
             self.closed = True
             self._writer.finish()
@@ -167,24 +214,48 @@ class McapLog:
 
 
 def _json_default(value: Any) -> Any:
+    """numpy scalars in a summary row as Python numbers for ``json.dumps``."""
     if isinstance(value, np.generic):
         return value.item()
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
 def decode(topic: str, data: bytes) -> np.void:
-    """One CDR message of a signal group back to a numpy record."""
+    """One CDR message of a signal group back to a numpy record.
+
+    Parameters
+    ----------
+    topic : str
+        The topic of one of :data:`SIGNAL_GROUPS`.
+    data : bytes
+        The message's payload.
+
+    Returns
+    -------
+    numpy.void
+        One record of the group's :attr:`SignalGroup.dtype`.
+    """
     group = next(g for g in SIGNAL_GROUPS if g.topic == topic)
     return np.frombuffer(data, dtype=group.dtype, count=1, offset=len(_CDR_LE))[0]
 
 
 def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
-    """Every message of a ``run.mcap``: signal groups as record arrays (n,), the
-    epoch summaries as a list of dicts, keyed by topic.
+    """Every message of a ``run.mcap``, keyed by topic.
 
-    ``recover=True`` scans the file linearly and stops at the first damaged
-    record, which reads a file whose writer was killed (no summary section)
-    up to its last complete chunk.
+    Parameters
+    ----------
+    path : Path
+        The file.
+    recover : bool, optional
+        Scan the file linearly and stop at the first damaged record, which
+        reads a file whose writer was killed (no summary section) up to its
+        last complete chunk.
+
+    Returns
+    -------
+    dict
+        Each signal group's topic -> record array, shape (n,), of its
+        :attr:`SignalGroup.dtype`; ``"/epoch_summary"`` -> list of dict.
     """
     raw: dict[str, list[bytes]] = {g.topic: [] for g in SIGNAL_GROUPS}
     raw[SUMMARY_TOPIC] = []
@@ -207,12 +278,40 @@ def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
     return out
 
 
+def read_metadata(path: Path) -> dict[str, dict[str, str]]:
+    """The metadata records of a finished ``run.mcap``.
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+
+    Returns
+    -------
+    dict of str to dict of str to str
+        Record name (e.g. :data:`VERSIONS_METADATA`) -> its key-value pairs.
+    """
+    with open(path, "rb") as f:
+        return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+
+
 def recover(path: Path, out: Path) -> int:
     """Rewrite a killed run's MCAP (no summary section) as a complete file.
 
-    Copies every message up to the last complete chunk, with its schemas and
-    channels, into ``out`` and finishes it; returns the number of messages.
     ``python -m cmpx.output.mcap_log RUN.mcap [OUT.mcap]`` does the same.
+
+    Parameters
+    ----------
+    path : Path
+        The damaged file.
+    out : Path
+        The complete file to write: every message up to the last complete
+        chunk, with its schemas, channels and the metadata records.
+
+    Returns
+    -------
+    int
+        The number of messages copied.
     """
     count = 0
     with open(path, "rb") as f, open(out, "wb") as g:
@@ -221,18 +320,20 @@ def recover(path: Path, out: Path) -> int:
         schemas: dict[int, int] = {}
         channels: dict[int, int] = {}
         try:
-            for schema, channel, message in NonSeekingReader(f).iter_messages(
-                    log_time_order=False):
-                if schema is not None and schema.id not in schemas:
-                    schemas[schema.id] = writer.register_schema(schema.name, schema.encoding,
-                                                                schema.data)
-                if channel.id not in channels:
-                    channels[channel.id] = writer.register_channel(
-                        channel.topic, channel.message_encoding,
-                        schemas.get(channel.schema_id, 0), channel.metadata)
-                writer.add_message(channels[channel.id], message.log_time, message.data,
-                                   message.publish_time, message.sequence)
-                count += 1
+            for record in StreamReader(f).records:
+                if isinstance(record, Schema) and record.id not in schemas:
+                    schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                                record.data)
+                elif isinstance(record, Channel) and record.id not in channels:
+                    channels[record.id] = writer.register_channel(
+                        record.topic, record.message_encoding,
+                        schemas.get(record.schema_id, 0), record.metadata)
+                elif isinstance(record, Metadata):
+                    writer.add_metadata(record.name, dict(record.metadata))
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    writer.add_message(channels[record.channel_id], record.log_time,
+                                       record.data, record.publish_time, record.sequence)
+                    count += 1
         except (McapError, struct.error, EOFError):
             pass  # the damaged tail of a killed run: everything before it is kept
         writer.finish()

@@ -18,6 +18,24 @@ _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 @contextlib.contextmanager
 def deferred_interrupts():
+    """Hold SIGINT and SIGTERM back for the length of a ``with`` block.
+
+    Yields
+    ------
+    None
+        Inside the block a signal is remembered, not acted on; the handlers
+        from before are restored when it ends.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        When the block ends, if a signal arrived during it.
+
+    Notes
+    -----
+    Off the main thread it does nothing: signals reach only the main thread's
+    handlers.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield  # signals only reach the main thread's handlers
         return
