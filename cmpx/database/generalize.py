@@ -2,9 +2,11 @@
 
 Three regressors with one scikit-learn-style interface:
 
-* ``fit(C, W)``: C (L, Dc) task parameters (metres), W (L, K) flattened weights;
-* ``predict(C_new, return_std=False)``: (Q, K) predicted weights, and with
-  ``return_std`` also a (Q, K) standard deviation in the units of W.
+* ``fit(C, W)``: C (L, Dc) query points ``c_k`` of eq 22 (task parameters,
+  metres), W (L, K) the flattened weights of the L examples;
+* ``predict(C_new, return_std=False)``: C_new (Q, Dc) -> (Q, K) predicted
+  weights, and with ``return_std`` also a (Q, K) standard deviation in the
+  units of W.
 
 ``GPRGeneralizer`` is the paper's choice (Gaussian process regression as in its
 ref [7]); ``LWRGeneralizer`` is the locally weighted regression of ref [1] (Ude,
@@ -61,10 +63,43 @@ def _check_fit(C, W) -> tuple[np.ndarray, np.ndarray]:
 
 
 class _Generalizer(BaseEstimator):
-    """Shared validation and the L = 0 / L = 1 cases; subclasses implement _fit/_predict."""
+    """Base of the generalizers F of eq 23: validation and the L = 0 / L = 1 cases.
+
+    Subclasses implement ``_fit`` and ``_predict``, called only with L >= 2
+    examples.
+
+    Attributes
+    ----------
+    n_samples_ : int
+        ``L``, the number of examples fitted.
+    n_features_in_ : int
+        ``Dc``, the query dimension.
+    n_outputs_ : int
+        ``K``, the number of weights per example.
+    """
 
     def fit(self, C, W):
-        """Fit F on C (L, Dc) in metres and W (L, K); return self."""
+        """Fit F on the database's examples.
+
+        Parameters
+        ----------
+        C : array_like, shape (L, Dc)
+            Query points ``c_k`` of eq 22 [m]. L may be 0 or 1 (see the
+            module docstring).
+        W : array_like, shape (L, K)
+            Their weights, flattened, in their own units ([Nm] for TP
+            weights).
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            If the shapes do not match, the query dimension is 0, or a value
+            is not finite.
+        """
         C, W = _check_fit(C, W)
         self.n_samples_ = C.shape[0]
         self.n_features_in_ = C.shape[1]
@@ -76,7 +111,30 @@ class _Generalizer(BaseEstimator):
         return self
 
     def predict(self, C_new, return_std: bool = False):
-        """Predict W at C_new (Q, Dc): (Q, K) [and its std (Q, K)]."""
+        """Predict the weights at new query points: F(c) of eq 23.
+
+        Parameters
+        ----------
+        C_new : array_like, shape (Q, Dc)
+            Query points [m].
+        return_std : bool
+            Also return the standard deviation.
+
+        Returns
+        -------
+        mean : ndarray, shape (Q, K)
+            Predicted weights, in the units of the fitted W.
+        std : ndarray, shape (Q, K)
+            Their standard deviation, same units; only if ``return_std``.
+
+        Raises
+        ------
+        NotFittedError
+            If :meth:`fit` was not called.
+        ValueError
+            If C_new is not 2-D, has another dimension than the fitted C, or
+            is not finite.
+        """
         if not hasattr(self, "n_outputs_"):
             raise NotFittedError(f"this {type(self).__name__} is not fitted yet; call fit first")
         C_new = np.asarray(C_new, dtype=np.float64)
@@ -109,8 +167,15 @@ class _Generalizer(BaseEstimator):
 class MeanGeneralizer(_Generalizer):
     """Baseline F: the mean of the database's examples, whatever the query.
 
-    ``predict`` gives the column mean of W (Q, K); the std is the sample standard
-    deviation of W (ddof = 1), the same for every query.
+    ``predict`` gives the column mean of W, (Q, K); the std is the sample
+    standard deviation of W (ddof = 1), the same for every query.
+
+    Attributes
+    ----------
+    mean_ : ndarray, shape (K,)
+        Column mean of W (L >= 2).
+    std_ : ndarray, shape (K,)
+        Column sample standard deviation of W (L >= 2).
     """
 
     def _fit(self, C, W):
@@ -141,27 +206,46 @@ class GPRGeneralizer(_Generalizer):
 
     Parameters
     ----------
-    length_scale : float or sequence of float, metres
-        Initial RBF length scale(s); a scalar is used for every query dimension.
-    length_scale_bounds : (float, float), metres
-    constant_value, constant_value_bounds : float, (float, float)
-        Signal variance of the normalised outputs.
-    noise_level, noise_level_bounds : float, (float, float)
-        WhiteKernel variance of the normalised outputs (the scatter of the learned
-        TPs about a smooth map, e.g. where learning stopped once e_p < e_c).
+    length_scale : float or sequence of float, shape (Dc,)
+        Initial RBF length scale(s) [m]; a scalar is used for every query
+        dimension.
+    length_scale_bounds : tuple of 2 float
+        Bounds of the length scales [m].
+    constant_value : float
+        Signal variance of the normalised outputs (dimensionless).
+    constant_value_bounds : tuple of 2 float
+        Its bounds.
+    noise_level : float
+        WhiteKernel variance of the normalised outputs (the scatter of the
+        learned TPs about a smooth map, e.g. where learning stopped once
+        e_p < e_c, eq 21).
+    noise_level_bounds : tuple of 2 float
+        Its bounds.
     n_restarts_optimizer : int
+        Extra optimiser starts.
     random_state : int or None
+        Seed of the extra starts.
     std_includes_noise : bool
-        True: the std is that of a new noisy example (sklearn's convention, the
-        white noise included); False: the std of the smooth map (latent function).
+        True: the std is that of a new noisy example (sklearn's convention,
+        the white noise included); False: the std of the smooth map (latent
+        function).
     alpha : float
         Jitter added to the kernel diagonal.
 
-    Attributes after fit (L >= 2): ``gpr_`` (the fitted GaussianProcessRegressor),
-    ``kernel_``, ``log_marginal_likelihood_``, ``hyperparameters_at_bounds_``
-    (names of hyper-parameters that ended on a bound; sklearn's warning about this
-    is silenced, see ``_fit``), ``optimizer_runs_`` (one dict per optimiser start:
-    status, message, fun, projected_gradient, stationary; see ``_optimize``).
+    Attributes
+    ----------
+    gpr_ : GaussianProcessRegressor
+        The fitted regressor (L >= 2, as all attributes below).
+    kernel_ : sklearn kernel
+        The fitted kernel.
+    log_marginal_likelihood_ : float
+        Summed over the K outputs, at the fitted hyper-parameters.
+    hyperparameters_at_bounds_ : list of str
+        Names of hyper-parameters that ended on a bound (sklearn's warning
+        about this is silenced, see ``_fit``).
+    optimizer_runs_ : list of dict
+        One per optimiser start: status, message, fun, projected_gradient,
+        stationary (see ``_optimize``).
     """
 
     def __init__(
@@ -299,6 +383,24 @@ class LWRGeneralizer(_Generalizer):
     The std is the weighted RMS of the local fit's residuals at the examples,
     ``sqrt(sum_k a_k r_k^2 / sum_k a_k)`` per output: the local spread of the data
     about the plane, not a posterior -- it does not grow away from the data.
+
+    Parameters
+    ----------
+    bandwidth : float or sequence of float, shape (Dc,)
+        Kernel width ``h`` [m] (> 0), a scalar or one per query dimension.
+    ridge : float
+        Dimensionless ridge penalty on the slopes (>= 0).
+
+    Attributes
+    ----------
+    bandwidth_ : ndarray, shape (Dc,)
+        The bandwidth per query dimension [m] (L >= 2).
+
+    Raises
+    ------
+    ValueError
+        At :meth:`fit` (with L >= 2), if a bandwidth is not > 0 or the ridge
+        is negative.
     """
 
     def __init__(self, bandwidth: float | Sequence[float] = 0.05, ridge: float = 1e-3) -> None:
@@ -338,7 +440,24 @@ GENERALIZERS = {"gpr": GPRGeneralizer, "lwr": LWRGeneralizer, "mean": MeanGenera
 
 
 def make_generalizer(name: str, **params) -> _Generalizer:
-    """The generalizer called ``name`` ("gpr", "lwr" or "mean") built with ``params``."""
+    """The generalizer called ``name``, built with ``params``.
+
+    Parameters
+    ----------
+    name : {"gpr", "lwr", "mean"}
+        A key of ``GENERALIZERS``.
+    **params
+        Constructor parameters of that class.
+
+    Returns
+    -------
+    GPRGeneralizer, LWRGeneralizer or MeanGeneralizer
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a known generalizer.
+    """
     try:
         cls = GENERALIZERS[name]
     except (KeyError, TypeError):
@@ -348,10 +467,21 @@ def make_generalizer(name: str, **params) -> _Generalizer:
 
 
 class Estimate(NamedTuple):
-    """An initial estimate from F (eq 23).
+    """An initial estimate ``[w_q, w_tau]`` from F (eq 23).
 
-    For one query (Dc,): ``w_q`` (D, Nq), ``w_tau`` (N, M) and their stds of the same
-    shapes; for Q queries (Q, Dc) every field gains a leading Q axis.
+    For one query (Dc,) the shapes are as below; for Q queries (Q, Dc) every
+    field gains a leading Q axis.
+
+    Attributes
+    ----------
+    w_q : ndarray, shape (D, Nq)
+        DMP weights (eq 4).
+    w_tau : ndarray, shape (N, M)
+        TP weights (eq 12) [Nm].
+    w_q_std : ndarray, shape (D, Nq)
+        Standard deviation of ``w_q``.
+    w_tau_std : ndarray, shape (N, M)
+        Standard deviation of ``w_tau`` [Nm].
     """
 
     w_q: np.ndarray
@@ -366,13 +496,31 @@ def estimate_initial(database, query, generalizer="gpr", **params) -> Estimate:
     Parameters
     ----------
     database : Database
-        H of eq 22 (``cmpx.database.store.Database``).
-    query : array-like (Dc,) or (Q, Dc)
-        Task parameter(s), metres.
+        H of eq 22 (``cmpx.database.store.Database``), L examples.
+    query : array_like, shape (Dc,) or (Q, Dc)
+        Query point(s) ``c`` [m].
     generalizer : str or generalizer instance
         A name for ``make_generalizer`` (with ``params``) or an estimator, which is
         cloned, never modified.
+    **params
+        Constructor parameters, only with a generalizer name.
 
+    Returns
+    -------
+    Estimate
+        ``w_q`` (D, Nq), ``w_tau`` (N, M) [Nm] and their stds; with a leading
+        Q axis for a (Q, Dc) query.
+
+    Raises
+    ------
+    TypeError
+        If ``params`` are given with a generalizer instance.
+    ValueError
+        If the query is not (Dc,) or (Q, Dc), or its dimension is not the
+        database's.
+
+    Notes
+    -----
     The DMP weights and the TP weights are fitted as two separate problems: with
     a GP, one joint fit would force one set of hyper-parameters onto weights of
     different units and smoothness.  An empty database gives zeros (the paper's
