@@ -18,10 +18,15 @@ from typing import IO
 
 
 def fsync_dir(directory: Path) -> None:
-    """Make a rename in ``directory`` durable.
+    """Make a rename (or a new file) in ``directory`` durable.
 
     Best effort: some filesystems do not let a directory be opened or synced,
     and by then the data is already safe in the file.
+
+    Parameters
+    ----------
+    directory : path-like
+        The directory whose entries changed.
     """
     try:
         fd = os.open(directory, os.O_RDONLY)
@@ -37,7 +42,7 @@ def fsync_dir(directory: Path) -> None:
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike, mode: str = "w", *, newline: str | None = None,
-                file_mode: int = 0o666) -> Iterator[IO]:
+                file_mode: int = 0o666, encoding: str | None = None) -> Iterator[IO]:
     """Open a temporary file that replaces ``path`` when the block ends without error.
 
     Parameters
@@ -51,6 +56,8 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, newline: str | None
     file_mode : int
         Permissions before the umask (0o666: as for any ordinary file;
         ``tempfile`` would force 0600).
+    encoding : str, optional
+        Text mode only; default UTF-8, whatever the locale.
 
     Yields
     ------
@@ -60,15 +67,17 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, newline: str | None
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"mode must be 'w' or 'wb', got {mode!r}")
-    if mode == "wb" and newline is not None:
-        raise ValueError("newline applies to text mode only")
+    if mode == "wb" and (newline is not None or encoding is not None):
+        raise ValueError("newline and encoding apply to text mode only")
+    if mode == "w" and encoding is None:
+        encoding = "utf-8"
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     tmp = directory / f".{path.name}.{secrets.token_hex(6)}.tmp"
     # O_EXCL: never write through a file (or a link) someone else put there.
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, file_mode)
     try:
-        with os.fdopen(fd, mode, newline=newline) as f:
+        with os.fdopen(fd, mode, newline=newline, encoding=encoding) as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
@@ -79,9 +88,25 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", *, newline: str | None
     fsync_dir(directory)
 
 
-def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
-    """Replace ``path`` by ``data`` (text as UTF-8) atomically; return the path."""
+def atomic_write(path: str | os.PathLike, data: str | bytes, *, file_mode: int = 0o666) -> Path:
+    """Replace ``path`` by ``data`` atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The file to write (exactly that name).
+    data : str or bytes
+        The whole content; text is written as UTF-8, newlines as given.
+    file_mode : int
+        As for :func:`atomic_open`.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     binary = isinstance(data, bytes)
-    with atomic_open(path, "wb" if binary else "w", newline=None if binary else "") as f:
+    with atomic_open(path, "wb" if binary else "w", newline=None if binary else "",
+                     file_mode=file_mode, encoding=None if binary else "utf-8") as f:
         f.write(data)
     return Path(path)
