@@ -1,24 +1,62 @@
 # The two README commands, `make reproduce-fig5` and `make test`, need only
 # python3 and make: everything else is installed into .venv from PyPI.
-PYTHON ?= python3
-VENV   := .venv
-BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
-SEEDS  ?= 1
+#
+# Versions: by default `make install` pins every package to requirements.lock,
+# the exact versions the committed results were made with. `make install
+# LOCK=0` (or `make test LOCK=0`, ...) installs instead the newest versions the
+# ranges in pyproject.toml allow. `make lock` rewrites requirements.lock from
+# such a ranges install in a throw-away venv.
+PYTHON   ?= python3
+VENV     := .venv
+BIN      := $(VENV)/bin
+LOCKFILE := requirements.lock
+LOCK     ?= 1
+SEEDS    ?= 1
 
-.PHONY: install test reproduce-fig5 bench lint clean calibrate
+ifeq ($(LOCK),0)
+PIP_ARGS := --upgrade --upgrade-strategy eager
+STAMP    := $(VENV)/.installed-ranges
+else
+PIP_ARGS := -c $(LOCKFILE)
+STAMP    := $(VENV)/.installed-locked
+endif
+
+.PHONY: install test test-fast reproduce-fig5 bench lint clean calibrate lock
 
 install: $(STAMP)
 
-# Re-installs only when pyproject.toml changes; a half-made venv (no python)
-# is made again.
-$(STAMP): pyproject.toml
+# Re-installs when pyproject.toml or the lock changes, or when LOCK switches
+# (one stamp per mode, the other removed); a half-made venv (no python) is
+# made again.
+$(STAMP): pyproject.toml $(LOCKFILE)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --disable-pip-version-check -q -e '.[test]'
+	$(BIN)/python -m pip install --disable-pip-version-check -q $(PIP_ARGS) -e '.[test]'
+	@rm -f $(VENV)/.installed $(VENV)/.installed-*
 	@touch $@
 
 test: install
 	$(BIN)/python -m pytest -q
+
+# Everything but the tests marked slow (@pytest.mark.slow).
+test-fast: install
+	$(BIN)/python -m pytest -q -m "not slow"
+
+# requirements.lock from the newest versions pyproject.toml's ranges allow,
+# installed into a throw-away venv (not .venv). Commit it with results made
+# from it.
+LOCK_VENV := build/lock-venv
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check -q -e '.[test]'
+	{ echo "# Exact versions of every package 'pip install -e .[test]' installs: the set the"; \
+	  echo "# committed results were made with. Written by 'make lock'; used by 'make install'"; \
+	  echo "# (LOCK=0 installs pyproject.toml's ranges instead)."; \
+	  $(LOCK_VENV)/bin/python -c 'import platform as p; print("# Python", p.python_version(), \
+	    "on", p.system(), p.machine())'; \
+	  $(LOCK_VENV)/bin/python -m pip freeze --exclude-editable; } > $(LOCKFILE).tmp
+	mv $(LOCKFILE).tmp $(LOCKFILE)
+	rm -rf $(LOCK_VENV)
 
 # The paper's Figs 4 and 5 into results/fig5/ (SEEDS=5 for five seeds).
 reproduce-fig5: install
