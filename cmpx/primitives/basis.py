@@ -45,6 +45,12 @@ class PhaseKernels:
         Kernel centres ``c_i`` in phase, decreasing from 1 to ``exp(-alpha_s)``.
     widths : ndarray, shape (N,)
         Kernel widths ``h_i`` (1 / phase^2).
+
+    Raises
+    ------
+    ValueError
+        If ``n_kernels`` is not an integer >= 2, or ``alpha_s`` or ``width``
+        is not > 0.
     """
 
     def __init__(self, n_kernels: int = 25, alpha_s: float = 2.0, width: float | None = None):
@@ -87,13 +93,30 @@ class PhaseKernels:
 
         Returns
         -------
-        s : ndarray, broadcast shape of ``t`` and ``v``; ``s(0) = 1``.
+        s : ndarray, the broadcast shape of ``t`` and ``v``
+            Phase (dimensionless); ``s(0) = 1``.
         """
         return np.exp(-self.alpha_s * np.asarray(t, dtype=float) / np.asarray(v, dtype=float))
 
     def phase_step(self, s, dt, v):
-        """Advance the phase by ``dt`` [s]: exact discretisation of eq 6.
+        """Advance the phase by ``dt``: exact discretisation of eq 6.
 
+        Parameters
+        ----------
+        s : array_like
+            Phase now (dimensionless).
+        dt : float
+            Time step [s].
+        v : array_like
+            Time constant of the movement [s]; broadcast against ``s``.
+
+        Returns
+        -------
+        ndarray, the broadcast shape of ``s`` and ``v``
+            Phase ``dt`` later.
+
+        Notes
+        -----
         Multiplying by ``exp(-alpha_s dt / v)`` keeps a stepped phase equal
         to :meth:`phase` (no Euler drift), so a DMP and a TP stepped in a
         control loop see the same ``s`` as a closed-form rollout.
@@ -114,20 +137,29 @@ class PhaseKernels:
 
         Returns
         -------
-        psi : ndarray, shape ``s.shape + (N,)``, values in (0, 1].
+        psi : ndarray, shape ``s.shape + (N,)``
+            Kernel activations, values in (0, 1] (0 where they underflow).
         """
         return np.exp(self._log_kernels(s))
 
     def normalized(self, s):
         """Normalised kernels ``psi_i(s) / sum_k psi_k(s)`` (the weighting of eqs 4 and 12).
 
-        Computed with the largest exponent subtracted first, so the result
-        is finite (sums to 1) even where every kernel underflows, e.g. for
-        narrow kernels far past the last centre.
+        Parameters
+        ----------
+        s : array_like, any shape
+            Phase (dimensionless).
 
         Returns
         -------
-        ndarray, shape ``s.shape + (N,)``, each row sums to 1.
+        ndarray, shape ``s.shape + (N,)``
+            Each row sums to 1.
+
+        Notes
+        -----
+        Computed with the largest exponent subtracted first, so the result
+        is finite (sums to 1) even where every kernel underflows, e.g. for
+        narrow kernels far past the last centre.
         """
         log_psi = self._log_kernels(s)
         psi = np.exp(log_psi - log_psi.max(axis=-1, keepdims=True))

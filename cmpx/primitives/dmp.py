@@ -42,12 +42,18 @@ class DMPState:
 
     Attributes
     ----------
-    y : ndarray (..., D)   position [m]
-    z : ndarray (..., D)   temporally scaled velocity ``v dy/dt`` [m]
-    s : ndarray (...,)     phase
-    t : ndarray (...,)     time since start [s]
-    goal : ndarray (..., D) goal ``g`` of this run [m]
-    v : ndarray (...,)     time constant of this run [s]
+    y : ndarray, shape (..., D)
+        Position [m].
+    z : ndarray, shape (..., D)
+        Temporally scaled velocity ``v dy/dt`` of eq 3 [m].
+    s : ndarray, shape (...,)
+        Phase of eq 6 (dimensionless).
+    t : ndarray, shape (...,)
+        Time since the start [s].
+    goal : ndarray, shape (..., D)
+        Goal ``g`` of eq 2 for this run [m].
+    v : ndarray, shape (...,)
+        Time constant ``v`` of eqs 2-3 and 6 for this run [s].
     """
 
     y: np.ndarray
@@ -60,10 +66,18 @@ class DMPState:
 
 @dataclass
 class Desired:
-    """Desired values at one control step.
+    """Desired values at one control step (the ``p_d`` terms of eqs 1, 11 and 15).
 
-    ``p``, ``pd``, ``pdd``: ``p_d`` [m], ``dp_d/dt`` [m/s], ``d2p_d/dt2`` [m/s^2], each (..., D);
-    ``s``: the phase (...,) at which they were computed.
+    Attributes
+    ----------
+    p : ndarray, shape (..., D)
+        Desired position ``p_d`` [m].
+    pd : ndarray, shape (..., D)
+        Desired velocity ``dp_d/dt`` [m/s].
+    pdd : ndarray, shape (..., D)
+        Desired acceleration ``d2p_d/dt2`` [m/s^2].
+    s : ndarray, shape (...,)
+        The phase at which they were computed.
     """
 
     p: np.ndarray
@@ -78,12 +92,17 @@ def forcing_term(weights, kernels: PhaseKernels, s):
     Parameters
     ----------
     weights : ndarray, shape (..., D, N)
+        Kernel weights ``w_i`` per DOF, in the unit of ``f`` ([m], as
+        ``alpha_z beta_z (g - y)`` in eq 2).
     kernels : PhaseKernels
-    s : ndarray, shape (...,), broadcast against the weights' batch shape
+        Phase and kernels of eqs 5-6.
+    s : ndarray, shape (...,)
+        Phase, broadcast against the weights' batch shape.
 
     Returns
     -------
     f : ndarray, shape (..., D)
+        Forcing term [m].
     """
     s = np.asarray(s, dtype=float)
     psi_n = kernels.normalized(s)
@@ -91,9 +110,29 @@ def forcing_term(weights, kernels: PhaseKernels, s):
 
 
 def dmp_derivatives(y, z, goal, v, forcing, alpha_z, beta_z):
-    """Right-hand side of eqs 2-3: returns ``(dy/dt, dz/dt)``, each (..., D).
+    """Right-hand side of eqs 2-3.
 
-    ``v`` has the batch shape (...,); ``forcing`` is ``f(s)`` of eq 4, (..., D).
+    Parameters
+    ----------
+    y : ndarray, shape (..., D)
+        Position [m].
+    z : ndarray, shape (..., D)
+        Scaled velocity ``v dy/dt`` [m].
+    goal : ndarray, shape (..., D)
+        Goal ``g`` [m].
+    v : ndarray, shape (...,)
+        Time constant [s].
+    forcing : ndarray, shape (..., D)
+        ``f(s)`` of eq 4 [m].
+    alpha_z, beta_z : float
+        Constants of eq 2.
+
+    Returns
+    -------
+    yd : ndarray, shape (..., D)
+        ``dy/dt`` [m/s].
+    zd : ndarray, shape (..., D)
+        ``dz/dt`` [m/s].
     """
     v_ = np.asarray(v)[..., None]
     zd = (alpha_z * (beta_z * (goal - y) - z) + forcing) / v_
@@ -136,13 +175,25 @@ class DMP:
     kernels : PhaseKernels or None
         Share a phase/kernel object with a torque primitive.
 
-    Attributes (after :meth:`fit`)
-    ------------------------------
-    weights_ : ndarray (..., D, N)   kernel weights of eq 4 (may be set directly)
-    y0_ : ndarray (..., D)           start of the demonstration
-    goal_ : ndarray (..., D)         end of the demonstration (``g``)
-    z0_ : ndarray (..., D)           initial ``z = v dy/dt`` of the demonstration
-    duration_ : float                ``v``, the demonstration's duration [s]
+    Attributes
+    ----------
+    kernels : PhaseKernels
+        The phase and kernels (eqs 5-6).
+    weights_ : ndarray, shape (..., D, N)
+        Kernel weights of eq 4 [m], set by :meth:`fit` (or directly).
+    y0_ : ndarray, shape (..., D)
+        Start of the demonstration [m] (after :meth:`fit`, as below).
+    goal_ : ndarray, shape (..., D)
+        End of the demonstration, the goal ``g`` [m].
+    z0_ : ndarray, shape (..., D)
+        Initial ``z = v dy/dt`` of the demonstration [m].
+    duration_ : float
+        ``v``, the demonstration's duration [s].
+
+    Raises
+    ------
+    ValueError
+        If a parameter is out of the range given above.
     """
 
     def __init__(self, n_kernels: int = 25, alpha_z: float = 48.0, beta_z: float | None = None,
@@ -172,13 +223,20 @@ class DMP:
 
         Parameters
         ----------
-        t : (T,) sample times [s]; ``v = t[-1] - t[0]``, ``g = y[..., -1, :]``
-        y : (..., T, D) positions; ``yd``, ``ydd`` optional, else from
-            second-order finite differences.
+        t : ndarray, shape (T,)
+            Sample times [s]; ``v = t[-1] - t[0]``.
+        y : ndarray, shape (..., T, D)
+            Demonstrated positions [m]; ``g = y[..., -1, :]``.
+        yd, ydd : ndarray, shape (..., T, D), optional
+            Demonstrated velocity [m/s] and acceleration [m/s^2]; default
+            second-order finite differences of ``y``.
 
         Returns
         -------
-        f_t : (..., T, D), s : (T,) phase at the samples.
+        f_t : ndarray, shape (..., T, D)
+            Target of eq 7 [m].
+        s : ndarray, shape (T,)
+            Phase at the samples (eq 6).
         """
         t, y = _check_demo(t, y)
         if yd is None or ydd is None:
@@ -196,16 +254,27 @@ class DMP:
 
         Parameters
         ----------
-        t : ndarray (T,)
-            Sample times [s], increasing; the duration ``t[-1] - t[0]``
-            becomes ``v``.
-        y : ndarray (T, D) or (B, T, D)
-            Demonstrated positions; a leading batch shape fits one DMP per
-            demonstration (all sharing ``t``).
-        yd, ydd : optional, same shape as ``y``
-            Demonstrated velocity / acceleration; default finite differences.
+        t : ndarray, shape (T,)
+            Sample times [s], strictly increasing, T >= 3; the duration
+            ``t[-1] - t[0]`` becomes ``v``.
+        y : ndarray, shape (T, D) or (B, T, D)
+            Demonstrated positions [m]; a leading batch shape fits one DMP
+            per demonstration (all sharing ``t``).
+        yd, ydd : ndarray, the shape of ``y``, optional
+            Demonstrated velocity [m/s] / acceleration [m/s^2]; default
+            finite differences.
         method : {"recursive", "lwr", "lstsq"} or None
             Overrides the constructor's ``method``.
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            If ``method`` is unknown or ``t`` and ``y`` are not a valid
+            demonstration.
 
         Notes
         -----
@@ -259,10 +328,22 @@ class DMP:
     # ------------------------------------------------------------ rollout
     @property
     def n_dims(self) -> int:
+        """``D``, the number of DOFs of the fitted weights."""
         return self.weights_.shape[-2]
 
     def forcing_term(self, s):
-        """Eq 4 with the fitted weights; ``s`` (...,) -> ``f`` (..., D)."""
+        """Eq 4 with the fitted weights.
+
+        Parameters
+        ----------
+        s : ndarray, shape (...,)
+            Phase.
+
+        Returns
+        -------
+        f : ndarray, shape (..., D)
+            Forcing term [m].
+        """
         return forcing_term(self.weights_, self.kernels, s)
 
     def start(self, y0=None, goal=None, v=None, z0=None) -> DMPState:
@@ -270,16 +351,34 @@ class DMP:
 
         Parameters
         ----------
-        y0 : (..., D), default the demonstration's start
-        goal : (..., D), default the demonstration's end; a new goal moves
-            the end point and keeps the forcing term
-        v : float or (...,), default the demonstration's duration; larger
-            is slower along the same path
-        z0 : (..., D), initial ``v dy/dt``; default the demonstration's
-            (so a temporally scaled run keeps the same path)
+        y0 : ndarray, shape (..., D), optional
+            Start position [m]; default the demonstration's start.
+        goal : ndarray, shape (..., D), optional
+            Goal ``g`` [m]; default the demonstration's end. A new goal moves
+            the end point and keeps the forcing term.
+        v : float or ndarray, shape (...,), optional
+            Time constant [s] (> 0); default the demonstration's duration.
+            Larger is slower along the same path.
+        z0 : ndarray, shape (..., D), optional
+            Initial ``v dy/dt`` [m]; default the demonstration's (so a
+            temporally scaled run keeps the same path).
 
-        Any of these may carry a batch shape larger than the DMP's (e.g.
-        one DMP started towards 13 goals); everything broadcasts.
+        Returns
+        -------
+        DMPState
+            With the broadcast batch shape of the DMP and the arguments.
+
+        Raises
+        ------
+        RuntimeError
+            If the DMP is not fitted.
+        ValueError
+            If a ``v`` is not > 0.
+
+        Notes
+        -----
+        Any of the arguments may carry a batch shape larger than the DMP's
+        (e.g. one DMP started towards 13 goals); everything broadcasts.
         """
         self._check_fitted()
         y0 = self.y0_ if y0 is None else np.asarray(y0, dtype=float)
@@ -304,10 +403,24 @@ class DMP:
     def step(self, state: DMPState, dt: float) -> Desired:
         """One control step: desired values at the current time, then advance ``state`` by ``dt``.
 
-        Returns ``Desired(p, pd, pdd, s)`` at time ``state.t`` (before the
-        step): ``p = y``, ``pd = z / v``, ``pdd = (dz/dt) / v`` from eqs 2-3.
-        The state is then integrated in place: explicit Euler for ``y`` and
-        ``z`` (so ``p_{k+1} = p_k + pd_k dt`` and ``pd_{k+1} = pd_k + pdd_k dt``
+        Parameters
+        ----------
+        state : DMPState
+            The run's state, from :meth:`start`; advanced in place.
+        dt : float
+            Control step [s].
+
+        Returns
+        -------
+        Desired
+            ``p = y`` [m], ``pd = z / v`` [m/s], ``pdd = (dz/dt) / v``
+            [m/s^2] from eqs 2-3, and ``s``, at time ``state.t`` (before the
+            step).
+
+        Notes
+        -----
+        The state is integrated with explicit Euler for ``y`` and ``z`` (so
+        ``p_{k+1} = p_k + pd_k dt`` and ``pd_{k+1} = pd_k + pdd_k dt``
         exactly, a consistent reference for the controller) and the exact
         exponential for ``s`` (eq 6), so ``s`` equals :meth:`PhaseKernels.phase`.
         """
@@ -332,12 +445,22 @@ class DMP:
             Length of the rollout [s]; default ``v`` (the run's time
             constant, i.e. the demonstration's duration, scaled if ``v``
             is given). Must be a scalar.
-        goal, v, y0 : see :meth:`start`.
+        goal, v, y0 :
+            See :meth:`start`.
 
         Returns
         -------
-        t : (T,), ``T = round(duration / dt) + 1`` samples including both ends
-        p, pd, pdd : (T, D) or (B, T, D)
+        t : ndarray, shape (T,)
+            Times [s], ``T = round(duration / dt) + 1`` samples including
+            both ends.
+        p, pd, pdd : ndarray, shape (T, D) or (B, T, D)
+            Desired position [m], velocity [m/s] and acceleration [m/s^2].
+
+        Raises
+        ------
+        ValueError
+            If ``dt`` is not > 0, or ``duration`` is missing while ``v``
+            differs across the batch.
         """
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt!r}")

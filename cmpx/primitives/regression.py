@@ -18,6 +18,23 @@ import numpy as np
 def covariance_update(P, psi, forgetting):
     """New covariance of eq 9 / eq 14 (not in place).
 
+    Parameters
+    ----------
+    P : ndarray, shape (..., N, M)
+        Covariances, one per kernel and DOF (dimensionless per unit kernel
+        activation).
+    psi : ndarray, shape (..., N)
+        Kernel activations ``psi_i(s)`` of eq 5 (>= 0, not normalised).
+    forgetting : float or ndarray broadcastable to P
+        Forgetting factor ``lambda`` in (0, 1].
+
+    Returns
+    -------
+    ndarray, shape (..., N, M)
+        ``P(t+1)``.
+
+    Notes
+    -----
     ``P_new = (P - P^2 / (lambda / psi + P)) / lambda`` is, for ``psi > 0``,
     algebraically ``P / (lambda + psi P)``. That form is used because it has
     no ``lambda / psi`` (which blows up as ``psi -> 0``) and no cancellation
@@ -25,16 +42,6 @@ def covariance_update(P, psi, forgetting):
     ``psi = 0`` is the limit of eq 14, ``P / lambda``: an inactive kernel
     only forgets (its covariance grows by ``1 / lambda`` per step) and, as
     ``psi P(t+1) -> 0``, its weight does not move.
-
-    Parameters
-    ----------
-    P : ndarray, shape (..., N, M)
-    psi : ndarray, shape (..., N), kernel activations (>= 0)
-    forgetting : float or ndarray broadcastable to P, ``lambda`` in (0, 1]
-
-    Returns
-    -------
-    ndarray, shape (..., N, M)
     """
     return P / (forgetting + np.asarray(psi)[..., None] * P)
 
@@ -68,7 +75,8 @@ def recursive_update(w, P, psi, err, forgetting, max_covariance=None):
 
     Returns
     -------
-    (w, P) : the same arrays, updated.
+    w, P : ndarray, shape (..., N, M)
+        The same arrays, updated.
     """
     psi_ = np.asarray(psi)[..., None]
     P /= forgetting + psi_ * P
@@ -81,20 +89,26 @@ def recursive_update(w, P, psi, err, forgetting, max_covariance=None):
 def weighted_least_squares(psi, target):
     """Locally weighted regression: one weighted least-squares fit per kernel.
 
+    Parameters
+    ----------
+    psi : ndarray, shape (T, N)
+        Kernel activations of eq 5 at the T samples.
+    target : ndarray, shape (..., T, M)
+        Values to fit, M DOFs, in their own unit (e.g. ``f_t / s`` of eq 7,
+        or torques [Nm]).
+
+    Returns
+    -------
+    w : ndarray, shape (..., N, M)
+        Weights, in the unit of ``target``. A kernel with no support (all
+        ``psi = 0``) gets weight 0.
+
+    Notes
+    -----
     ``w_i = sum_j psi_i(s_j) y_j / sum_j psi_i(s_j)`` minimises
     ``sum_j psi_i(s_j) (y_j - w_i)^2``; it is the exact (lambda = 1,
     uninformative prior) limit of the recursive update with the residual
     of eq 10.
-
-    Parameters
-    ----------
-    psi : ndarray, shape (T, N), kernel activations at the samples
-    target : ndarray, shape (..., T, M)
-
-    Returns
-    -------
-    w : ndarray, shape (..., N, M). A kernel with no support (all
-    ``psi = 0``) gets weight 0.
     """
     num = np.einsum("tn,...tm->...nm", psi, target)
     den = psi.sum(axis=0)[:, None]
@@ -112,11 +126,17 @@ def global_least_squares(features, target, ridge=1e-10):
     Parameters
     ----------
     features : ndarray, shape (T, N)
+        Features at the T samples, e.g. the normalised kernels of eq 12 (or
+        of eq 4, times ``s``).
     target : ndarray, shape (..., T, M)
+        Values to fit, M DOFs, in their own unit.
+    ridge : float
+        Ridge, relative to the mean diagonal of ``features^T features``.
 
     Returns
     -------
     w : ndarray, shape (..., N, M)
+        Weights, in the unit of ``target``.
     """
     gram = features.T @ features
     gram = gram + ridge * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0])

@@ -53,20 +53,21 @@ def feedback_error(J, p_d, p, pd_dot, p_dot, alpha_t, beta_t):
 
     Parameters
     ----------
-    J : ndarray (..., K, M)
+    J : ndarray, shape (..., K, M)
         Task Jacobian (K = 3 for positions, 6 with orientations) [m/rad].
-    p_d, p : ndarray (..., K)
+    p_d, p : ndarray, shape (..., K)
         Desired and actual task-space position [m]. For 6-vectors with an
         orientation part, pass the pose error as ``p_d`` and zeros as ``p``
         (an orientation difference is not a plain subtraction).
-    pd_dot, p_dot : ndarray (..., K)
+    pd_dot, p_dot : ndarray, shape (..., K)
         Desired and actual task-space velocity [m/s, rad/s].
     alpha_t, beta_t : float or ndarray broadcastable to (..., K)
         Update rates [N/m, N s/m] (paper: 20 and 20).
 
     Returns
     -------
-    epsilon : ndarray (..., M) [Nm]
+    epsilon : ndarray, shape (..., M)
+        Feedback error per joint [Nm].
     """
     wrench = alpha_t * (np.asarray(p_d) - p) + beta_t * (np.asarray(pd_dot) - p_dot)
     return np.einsum("...km,...k->...m", J, wrench)
@@ -105,9 +106,17 @@ class TorquePrimitive:
 
     Attributes
     ----------
-    weights : ndarray (B, N, M) [Nm]; settable (broadcast), e.g. an initial TP
-        from the database. Starts at 0.
-    covariance : ndarray (B, N, M); starts at 1, see :meth:`reset_covariance`.
+    weights : ndarray, shape (B, N, M)
+        Weights ``w_{i,j}`` of eq 12 [Nm]; settable (broadcast), e.g. an
+        initial TP from the database. Starts at 0.
+    covariance : ndarray, shape (B, N, M)
+        Covariances ``P_{i,j}`` of eq 14; starts at 1, see
+        :meth:`reset_covariance`.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is out of the range given above.
     """
 
     def __init__(self, n_kernels: int = 25, n_joints: int = 7, batch_size: int = 1,
@@ -138,11 +147,12 @@ class TorquePrimitive:
 
     @property
     def n_kernels(self) -> int:
+        """``N``, the number of kernels."""
         return self.kernels.n_kernels
 
     @property
     def weights(self) -> np.ndarray:
-        """Weights ``w_{i,j}`` of eq 12, (B, N, M) [Nm] (the array itself, not a copy)."""
+        """Weights ``w_{i,j}`` of eq 12, shape (B, N, M) [Nm] (the array itself, not a copy)."""
         return self._w
 
     @weights.setter
@@ -156,7 +166,7 @@ class TorquePrimitive:
 
     @property
     def covariance(self) -> np.ndarray:
-        """Covariances ``P_{i,j}`` of eq 14, (B, N, M) (the array itself)."""
+        """Covariances ``P_{i,j}`` of eq 14, shape (B, N, M) (the array itself)."""
         return self._P
 
     @covariance.setter
@@ -164,8 +174,15 @@ class TorquePrimitive:
         self._P[...] = value
 
     def reset_covariance(self, value: float = 1.0):
-        """Set every ``P_{i,j}`` to ``value`` (the paper's start value 1).
+        """Set every ``P_{i,j}`` of eq 14 to ``value`` (the paper's start value 1).
 
+        Parameters
+        ----------
+        value : float
+            The new covariance.
+
+        Notes
+        -----
         Call at the start of every epoch: while a kernel is inactive its
         ``P`` grows by ``1 / lambda`` per step, and without a reset its
         gain jumps when it becomes active in the next epoch, and the error
@@ -181,13 +198,14 @@ class TorquePrimitive:
 
         Parameters
         ----------
-        s : float or ndarray (B,)
+        s : float or ndarray, shape (B,)
             Phase of each simulation. For ``s < s_eps`` the value at
             ``s_eps`` is returned (bit-identical to ``predict(s_eps)``).
 
         Returns
         -------
-        tau_f : ndarray (B, M) [Nm]
+        tau_f : ndarray, shape (B, M)
+            Feed-forward joint torque [Nm].
         """
         psi_n = self.kernels.normalized(self._held_phase(s))
         return (psi_n[..., None, :] @ self._w)[..., 0, :]
@@ -204,9 +222,9 @@ class TorquePrimitive:
 
         Parameters
         ----------
-        s : float or ndarray (B,)
+        s : float or ndarray, shape (B,)
             Phase at this step.
-        error : ndarray (B, M) or (M,)
+        error : ndarray, shape (B, M) or (M,)
             Feedback error of eq 15 [Nm], e.g. from :func:`feedback_error`.
         """
         s = np.asarray(s, dtype=float)
@@ -218,21 +236,25 @@ class TorquePrimitive:
         recursive_update(self._w, self._P, psi, err, forgetting, self.max_covariance)
 
     def phase_features(self, s):
-        """What :meth:`predict` and :meth:`update` compute from the phase alone,
-        for phases ``s`` shared by the whole batch, e.g. every step of an
-        execution at once (a control loop then evaluates no kernel).
+        """What :meth:`predict` and :meth:`update` compute from the phase alone.
+
+        For phases ``s`` shared by the whole batch, e.g. every step of an
+        execution at once (a control loop then evaluates no kernel). The
+        arrays are read-only and remembered for the next call with the same
+        phases.
 
         Parameters
         ----------
-        s : float or ndarray (T,)
+        s : float or ndarray, shape (T,)
+            Phases.
 
         Returns
         -------
-        psi_n : ndarray (T, N)
-            Normalised kernels at the held phase, for :meth:`predict_from`.
-        psi : ndarray (T, N)
+        psi_n : ndarray, shape (T, N)
+            Normalised kernels at the held phase (eq 12), for :meth:`predict_from`.
+        psi : ndarray, shape (T, N)
             Kernels of eq 5, 0 in the hold, for :meth:`update_from`.
-        active : ndarray (T,) bool
+        active : ndarray of bool, shape (T,)
             ``s >= s_eps``: not in the hold.
         """
         s = np.asarray(s, dtype=float)
@@ -246,20 +268,38 @@ class TorquePrimitive:
         return _remember(key, (self.kernels.normalized(self._held_phase(s)), psi, active))
 
     def predict_from(self, psi_n, out=None):
-        """:meth:`predict` from normalised kernels ``psi_n`` (N,) of one phase
-        shared by the batch (a row of :meth:`phase_features`' ``psi_n``).
+        """:meth:`predict` from the normalised kernels of one phase shared by the batch.
 
-        ``out``: optional (B, 1, M) array to write into. Returns (B, M) [Nm].
+        Parameters
+        ----------
+        psi_n : ndarray, shape (N,)
+            A row of :meth:`phase_features`' ``psi_n``.
+        out : ndarray, shape (B, 1, M), optional
+            Array to write into.
+
+        Returns
+        -------
+        tau_f : ndarray, shape (B, M)
+            Feed-forward joint torque of eq 12 [Nm] (a view of ``out`` if given).
         """
         return np.matmul(psi_n[None, :], self._w, out=out)[:, 0, :]
 
     def update_from(self, psi, active, error, work=None):
-        """:meth:`update` at one phase shared by the batch, from its kernels
-        ``psi`` (N,) and ``active`` (a row of :meth:`phase_features`): the
-        same arithmetic as :meth:`update` (bit-identical), in place. In the
-        hold (``active`` false) nothing changes, as in :meth:`update`.
+        """:meth:`update` (eqs 13-14) at one phase shared by the batch, in place.
 
-        ``work``: optional (B, N, M) scratch array.
+        The same arithmetic as :meth:`update` (bit-identical). In the hold
+        (``active`` false) nothing changes, as in :meth:`update`.
+
+        Parameters
+        ----------
+        psi : ndarray, shape (N,)
+            Kernels of eq 5 at this phase (a row of :meth:`phase_features`).
+        active : bool
+            Not in the hold (the same row's ``active``).
+        error : ndarray, shape (B, M)
+            Feedback error of eq 15 [Nm].
+        work : ndarray, shape (B, N, M), optional
+            Scratch array.
         """
         if not active:
             return
@@ -279,23 +319,34 @@ class TorquePrimitive:
         self._w += work
 
     def gain_schedule(self, psi, active):
-        """Eq 14 run ahead for a whole execution, when it can be: the
-        covariance does not depend on the errors, so if each kernel's ``P`` is
-        the same for every TP and joint (as after :meth:`reset_covariance`),
-        the gains ``psi_i P_i`` of eq 13 at every step are one (T, N) table.
+        """Eq 14 run ahead for a whole execution, when it can be.
+
+        The covariance does not depend on the errors, so if each kernel's
+        ``P`` is the same for every TP and joint (as after
+        :meth:`reset_covariance`), the gains ``psi_i P_i`` of eq 13 at every
+        step are one (T, N) table.
 
         Parameters
         ----------
-        psi, active : the rows of :meth:`phase_features` for the T steps.
+        psi : ndarray, shape (T, N)
+            Kernels of eq 5 for the T steps, from :meth:`phase_features`.
+        active : ndarray of bool, shape (T,)
+            Not in the hold, from :meth:`phase_features`.
 
         Returns
         -------
-        None if ``P`` is not uniform over the batch and joints; else
-        ``(gains, final)``: gains (T, N), ``psi_i(s_t) P_i(t+1)`` (0 in the
-        hold), for :meth:`update_from_gain`, and the covariance (N,) after the
-        last step, for :meth:`set_covariance_after`. The arithmetic is that of
-        :meth:`update`, element for element, so the weights come out
-        bit-identical.
+        None or tuple
+            None if ``P`` is not uniform over the batch and joints; else
+            ``(gains, final)``: ``gains`` (T, N), ``psi_i(s_t) P_i(t+1)``
+            (0 in the hold), for :meth:`update_from_gain`, and ``final``
+            (N,), the covariance after the last step, for
+            :meth:`set_covariance_after`. Read-only, remembered for the
+            next call with the same inputs.
+
+        Notes
+        -----
+        The arithmetic is that of :meth:`update`, element for element, so the
+        weights come out bit-identical.
         """
         P0 = self._P[:1, :, :1]
         if not np.array_equal(np.broadcast_to(P0, self._P.shape), self._P):
@@ -318,10 +369,19 @@ class TorquePrimitive:
         return _remember(key, (gains, P))
 
     def update_from_gain(self, gain, error, work=None):
-        """:meth:`update` with the covariance of eq 14 run ahead
-        (:meth:`gain_schedule`): ``w += gain_i epsilon``, in place; ``P`` is
-        left for :meth:`set_covariance_after`. ``gain`` (N,), ``error`` (B, M).
-        ``work``: optional (B, N, M) scratch array."""
+        """Eq 13 with the covariance of eq 14 run ahead: ``w += gain_i epsilon``, in place.
+
+        ``P`` is left for :meth:`set_covariance_after`.
+
+        Parameters
+        ----------
+        gain : ndarray, shape (N,)
+            A row of :meth:`gain_schedule`'s ``gains``.
+        error : ndarray, shape (B, M)
+            Feedback error of eq 15 [Nm].
+        work : ndarray, shape (B, N, M), optional
+            Scratch array.
+        """
         err = np.asarray(error, dtype=float)[:, None, :]
         if work is None:
             work = np.empty_like(self._w)
@@ -329,8 +389,13 @@ class TorquePrimitive:
         self._w += work
 
     def set_covariance_after(self, final):
-        """Set ``P`` to the covariance (N,) :meth:`gain_schedule` computed for
-        the end of the execution, for every TP and joint."""
+        """Set ``P`` of every TP and joint to the covariance at the end of the execution.
+
+        Parameters
+        ----------
+        final : ndarray, shape (N,)
+            The covariance :meth:`gain_schedule` computed for the last step.
+        """
         self._P[...] = np.asarray(final)[None, :, None]
 
     def fit(self, s, tau, method: str = "lstsq", ridge: float = 1e-10):
@@ -341,15 +406,27 @@ class TorquePrimitive:
 
         Parameters
         ----------
-        s : ndarray (T,)
+        s : ndarray, shape (T,)
             Phase of the samples.
-        tau : ndarray (T, M) or (B, T, M)
+        tau : ndarray, shape (T, M) or (B, T, M)
             Torques [Nm]; (T, M) is used for every one of the ``B`` TPs.
         method : {"lstsq", "lwr"}
             ``"lstsq"``: one least-squares fit of all kernels through the
             normalised kernels of eq 12, so ``predict`` reproduces ``tau``;
             ``"lwr"``: one weighted least-squares fit per kernel (a local
             average; smooths the profile).
+        ridge : float
+            Relative ridge of ``"lstsq"`` (see :func:`global_least_squares`).
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            If ``method`` is unknown, the shapes do not match, or fewer than
+            2 samples have ``s >= s_eps``.
         """
         if method not in TP_FIT_METHODS:
             raise ValueError(f"method must be one of {TP_FIT_METHODS}, got {method!r}")
