@@ -192,15 +192,61 @@ def test_failed_save_keeps_the_old_file(tmp_path, monkeypatch):
     assert os.listdir(tmp_path) == ["h.npz"]  # the partial temporary file is gone
 
 
-def test_save_fsyncs_before_replacing(tmp_path, monkeypatch):
+def test_save_goes_through_the_atomic_helper(tmp_path, monkeypatch):
+    """fsync of the file before the rename, of the directory after it."""
+    from cmpx.output import atomic
+
     calls = []
-    real_fsync, real_replace = os.fsync, os.replace
-    monkeypatch.setattr(store_mod.os, "fsync",
+    real_fsync, real_replace, real_dir = os.fsync, os.replace, atomic.fsync_dir
+    monkeypatch.setattr(atomic.os, "fsync",
                         lambda fd: (calls.append("fsync"), real_fsync(fd))[1])
-    monkeypatch.setattr(store_mod.os, "replace",
+    monkeypatch.setattr(atomic.os, "replace",
                         lambda a, b: (calls.append("replace"), real_replace(a, b))[1])
+    monkeypatch.setattr(atomic, "fsync_dir", lambda d: (calls.append("dir"), real_dir(d))[1])
     _database(n_entries=2).save(tmp_path / "h.npz")
-    assert "replace" in calls and calls.index("fsync") < calls.index("replace")
+    assert calls == ["fsync", "replace", "dir", "fsync"]  # the last: the directory's
+
+
+def _header_without(path, key):
+    with np.load(path, allow_pickle=False) as z:
+        members = {k: z[k] for k in z.files}
+    header = json.loads(members["header"].tobytes().decode())
+    del header[key]
+    members["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    with open(path, "wb") as f:
+        np.savez(f, **members)
+
+
+def test_the_header_records_the_library_versions(tmp_path):
+    from cmpx.provenance import DISTRIBUTIONS, library_versions
+
+    db = _database(n_entries=3)
+    assert db.library_versions == {}  # never saved nor loaded
+    path = db.save(tmp_path / "h.npz")
+    with np.load(path, allow_pickle=False) as z:
+        header = json.loads(z["header"].tobytes().decode())
+    assert header["library_versions"] == library_versions()
+    assert sorted(header["library_versions"]) == sorted(DISTRIBUTIONS)
+    assert header["library_versions"]["numpy"] == np.__version__
+    back = Database.load(path)
+    assert back.library_versions == library_versions()
+    assert back == db  # versions are provenance, not content
+    assert back.without(0).library_versions == back.library_versions
+
+
+def test_a_header_without_library_versions_loads(tmp_path):
+    path = _database(n_entries=3).save(tmp_path / "h.npz")
+    _header_without(path, "library_versions")  # a file of an older cmpx
+    back = Database.load(path)
+    assert back == _database(n_entries=3) and back.library_versions == {}
+
+
+def test_library_versions_of_the_wrong_type_are_refused(tmp_path):
+    path = _database(n_entries=2).save(tmp_path / "h.npz")
+    _rewrite(path, library_versions={"numpy": 2})
+    with pytest.raises(DatabaseError) as exc:
+        Database.load(path)
+    assert "library_versions" in _assert_one_line_naming(exc, path)
 
 
 # --------------------------------------------------------------- failures

@@ -24,7 +24,9 @@ The JSON header holds ``format`` ("cmpx-database"), ``format_version`` (1),
 ``n_kernels`` (N), ``n_dofs`` (M), ``query_dim`` (Dc or null for an empty
 database that never saw a query), ``dmp_shape`` ([D, Nq] or null), ``n_entries``
 (L), ``metadata`` (database-level dict: kernel width, alpha_s, the config that
-produced it, ...), ``entry_meta`` (one dict per entry, from ``add(**meta)``) and
+produced it, ...), ``entry_meta`` (one dict per entry, from ``add(**meta)``),
+``library_versions`` (:func:`cmpx.provenance.library_versions` of the process
+that saved the file; absent in files of older versions, which load as ``{}``) and
 ``sha256``: the SHA-256 over, for each of ``queries``, ``w_tau``, ``w_q`` in that
 order, the array's name, dtype string, shape and C-order bytes.  The header is not
 in the checksum; the zip container's per-member CRC-32 guards it against bit rot,
@@ -36,8 +38,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import os
-import secrets
 import zipfile
 import zlib
 from collections.abc import Mapping, Sequence
@@ -45,6 +45,9 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+
+from cmpx.output.atomic import atomic_open
+from cmpx.provenance import library_versions
 
 FORMAT_NAME = "cmpx-database"
 FORMAT_VERSION = 1
@@ -109,21 +112,6 @@ def _write_npz(fileobj, arrays: Mapping[str, np.ndarray]) -> None:
     np.savez(fileobj, **arrays)
 
 
-def _fsync_dir(directory: Path) -> None:
-    # Makes the rename itself durable; not every platform/filesystem allows opening
-    # a directory, and the data is already safe in the file, so this is best effort.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 def _as_int(value: Any, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
@@ -148,8 +136,15 @@ class Database:
         Database-level JSON-serialisable information (kernel width, alpha_s, the
         producing config, ...), saved in the file header.
 
-    Arrays (read-only views): ``queries`` (L, Dc) m, ``w_tau`` (L, N, M),
-    ``w_q`` (L, D, Nq) (zero-size when there are no DMP weights).
+    Attributes
+    ----------
+    queries, w_tau, w_q : numpy.ndarray
+        Read-only views: ``queries`` (L, Dc) m, ``w_tau`` (L, N, M) Nm,
+        ``w_q`` (L, D, Nq) (zero-size when there are no DMP weights).
+    library_versions : dict of str to str
+        The library versions the loaded file was saved with (``{}`` for a
+        database not loaded from a file, or from a file that predates the
+        field); :meth:`save` records the current ones. Not compared by ``==``.
     """
 
     __hash__ = None  # mutable, compared by value
@@ -179,6 +174,7 @@ class Database:
         self._w_tau = np.zeros((0, self.n_kernels, self.n_dofs))
         self._w_q = np.zeros((0, *(self.dmp_shape or (0, 0))))
         self._meta: list[dict] = []
+        self.library_versions: dict[str, str] = {}
 
     # ------------------------------------------------------------------ access
     def __len__(self) -> int:
@@ -340,6 +336,7 @@ class Database:
         out._w_tau = self._w_tau[idx].copy()
         out._w_q = self._w_q[idx].copy()
         out._meta = [copy.deepcopy(self._meta[k]) for k in idx]
+        out.library_versions = dict(self.library_versions)
         return out
 
     def without(self, k: int) -> Database:
@@ -380,38 +377,33 @@ class Database:
             "n_entries": len(self),
             "metadata": self.metadata,
             "entry_meta": self._meta,
+            "library_versions": library_versions(),
             "sha256": _checksum(arrays),
         }
 
     def save(self, path) -> Path:
-        """Write the database to ``path`` (exactly that name) atomically; return the path.
+        """Write the database to ``path`` (exactly that name) atomically.
 
-        The archive is written to a temporary file in the same directory, flushed and
-        fsync'ed, then ``os.replace``d onto ``path``: a crash or an exception at any
-        point leaves either the old file or the new one, never a partial file.
+        Through :func:`cmpx.output.atomic.atomic_open`: a crash or an exception
+        at any point leaves either the old file or the new one, never a partial
+        file.
+
+        Parameters
+        ----------
+        path : path-like
+            The ``.npz`` file to write.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
         """
         path = Path(path)
         arrays = self._arrays()
         header = json.dumps(self._header(arrays), sort_keys=True, default=_json_default)
         members = {"header": np.frombuffer(header.encode("utf-8"), dtype=np.uint8), **arrays}
-        directory = path.parent if str(path.parent) else Path(".")
-        tmp = directory / f".{path.name}.{secrets.token_hex(6)}.tmp"
-        # O_EXCL: never clobber a file we did not create; mode 0o666 lets the umask
-        # decide the permissions as for any ordinary file (tempfile would force 0600).
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                _write_npz(f, members)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
-        _fsync_dir(directory)
+        with atomic_open(path, "wb") as f:
+            _write_npz(f, members)
         return path
 
     @classmethod
@@ -422,11 +414,25 @@ class Database:
         n_dofs: int | None = None,
         query_dim: int | None = None,
     ) -> Database:
-        """Read a database written by ``save``.
+        """Read a database written by :meth:`save` (parsed, never unpickled).
 
-        ``n_kernels`` / ``n_dofs`` / ``query_dim``, when given, must match the file
-        (a TP of another kernel count is meaningless to the current learner).
-        Every problem raises ``DatabaseError`` with a one-line message naming the file.
+        Parameters
+        ----------
+        path : path-like
+            The ``.npz`` file.
+        n_kernels, n_dofs, query_dim : int, optional
+            When given, must match the file (a TP of another kernel count is
+            meaningless to the current learner).
+
+        Returns
+        -------
+        Database
+            With :attr:`library_versions` from the header (``{}`` if absent).
+
+        Raises
+        ------
+        DatabaseError
+            On every problem, with a one-line message naming the file.
         """
         path = Path(path)
 
@@ -535,4 +541,9 @@ class Database:
         db._w_tau = members["w_tau"].copy()
         db._w_q = members["w_q"].copy()
         db._meta = meta
+        versions = header.get("library_versions", {})
+        if not (isinstance(versions, dict)
+                and all(isinstance(v, str) for v in versions.values())):
+            raise fail("invalid header (library_versions is not a dict of version strings)")
+        db.library_versions = versions
         return db
