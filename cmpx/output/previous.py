@@ -37,7 +37,7 @@ class Previous:
         for name, target in (("summary.csv", prev.summary), ("epochs.csv", prev.epochs)):
             path = out_dir / name
             if path.exists():
-                with open(path, newline="") as f:
+                with open(path, newline="", encoding="utf-8") as f:
                     target.extend(csv.DictReader(f))
         if (out_dir / "database.npz").exists():
             prev.database = Database.load(out_dir / "database.npz")

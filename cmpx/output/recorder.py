@@ -19,6 +19,7 @@ from typing import Any
 from cmpx.config import CmpxConf
 from cmpx.database import Database
 from cmpx.learner import EpochReport, HoleResult
+from cmpx.output.atomic import fsync_dir
 from cmpx.output.mcap_log import McapLog
 from cmpx.output.previous import Previous
 from cmpx.output.signals import deferred_interrupts
@@ -55,10 +56,17 @@ RUN_FILES = ("epochs.csv", "summary.csv", "run.mcap", DATABASE_FILE, "epochs.bef
 
 
 def _set_aside_earlier_run(out_dir: Path) -> None:
-    """A new (not resumed) run into a directory that holds an earlier run's
-    files: those move into ``previous-<n>/`` whole, so the new tables start
-    empty (appending to the old epochs.csv would mix two runs) and nothing
-    written before is lost."""
+    """Move an earlier run's files out of the way of a new (not resumed) run.
+
+    They move into ``previous-<n>/`` whole, so the new tables start empty
+    (appending to the old epochs.csv would mix two runs) and nothing written
+    before is lost.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+        The run directory; nothing happens if it holds none of :data:`RUN_FILES`.
+    """
     earlier = [f for pattern in RUN_FILES for f in sorted(out_dir.glob(pattern))]
     if not earlier:
         return
@@ -67,6 +75,8 @@ def _set_aside_earlier_run(out_dir: Path) -> None:
     aside.mkdir()
     for f in earlier:
         os.replace(f, aside / f.name)
+    fsync_dir(aside)  # the moves are durable before the new run writes anything
+    fsync_dir(out_dir)
     log.info("an earlier run's files in %s moved to %s", out_dir, aside)
 
 
@@ -89,6 +99,7 @@ class RunRecorder:
             epochs = self.out_dir / "epochs.csv"
             if epochs.exists():
                 os.replace(epochs, self.out_dir / f"epochs.before-resume-{n}.csv")
+                fsync_dir(self.out_dir)
             write_csv_atomic(epochs, previous.kept_epoch_rows(), EPOCH_COLUMNS)
             self.summary = list(previous.summary)
             mcap_name = f"run.resume-{n}.mcap"

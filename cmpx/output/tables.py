@@ -1,8 +1,8 @@
 """The run's CSV tables: ``epochs.csv`` appended row by row as epochs finish,
 ``summary.csv`` rewritten atomically whenever a hole is done.
 
-Both read straight into pandas (``pd.read_csv``). Columns (CONTRACT.md plus
-what helps to read a run):
+Both read straight into pandas (``pd.read_csv``). Columns (those of the
+command-line contract in ``docs/``, and what helps to read a run):
 
 epochs.csv   protocol, seed, hole, x, y, epoch, e_p, e_c, converged,
              mean_error_mm, max_error_mm, max_contact_force_n,
@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import csv
 import os
-import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
+
+from cmpx.output.atomic import atomic_open, fsync_dir
 
 EPOCH_COLUMNS = (
     "protocol", "seed", "hole", "x", "y", "epoch", "e_p", "e_c", "converged",
@@ -48,17 +49,27 @@ def _cell(value: Any) -> Any:
 
 class AppendCsv:
     """A CSV file appended to and flushed to disk row batch by row batch, so a
-    run that is stopped keeps every row it wrote."""
+    run that is stopped keeps every row it wrote.
+
+    Parameters
+    ----------
+    path : path-like
+        The table; created with its header line if absent or empty.
+    columns : iterable of str
+        The column names, in order.
+    """
 
     def __init__(self, path: Path, columns: Iterable[str]):
         self.path = Path(path)
         self.columns = tuple(columns)
         new = not self.path.exists() or self.path.stat().st_size == 0
-        self._file = open(self.path, "a", newline="")  # noqa: SIM115 -- closed in close()
+        # closed in close()
+        self._file = open(self.path, "a", newline="", encoding="utf-8")  # noqa: SIM115
         self._writer = csv.DictWriter(self._file, fieldnames=self.columns)
         if new:
             self._writer.writeheader()
             self._sync()
+            fsync_dir(self.path.parent)  # the new file's name, not only its bytes
 
     def write(self, rows: Iterable[Mapping[str, Any]]) -> None:
         for row in rows:
@@ -74,21 +85,23 @@ class AppendCsv:
 
 
 def write_csv_atomic(path: Path, rows: Iterable[Mapping[str, Any]], columns: Iterable[str]) -> None:
-    """Write a whole CSV to a temporary file beside ``path`` and rename it over
-    ``path``: readers see the old table or the new one, never half of one."""
-    path = Path(path)
+    """Replace ``path`` by a whole CSV table, through :func:`cmpx.output.atomic.atomic_open`.
+
+    Readers see the old table or the new one, never half of one.
+
+    Parameters
+    ----------
+    path : path-like
+        The table.
+    rows : iterable of mapping
+        One mapping per row, holding at least ``columns``; floats are written
+        with ``repr`` (they read back exactly).
+    columns : iterable of str
+        The column names, in order.
+    """
     columns = tuple(columns)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=columns)
-            writer.writeheader()
-            for row in rows:
-                writer.writerow({k: _cell(row[k]) for k in columns})
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a result table is not
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _cell(row[k]) for k in columns})
