@@ -2,14 +2,17 @@
 against the numpy loop of cmpx.execution: the same numbers up to rounding, on
 every path the learner uses; and its failure handling and fallback."""
 
+import ctypes
+import dataclasses
+
 import numpy as np
 import pytest
 
 from cmpx import native
-from cmpx.config import ControllerConf, TaskConf
+from cmpx.config import default_conf
 from cmpx.execution import LearningGains, execute
 from cmpx.primitives import TorquePrimitive
-from cmpx.sim import DEFAULT_HOLES, compile_scene
+from cmpx.sim import compile_scene
 from cmpx.sim.batch import SceneBatch
 from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
 
@@ -20,15 +23,16 @@ pytestmark = pytest.mark.skipif(native._compiler() is None, reason="no C compile
 def test_the_native_loop_builds_here():
     assert native.load() is not None, native.unavailable()
 
-HOLES = DEFAULT_HOLES[[0, 6, 12]]
+CONF = default_conf()
+HOLES = np.asarray(CONF.task.holes)[[0, 6, 12]]
 
 
 @pytest.fixture(scope="module")
 def scene():
-    model = compile_scene()
-    task = TaskConf(t_approach=0.3, t_insert=0.2, t_hold=0.1)
+    model = compile_scene(CONF.robot, CONF.task)
+    task = dataclasses.replace(CONF.task, t_approach=0.3, t_insert=0.2, t_hold=0.1)
     ref = hole_reference(task, HOLES, 0.001)[0]
-    return model, ref, impedance_gains(ControllerConf())
+    return model, ref, impedance_gains(CONF.controller)
 
 
 def _tp(ref, B=3):
@@ -208,3 +212,74 @@ def test_a_simulation_mujoco_resets_is_marked_and_the_others_go_on(scene):
     assert native_run.reason[1] == numpy_run.reason[1]
     assert "unstable at step 1 " in native_run.reason[1]
     np.testing.assert_allclose(native_run.e_p[[0, 2]], numpy_run.e_p[[0, 2]], rtol=1e-9)
+
+
+# ------------------------------------------------ the struct, declared once in loop.c
+
+
+def test_the_ctypes_struct_is_the_declaration_in_loop_c():
+    fields = native.parse_struct(native.SOURCE.read_text())
+    assert [f for f, _ in native.Loop._fields_] == [f for f, _ in fields]
+    assert fields[0] == ("cookie", ctypes.c_double)
+    assert dict(fields)["kp"]._length_ == native.NT == 6
+    assert dict(fields)["tau_limit"]._length_ == native.NMAX == 16
+    assert dict(fields)["log_qd"] is ctypes.c_void_p  # "double *log_q, *log_qd, ..."
+    native.check_layout(native.load())  # and it is what the compiler laid out
+
+
+def test_the_parser_reads_what_loop_c_uses_and_refuses_the_rest():
+    src = """#define N 3
+    typedef struct { /* a */ double a[N], b; const int32_t* p, *q; // c
+      int64_t n; } s_t;"""
+    fields = native.parse_struct(src, "s_t")
+    assert [(f, t) for f, t in fields if f != "a"] == [
+        ("b", ctypes.c_double), ("p", ctypes.c_void_p), ("q", ctypes.c_void_p),
+        ("n", ctypes.c_int64)]
+    assert dict(fields)["a"]._length_ == 3 and dict(fields)["a"]._type_ is ctypes.c_double
+    for bad in ("typedef struct { float x; } s_t;", "typedef struct { double x[M]; } s_t;",
+                "typedef struct { double (*f)(void); } s_t;", "struct s_t { double x; };"):
+        with pytest.raises(ValueError, match="s_t"):
+            native.parse_struct(bad, "s_t")
+
+
+def test_a_misspelt_field_is_an_error_not_a_new_attribute():
+    loop = native.Loop()
+    loop.nsim = 3
+    with pytest.raises(AttributeError, match="no field 'n_sim'"):
+        loop.n_sim = 3
+
+
+def _mirror(fields):
+    return type("Mirror", (ctypes.Structure,), {"_fields_": fields})
+
+
+@pytest.mark.parametrize("change", ["type", "order", "missing", "extra"])
+def test_a_mirror_that_differs_from_the_library_is_refused(change):
+    fields = list(native.Loop._fields_)
+    k = [f for f, _ in fields].index("nsim")
+    if change == "type":  # int32 -> double: sizes and every later offset move
+        fields[k] = ("nsim", ctypes.c_double)
+    elif change == "order":  # two int32 swapped: same size, sizeof cannot tell
+        fields[k], fields[k + 1] = fields[k + 1], fields[k]
+    elif change == "missing":
+        fields = fields[:-1]
+    else:
+        fields = [*fields, ("spare", ctypes.c_void_p)]
+    with pytest.raises(native.LayoutError, match="cmpx_loop"):
+        native.check_layout(native.load(), _mirror(fields))
+
+
+def test_a_stale_mirror_of_a_changed_loop_c_is_not_loaded(tmp_path, monkeypatch):
+    """loop.c's fields reordered, the Python side not regenerated: the
+    library builds (every name exists) and is refused at load."""
+    text = native.SOURCE.read_text()
+    decl = "  int32_t learn;          /* update the TP online (eqs 13-15) */\n  int32_t has_cap;\n"
+    assert decl in text
+    (tmp_path / "loop.c").write_text(
+        text.replace(decl, "  int32_t has_cap;\n  int32_t learn;\n"))
+    monkeypatch.setattr(native, "SOURCE", tmp_path / "loop.c")
+    monkeypatch.setattr(native, "_state", {})
+    monkeypatch.setenv("CMPX_CACHE_DIR", str(tmp_path / "cache"))
+    assert native.load() is None
+    assert "'learn' at offset" in native.unavailable()
+    assert len(list((tmp_path / "cache").glob("loop-*.so"))) == 1  # built, then refused

@@ -39,6 +39,13 @@
 
 enum { FAIL_NONE = 0, FAIL_TORQUE = 1, FAIL_UNSTABLE = 2 };
 
+/* The loop's parameters and records, declared here and nowhere else: the
+ * Python side (cmpx.native.Loop) is generated from this text, and the library
+ * is built with a table of every field's offset, size and kind that is checked
+ * against it field by field. So keep each declaration to the plain form
+ * "[const] <type> <name>[, ...];", with a type of double, int, int32_t,
+ * int64_t or uint8_t, and names that are plain, pointers (*name) or arrays
+ * (name[N], N a number or one of the #defines above). */
 typedef struct {
   double cookie;          /* userdata[1] of this execution's simulations */
   int32_t nsim, nv, nsteps, nkernels, log_stride, nlog;
@@ -80,6 +87,7 @@ static cmpx_loop* volatile current = 0;
 
 void cmpx_set_loop(cmpx_loop* loop) { current = loop; }
 
+/* The struct's size, checked with the layout table before any call. */
 int cmpx_abi(void) { return (int)sizeof(cmpx_loop); }
 
 static int instability_warnings(const mjData* d) {
