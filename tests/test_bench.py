@@ -1,5 +1,6 @@
-"""`cmpx bench` (the performance issue): it runs and writes its table; and the
-batched loop's results do not depend on the MuJoCo thread count."""
+"""`cmpx bench`: it runs and writes its table and its log; the batched loop's
+results do not depend on the MuJoCo thread count, and the fast loop computes
+what the plain one does."""
 
 import csv
 
@@ -8,6 +9,7 @@ import numpy as np
 from cmpx.config import ControllerConf, TaskConf
 from cmpx.execution import LearningGains, execute
 from cmpx.primitives import TorquePrimitive
+from cmpx.provenance import library_versions
 from cmpx.sim import DEFAULT_HOLES, compile_scene
 from cmpx.sim.batch import SceneBatch
 from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
@@ -30,6 +32,11 @@ def test_bench_runs_and_writes_the_csv(cmpx):
     copies = list((cmpx.cwd / "results" / "bench").rglob("bench.csv"))
     assert len(copies) == 1
     assert copies[0].read_text() == (cmpx.cwd / "results" / "bench.csv").read_text()
+    # the run's log starts with the library versions, as every command's does
+    (log,) = copies[0].parent.glob("bench.log")
+    first = log.read_text().splitlines()[0]
+    versions = ", ".join(f"{name} {v}" for name, v in library_versions().items())
+    assert first.endswith(f"[cmpx][INFO] - bench: library versions: {versions}")
 
 
 def test_results_are_bit_identical_at_any_thread_count():

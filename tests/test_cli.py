@@ -1,9 +1,9 @@
-"""The command-line contract (CONTRACT.md): dispatch, --help, validation at start."""
+"""The command line (docs/cli.md): dispatch, --help, validation before any output."""
 
 import pytest
 import yaml
 
-from cmpx.cli import expand_sweeps, main
+from cmpx.cli import check_output_dir, expand_sweeps, main
 from cmpx.commands import COMMANDS
 from cmpx.config import default_holes
 
@@ -133,3 +133,59 @@ def test_sweeps_are_validated_value_by_value():
     flat = {o for job in jobs for o in job}
     assert {"seed=1", "seed=2", "learner.e_c=6"} <= flat
     assert len(jobs) == 1 + 2 + 1  # linear in the values, not their product
+
+
+# Directories no process can make, root included (CI runs as root, which a
+# chmod-000 folder would not stop): /proc refuses new entries to root too, and a
+# regular file cannot hold a folder. (directory, the folder the message names);
+# "{file}" is a regular file in the current folder.
+UNWRITABLE = [
+    ("/proc/x", "/proc"),              # missing, under an unwritable folder
+    ("/proc", "/proc"),                # existing and unwritable
+    ("{file}/x", "{file}"),            # its parent is a file
+    ("{file}", "{file}"),              # itself a file
+    ("a_file/x/y", "a_file"),          # relative to the current folder, blocked by a file
+]
+
+
+@pytest.mark.parametrize(("directory", "named"), UNWRITABLE, ids=[u[0] for u in UNWRITABLE])
+def test_unwritable_run_dir_exits_2_with_one_line_naming_it(directory, named, capsys, tmp_path,
+                                                            monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    directory, named = (d.format(file=blocker) for d in (directory, named))
+    assert main(["learn", f"hydra.run.dir={directory}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0, err
+    prefix = f"cmpx learn: hydra.run.dir={directory}: "
+    assert err.startswith(prefix), err
+    assert named in err[len(prefix):]
+    assert "Traceback" not in err
+    assert [f.name for f in tmp_path.iterdir()] == ["a_file"]  # nothing made
+    assert blocker.read_text() == ""
+
+
+def test_unwritable_sweep_dir_exits_2_before_any_job(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["learn", "-m", "seed=0,1", "hydra.sweep.dir=/proc/sweep"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == ("cmpx learn: hydra.sweep.dir=/proc/sweep: cannot be created, "
+                   "/proc is not writable")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_writable_run_dir_passes_and_is_left_untouched(tmp_path):
+    existing = tmp_path / "run"
+    existing.mkdir()
+    check_output_dir("hydra.run.dir", str(existing))
+    check_output_dir("hydra.run.dir", str(tmp_path / "new" / "deeper"))
+    assert [f.name for f in tmp_path.iterdir()] == ["run"]  # the check leaves nothing behind
+    assert list(existing.iterdir()) == []
+
+
+def test_cfg_job_writes_nothing_so_any_run_dir_will_do(cmpx):
+    out = cmpx("learn", "hydra.run.dir=/proc/x", "--cfg", "job")
+    assert out.returncode == 0, out.stderr
+    assert yaml.safe_load(out.stdout)["seed"] == 0
