@@ -23,10 +23,30 @@ class InputError(ValueError):
 
 @dataclass(frozen=True)
 class Command:
+    """One sub-command of ``cmpx``.
+
+    Parameters
+    ----------
+    summary : str
+        Its line in ``cmpx --help``.
+    entry : str
+        ``"module:function"``, imported only when the command runs, so that
+        ``cmpx --help`` and bad input stay fast.
+    """
+
     summary: str
-    entry: str  # "module:function", imported only when the command runs
+    entry: str
 
     def run(self, conf: CmpxConf, out_dir: Path) -> None:
+        """Import the entry and run it.
+
+        Parameters
+        ----------
+        conf : cmpx.config.CmpxConf
+            The validated config.
+        out_dir : Path
+            The run directory Hydra made.
+        """
         module, function = self.entry.split(":")
         run: Callable[[CmpxConf, Path], None] = getattr(importlib.import_module(module), function)
         run(conf, out_dir)
