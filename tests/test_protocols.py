@@ -1,4 +1,5 @@
-"""The protocols end to end on a reduced task: the files of CONTRACT.md, read back."""
+"""The three protocols on a reduced task: through the command line, the files it
+writes read back (docs/ describes them); and called in process."""
 
 import numpy as np
 import pandas as pd
@@ -25,13 +26,14 @@ def learn_run(tmp_path_factory):
     return out, done
 
 
-def test_learn_writes_the_contract_files(learn_run):
+def test_learn_writes_its_output_files(learn_run):
     out, done = learn_run
     for name in ("epochs.csv", "summary.csv", "database.npz", "run.mcap", ".hydra/config.yaml"):
         assert (out / name).exists(), name
     assert "protocol learn" in done.stdout  # the final table
-    # the stability check of eq 19 for the gains runs first and is logged
-    assert "stability (eq 19): gamma = " in (out / "learn.log").read_text()
+    # the stability check of eq 19 for the gains runs first and is logged: gamma from
+    # the cache `cmpx stability` fills, or one line saying it is not there
+    assert "stability (eq 19): " in (out / "learn.log").read_text()
 
 
 def test_epoch_counts_follow_the_epochs_table(learn_run):
@@ -165,3 +167,157 @@ def test_a_sweep_aggregates_into_one_table(cmpx):
     learn = table[table["protocol"] == "learn"].iloc[0]
     assert learn["n"] == 4 and learn["mean_epochs"] == pytest.approx(rows["epochs"].mean())
     assert (cmpx.cwd / "agg" / "fig5.png").stat().st_size > 0
+
+
+# ---------------------------------------------------------------- in process
+# The protocols called directly on three holes (near tip, centre, far tip) of the
+# same short movement, e_c = 14: every hole meets it within 4 epochs from a zero
+# TP (hole 0 at epoch 1, holes 6 and 12 at epoch 2), so every TP enters the database.
+THREE = ["task.only=[0,6,12]", "task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1",
+         "learner.max_epochs=4", "learner.e_c=14.0", "nthread=1", "log.mcap=false"]
+
+
+class Recorder:
+    """Keeps what a protocol reports, with the database's holes at each save."""
+
+    def __init__(self):
+        self.epochs, self.done, self.saved = [], [], []
+
+    def epoch(self, protocol, report):
+        self.epochs.append((protocol, report.holes.tolist(), report.epochs.tolist()))
+
+    def hole_done(self, protocol, result, order=None):
+        self.done.append((protocol, result.hole, order))
+
+    def database(self, db):
+        self.saved.append([m["hole"] for m in db.entry_meta])
+
+
+@pytest.fixture(scope="module")
+def three():
+    from conftest import compose_conf
+
+    from cmpx.learner import Setup
+
+    return Setup.from_conf(compose_conf("learn", THREE))
+
+
+@pytest.fixture(scope="module")
+def learned(three):
+    from cmpx import protocols
+
+    recorder = Recorder()
+    results, db = protocols.learn(three, recorder)
+    return results, db, recorder
+
+
+def with_database(setup, **changes):
+    import dataclasses
+
+    database = dataclasses.replace(setup.conf.database, **changes)
+    return dataclasses.replace(setup, conf=dataclasses.replace(setup.conf, database=database))
+
+
+def initials_given(monkeypatch):
+    """Wrap the protocols' learn_holes to keep each call's (holes, initial TPs, name)."""
+    from cmpx import protocols
+
+    calls = []
+    original = protocols.learn_holes
+
+    def recording(setup, holes, initial, name, **kw):
+        calls.append((list(holes), np.array(initial), name))
+        return original(setup, holes, initial, name, **kw)
+
+    monkeypatch.setattr(protocols, "learn_holes", recording)
+    return calls
+
+
+def test_learn_in_process_stores_each_tp_in_its_converging_epoch(three, learned):
+    results, db, recorder = learned
+    assert [r.hole for r in results] == [0, 6, 12]
+    assert [(r.epochs, r.converged, r.initial) for r in results] == [
+        (1, True, "zero"), (2, True, "zero"), (2, True, "zero")]
+    # saved when hole 0 converged (epoch 1), when 6 and 12 did (epoch 2), and at the end
+    assert recorder.saved == [[0], [0, 6, 12], [0, 6, 12]]
+    assert recorder.epochs == [("learn", [0, 6, 12], [1, 1, 1]), ("learn", [6, 12], [2, 2])]
+    assert recorder.done == [("learn", 0, None), ("learn", 6, None), ("learn", 12, None)]
+    by_hole = {r.hole: r for r in results}
+    for i, meta in enumerate(db.entry_meta):
+        r = by_hole[meta["hole"]]
+        assert meta["epochs"] == r.epochs and meta["protocol"] == "learn"
+        assert np.array_equal(db.w_tau[i], r.weights)
+        assert np.array_equal(db.queries[i], three.holes[r.hole])
+        assert np.array_equal(db.w_q[i], three.dmp_weights[r.hole])
+
+
+def test_loo_starts_each_hole_from_the_others_only(three, learned, monkeypatch):
+    from cmpx import protocols
+    from cmpx.database.generalize import estimate_initial
+
+    learn_results, db, _ = learned
+    # locally weighted regression: cheap, and an estimate that included the hole
+    # would be dominated by its own TP
+    setup = with_database(three, generalizer="lwr")
+    calls = initials_given(monkeypatch)
+    results = protocols.loo(setup, Recorder(), db)
+    ((holes, initial, name),) = calls  # all holes in one batch
+    assert holes == [0, 6, 12] and name == "lwr"
+    assert [r.initial for r in results] == ["lwr"] * 3
+    for i, k in enumerate(holes):
+        row = [m["hole"] for m in db.entry_meta].index(k)
+        own = db.w_tau[row]
+        without = estimate_initial(db.without(row), setup.holes[k],
+                                   protocols.generalizer(setup)).w_tau
+        with_it = estimate_initial(db, setup.holes[k], protocols.generalizer(setup)).w_tau
+        assert np.array_equal(initial[i], without)
+        assert np.linalg.norm(with_it - own) < 0.5 * np.linalg.norm(without - own)
+    # the others' TPs are a better start than zero: the first errors drop
+    first_loo = sum(r.e_p[0] for r in results)
+    first_zero = sum(r.e_p[0] for r in learn_results)
+    assert first_loo < 0.9 * first_zero
+
+
+def test_expand_grows_the_database_one_hole_at_a_time_in_order(three, monkeypatch):
+    import dataclasses
+
+    from cmpx import protocols
+
+    conf = three.conf
+    setup = dataclasses.replace(three, conf=dataclasses.replace(
+        conf, task=dataclasses.replace(conf.task, order=[0, 12, 6]),
+        database=dataclasses.replace(conf.database, generalizer="mean")))
+    calls = initials_given(monkeypatch)
+    recorder = Recorder()
+    results, db = protocols.expand(setup, recorder)
+    assert [r.hole for r in results] == [0, 12, 6]
+    assert all(r.converged for r in results)
+    assert recorder.done == [("expand", 0, 1), ("expand", 12, 2), ("expand", 6, 3)]
+    assert recorder.saved == [[0], [0, 12], [0, 12, 6]]  # one entry per hole, in order
+    assert [m["protocol"] for m in db.entry_meta] == ["expand"] * 3
+    assert [name for _, _, name in calls] == ["zero", "mean", "mean"]
+    assert [r.initial for r in results] == ["zero", "mean", "mean"]
+    first, second, third = (initial[0] for _, initial, _ in calls)
+    assert not first.any()
+    # each hole starts from the database as it stood: hole 0's TP, then the mean of two
+    assert np.array_equal(second, results[0].weights)
+    assert np.allclose(third, (results[0].weights + results[1].weights) / 2, rtol=0,
+                       atol=1e-12)
+    for i, r in enumerate(results):
+        assert np.array_equal(db.w_tau[i], r.weights)
+
+
+def test_expansion_order_spans_the_holes_first_and_keeps_the_unlisted_last(three):
+    import dataclasses
+
+    from cmpx.protocols import expansion_order, selected_holes
+
+    def with_task(**changes):
+        task = dataclasses.replace(three.conf.task, **changes)
+        return dataclasses.replace(three, conf=dataclasses.replace(three.conf, task=task))
+
+    assert selected_holes(three) == [0, 6, 12]
+    assert expansion_order(three) == [0, 12, 6]  # the two tips, then the centre
+    assert expansion_order(with_task(order=[6])) == [6, 0, 12]
+    assert expansion_order(with_task(order=[12, 3, 0])) == [12, 0, 6]  # 3 is not selected
+    assert selected_holes(with_task(only=None)) == list(range(13))
