@@ -1,6 +1,9 @@
-"""The stability check of Section III-C (cmpx/stability.py) and `cmpx stability`."""
+"""The stability check of Section III-C (cmpx.stability) and `cmpx stability`."""
 
 import dataclasses
+import json
+import logging
+import math
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -11,10 +14,11 @@ from scipy import signal
 from cmpx import stability as st
 from cmpx.config import (
     ConfigError,
-    StabilityConf,
     default_conf,
     validate,
 )
+from cmpx.stability import criterion
+from cmpx.stability import store
 
 TF = st.TransferFunction
 CONF = default_conf()
@@ -70,13 +74,32 @@ def test_k_and_c_are_the_pd_polynomials():
     assert C(0) == pytest.approx(500.0)
 
 
-def test_zoh_discretisation_matches_scipy():
+def test_zoh_discretisation_matches_scipy_on_the_transfer_function():
     for tf in (st.PAPER_Q, TF((45.0,), (1.0, 255.8, 6758.0, 2.464e4)),
-               TF((3.0, 1.0), (1.0, 1e3, 1e5, 1e8))):
+               TF((3.0, 1.0), (1.0, 1e3, 1e5, 1e8)), TF((2.0, 0.5), (1.0, 4.0))):
         num, den = st.zoh_discretize(tf, 1e-3)
         num_ref, den_ref, _ = signal.cont2discrete((tf.num, tf.den), 1e-3, method="zoh")
         np.testing.assert_allclose(num, np.ravel(num_ref), atol=1e-12)
         np.testing.assert_allclose(den, den_ref, atol=1e-12)
+    num, den = st.zoh_discretize(TF((3.0,), (2.0,)), 1e-3)  # a static gain
+    assert num.tolist() == [1.5] and den.tolist() == [1.0]
+    with pytest.raises(ValueError, match="improper"):
+        st.zoh_discretize(st.pd_controller(1.0, 1.0), 1e-3)
+
+
+@pytest.mark.parametrize("poles", [(-173.7, -26.1, -4.33), (-900.0, -300.0, -20.0),
+                                   (-1.0, -3.0, -7.0)])
+def test_zoh_step_response_is_the_sampled_continuous_one(poles):
+    # A step is held exactly by a zero-order hold, so the discretised system's step
+    # response is the continuous one at the samples: N/prod(s - p) has
+    # y(t) = G(0) + sum_k r_k exp(p_k t), r_k = N / (p_k prod_{j != k} (p_k - p_j)).
+    N, dt = 36.0, 1e-3
+    t = np.arange(4000) * dt
+    exact = np.full_like(t, N / np.prod(-np.asarray(poles)))
+    for k, p in enumerate(poles):
+        exact += N / (p * np.prod([p - q for j, q in enumerate(poles) if j != k])) * np.exp(p * t)
+    y = TF((N,), tuple(np.poly(poles))).simulate(np.ones_like(t), dt)
+    np.testing.assert_allclose(y, exact, rtol=0, atol=1e-6 * np.max(np.abs(exact)))
 
 
 def test_plant_from_closed_loop_inverts_closing_the_loop():
@@ -90,7 +113,7 @@ def test_plant_from_closed_loop_inverts_closing_the_loop():
     K = st.learning_gain(20.0, 20.0)
     T = st.closed_loop(P, C)
     np.testing.assert_allclose(st.convergence_ratio(w, P, C, K, st.PAPER_Q),
-                               1 / (1 + T.freqresp(w) * K.freqresp(w) * st.PAPER_Q.freqresp(w)),
+                               st.ratio_from_closed_loop(T.freqresp(w), w, K, st.PAPER_Q),
                                rtol=1e-9)
 
 
@@ -113,6 +136,26 @@ def test_fit_percent_is_the_nrmse_fit():
     y = np.array([0.0, 1.0, 2.0, 3.0])
     assert st.fit_percent(y, y) == 100.0
     assert st.fit_percent(y, np.full(4, 1.5)) == pytest.approx(0.0)
+    # the mean is removed per column (realisation): a constant offset of one column
+    # does not change that column's fit
+    two = np.column_stack([y, y + 100.0])
+    assert st.fit_percent(two, np.column_stack([np.full(4, 1.5), np.full(4, 101.5)])) == \
+        pytest.approx(0.0, abs=1e-12)
+    assert st.fit_percent(y, 2 * y - 1.5) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_frequency_response_estimate_of_a_first_order_lag():
+    # White noise through 20/(s + 20): the H1 estimate follows |G| and its phase
+    # below a tenth of the Nyquist frequency (the hold adds a delay of dt/2).
+    dt = 1e-3
+    G = TF((20.0,), (1.0, 20.0))
+    u = np.random.default_rng(4).standard_normal((2 ** 16, 2))
+    w, h = st.frequency_response_estimate(u, G.simulate(u, dt), dt, nperseg=4096)
+    assert w[0] == pytest.approx(2 * np.pi / (4096 * dt))
+    sel = (w > 1.0) & (w < 300.0)
+    expected = G.freqresp(w[sel]) * np.exp(-0.5j * w[sel] * dt)
+    np.testing.assert_allclose(np.abs(h[sel]), np.abs(expected), rtol=0.03)
+    np.testing.assert_allclose(np.angle(h[sel]), np.angle(expected), atol=0.03)
 
 
 def test_our_regression_is_identified_as_a_low_pass_like_eq_20():
@@ -133,6 +176,22 @@ def test_regression_response_is_linear_in_the_error():
     np.testing.assert_allclose(b[:, 0], 3.0 * a[:, 0] - a[:, 1], atol=1e-9)
 
 
+def test_keys_name_what_the_models_depend_on():
+    settings = st.RegressionSettings()
+    assert st.regression_key(settings, 50.0) == st.regression_key(st.RegressionSettings(), 50.0)
+    assert st.regression_key(settings, 50.0) != st.regression_key(settings, 40.0)
+    assert st.regression_key(settings, 50.0) != st.regression_key(
+        dataclasses.replace(settings, forgetting=0.99), 50.0)
+    key = st.plant_fingerprint(CONF)
+    assert key == st.plant_fingerprint(CONF)
+    stiffer = dataclasses.replace(CONF, controller=dataclasses.replace(
+        CONF.controller, kp_pos=2 * CONF.controller.kp_pos))
+    assert st.plant_fingerprint(stiffer) != key
+    longer = dataclasses.replace(CONF, stability=dataclasses.replace(
+        CONF.stability, chirp_duration=20.0))
+    assert st.plant_fingerprint(longer) != key
+
+
 @pytest.mark.parametrize("change,key", [
     (dict(band_low=0.0), "stability.band_low"),
     (dict(band_low=10.0, band_high=5.0), "stability.band_high"),
@@ -141,21 +200,163 @@ def test_regression_response_is_linear_in_the_error():
     (dict(amplitude=-1.0), "stability.amplitude"),
 ])
 def test_bad_stability_config_names_the_key(change, key):
-    conf = dataclasses.replace(CONF, stability=dataclasses.replace(StabilityConf(), **change))
+    conf = dataclasses.replace(CONF, stability=dataclasses.replace(CONF.stability, **change))
     with pytest.raises(ConfigError) as err:
         validate(conf)
     assert err.value.key == key
 
 
+# ------------------------------------------------------------ the disk cache
+# An identification made up from known models (the simulation is the slow part,
+# and what is tested here is where its result goes).
+T_KNOWN = TF((36.0,), (1.0, 204.0, 5400.0, 19670.0))
+C_KNOWN = st.pd_controller(500.0, 108.5)
+Q_KNOWN = TF((12.3, 191.2, 3700.0), (1.0, 15.4, 164.6, 601.5))
+
+
+def _known_plant(conf):
+    return st.PlantIdentification(
+        axis="z", closed_loop=st.Fit(T_KNOWN, 91.5, 88.9),
+        plant=st.plant_from_closed_loop(T_KNOWN, C_KNOWN), controller=C_KNOWN,
+        task_inertia=5.9, t=np.zeros(2), u=np.zeros((2, 3)), y=np.zeros((2, 3)),
+        fingerprint=st.plant_fingerprint(conf))
+
+
+def _never(*args, **kwargs):
+    raise AssertionError("identified on the learning commands' path")
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty user cache directory, and no identification kept in the process."""
+    monkeypatch.setenv("CMPX_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(criterion, "_PLANTS", {})
+    monkeypatch.setattr(criterion, "_REGRESSIONS", {})
+    return tmp_path / "cache"
+
+
+def _identify_as_known(monkeypatch):
+    monkeypatch.setattr(criterion, "identify_plant", _known_plant)
+    monkeypatch.setattr(criterion, "identify_regression",
+                        lambda settings, bandwidth, seed: st.Fit(Q_KNOWN, 88.0, 91.0))
+
+
+def _forget_the_process(monkeypatch):
+    monkeypatch.setattr(criterion, "_PLANTS", {})
+    monkeypatch.setattr(criterion, "_REGRESSIONS", {})
+    monkeypatch.setattr(criterion, "identify_plant", _never)
+    monkeypatch.setattr(criterion, "identify_regression", _never)
+
+
+def test_the_check_round_trips_through_the_disk_cache(cache, monkeypatch):
+    _identify_as_known(monkeypatch)
+    first = st.check(CONF)
+    assert first.source == "identified"
+    files = sorted(p.name for p in (cache / "stability").iterdir())
+    assert files == [f"plant-{st.plant_fingerprint(CONF)}.json",
+                     f"regression-{st.regression_key(st.RegressionSettings.from_conf(CONF), 50.0)}.json"]
+    entry = json.loads((cache / "stability" / files[0]).read_text())
+    assert entry["kind"] == "plant" and entry["closed_loop"]["num"] == [36.0]
+    assert (cache / "stability" / files[0]).stat().st_mode & 0o077 == 0
+
+    _forget_the_process(monkeypatch)  # a later process: only the files are left
+    again = st.cached_check(CONF)
+    assert again is not None and again.source == "cache"
+    expected = st.gamma(st.plant_from_closed_loop(T_KNOWN, C_KNOWN), C_KNOWN,
+                        st.learning_gain(CONF.learner.alpha_t, CONF.learner.beta_t), Q_KNOWN,
+                        (CONF.stability.band_low, CONF.stability.band_high))
+    assert again.margin == first.margin == expected
+    assert st.check(CONF).source == "cache"
+
+
+def test_a_miss_logs_one_line_naming_the_command_and_never_identifies(cache, monkeypatch,
+                                                                      caplog):
+    _forget_the_process(monkeypatch)
+    log = logging.getLogger("cmpx")
+    with caplog.at_level(logging.DEBUG, logger="cmpx"):
+        assert st.log_cached_check(CONF, log) is None
+    assert [(r.levelno, r.getMessage()) for r in caplog.records] == [
+        (logging.INFO, st.NOT_CACHED)]
+    assert "`cmpx stability`" in st.NOT_CACHED
+    with pytest.raises(AssertionError, match="identified"):  # what check() would do
+        st.check(CONF)
+
+
+def test_a_learning_command_reads_the_check_before_anything_else(cache, monkeypatch, caplog,
+                                                                  tmp_path):
+    from cmpx.commands import protocols
+
+    class Stop(Exception):
+        pass
+
+    def stop(*args, **kwargs):
+        raise Stop
+
+    _forget_the_process(monkeypatch)
+    monkeypatch.setattr(protocols.Setup, "from_conf", stop)  # what comes after the check
+    with caplog.at_level(logging.INFO, logger="cmpx"), pytest.raises(Stop):
+        protocols.learn(CONF, tmp_path / "run")
+    assert [r.getMessage() for r in caplog.records] == [st.NOT_CACHED]
+
+    _identify_as_known(monkeypatch)
+    st.check(CONF)  # as `cmpx stability` leaves the cache
+    _forget_the_process(monkeypatch)
+    monkeypatch.setattr(protocols.Setup, "from_conf", stop)
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="cmpx"), pytest.raises(Stop):
+        protocols.learn(CONF, tmp_path / "run")
+    (record,) = caplog.records
+    assert record.getMessage().startswith("stability (eq 19): gamma = ")
+    found = st.cached_check(CONF)
+    assert (record.levelno == logging.WARNING) == (found.warning() is not None)
+
+
+@pytest.mark.parametrize("content", [
+    b"{not json",
+    b"\xff\xfe",
+    b"[1, 2, 3]",
+    json.dumps({"kind": "plant", "key": "KEY", "closed_loop": {"num": "x"}}).encode(),
+    b'{"kind": "plant", "key": "KEY", "closed_loop": {"num": [1.0], "den": [1.0, NaN]}, '
+    b'"controller": {"num": [1.0, 2.0], "den": [1.0]}}',
+    json.dumps({"kind": "regression", "key": "KEY", "q": T_KNOWN.to_dict()}).encode(),
+])
+def test_a_malformed_cache_file_is_a_miss_and_is_rewritten(cache, monkeypatch, content):
+    key = st.plant_fingerprint(CONF)
+    path = cache / "stability" / f"plant-{key}.json"
+    path.parent.mkdir(parents=True, mode=0o700)
+    path.write_bytes(content.replace(b"KEY", key.encode()))
+    path.chmod(0o600)
+    _forget_the_process(monkeypatch)
+    assert st.cached_plant(CONF) is None
+    _identify_as_known(monkeypatch)
+    assert st.plant_for(CONF)[2] == "identified"  # as `cmpx stability` does
+    _forget_the_process(monkeypatch)
+    P, C = st.cached_plant(CONF)
+    assert C == C_KNOWN and P == st.plant_from_closed_loop(T_KNOWN, C_KNOWN)
+
+
+def test_a_cache_others_can_write_is_not_read(cache, monkeypatch, caplog):
+    _identify_as_known(monkeypatch)
+    st.check(CONF)
+    _forget_the_process(monkeypatch)
+    (cache / "stability").chmod(0o777)
+    with caplog.at_level(logging.WARNING, logger="cmpx"):
+        assert st.cached_check(CONF) is None
+    assert "writable by group and others" in caplog.text
+    assert store.load_regression("0" * 16) is None
+
+
+# -------------------------------------------------------------- the command
 REDUCED = ["stability.chirp_duration=2.0", "stability.chirp_f0=0.5", "task.t_approach=1.0",
            "task.t_insert=0.8", "task.t_hold=0.2", "nthread=1"]
 
 
-def test_stability_command_writes_fig1_and_the_ratio_table(tmp_path):
+def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path):
     from conftest import run_cmpx
 
+    env = {"CMPX_CACHE_DIR": str(tmp_path / "cache")}
     out = tmp_path / "run"
-    done = run_cmpx("stability", *REDUCED, f"hydra.run.dir={out}", cwd=tmp_path)
+    done = run_cmpx("stability", *REDUCED, f"hydra.run.dir={out}", cwd=tmp_path, env=env)
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(out / "stability.csv")
     assert list(table.columns) == ["omega", "ratio_paper_eq20", "ratio_ours_capped",
@@ -164,19 +365,24 @@ def test_stability_command_writes_fig1_and_the_ratio_table(tmp_path):
     assert np.isfinite(table.to_numpy()).all() and (table.iloc[:, 1:] > 0).all().all()
     image = mpimg.imread(out / "fig1.png")
     assert image.ndim == 3 and image.shape[0] > 300 and image.shape[1] > 500
-    for name in ("q_bode.png", "plant.png", "identification.json", "q_bode.csv"):
+    for name in ("q_bode.png", "plant.png", "q_bode.csv"):
         assert (out / name).stat().st_size > 0
     assert "gamma = " in done.stdout and "paper, eq 20" in done.stdout
+    record = json.loads((out / "identification.json").read_text())
+    (fingerprint,) = record["cache"]["plant"]
+    (key,) = record["cache"]["regression"]
+    cached = tmp_path / "cache" / "stability"
+    assert json.loads((cached / f"plant-{fingerprint}.json").read_text())["closed_loop"][
+        "num"] == record["plant"]["closed_loop"]["num"]
+    assert json.loads((cached / f"regression-{key}.json").read_text())["q"]["den"] == \
+        record["q"]["ours_capped"]["den"]
+    assert len(list(cached.glob("regression-*.json"))) == 3  # every Q it identified
 
-
-def test_the_learning_commands_check_is_cheap_at_the_defaults():
-    import time
-
-    start = time.perf_counter()
-    check = st.check(CONF)
-    elapsed = time.perf_counter() - start
-    assert np.isfinite(check.margin.gamma) and check.margin.gamma > 0
-    assert st.stability_margin(CONF) == check.margin.gamma
-    assert (check.warning() is None) == check.margin.converges
-    if check.source == "cache":  # else the physics changed: refresh cmpx.stability.CACHE
-        assert elapsed < 2.0
+    # A learn with the same settings reads gamma of the capped Q from there.
+    learn = tmp_path / "learn"
+    done = run_cmpx("learn", *REDUCED, "task.only=[0]", "learner.max_epochs=1", "engine=numpy",
+                    "log.mcap=false", f"hydra.run.dir={learn}", cwd=tmp_path, env=env)
+    assert done.returncode == 0, done.stderr
+    gamma = record["gamma"]["ours_capped"]["gamma"]
+    assert f"stability (eq 19): gamma = {gamma:.3f}" in (learn / "learn.log").read_text()
+    assert math.isfinite(gamma)

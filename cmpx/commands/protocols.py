@@ -44,9 +44,9 @@ def expand(conf: CmpxConf, out_dir: Path) -> None:
 def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
     given = load_database(conf) if protocol == "loo" and conf.database.path else None
     start = time.perf_counter()
-    warning = stability.check(conf).warning()  # the criterion of eq 19 for these gains
-    if warning:  # on the console and in the run's log file
-        log.warning(warning)
+    # The criterion of eq 19 for these gains as `cmpx stability` cached it: one line
+    # on the console and in the run's log file, never an identification.
+    stability.log_cached_check(conf, log)
     setup = Setup.from_conf(conf)
     previous = _previous(out_dir, setup) if conf.resume else None
 

@@ -11,8 +11,12 @@ gamma of eq 19 for the configured gains (learner.alpha_t, beta_t) with each Q
 * ``q_bode.csv``, ``q_bode.png`` -- |Q| and its phase, eq 20 beside ours;
 * ``plant.png`` -- the identified closed loop T = P/(1 + PC) against the
   measured frequency response, and its held-out validation in time;
-* ``identification.json`` -- every coefficient, fit and gamma, and the
-  ``cache`` entry for :data:`cmpx.stability.CACHE`.
+* ``identification.json`` -- every coefficient, fit and gamma, and under
+  ``cache`` the keys and models it cached.
+
+P and every Q identified are cached in the user cache directory
+(:mod:`cmpx.stability.store`), where ``cmpx learn``, ``loo`` and ``expand``
+read the check for their gains; they never identify.
 """
 
 from __future__ import annotations
@@ -31,13 +35,24 @@ import pandas as pd  # noqa: E402
 
 from cmpx import stability as st  # noqa: E402
 from cmpx.config import CmpxConf  # noqa: E402
+from cmpx.output.atomic import atomic_open, atomic_write  # noqa: E402
 
 #: The paper's reported fit of eq 20 [%].
 PAPER_Q_FIT = 98.8
 
 
 def q_variants(conf: CmpxConf) -> dict[str, tuple[str, st.RegressionSettings | None]]:
-    """name -> (label, settings) of the Qs compared; settings None: eq 20 itself."""
+    """The Qs compared.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+
+    Returns
+    -------
+    dict
+        name -> (label, settings); settings None: the paper's eq 20 itself.
+    """
     cap = conf.learner.max_covariance if conf.learner.max_covariance is not None else 1.0
     return {
         "paper_eq20": ("paper, eq 20", None),
@@ -52,6 +67,14 @@ def q_variants(conf: CmpxConf) -> dict[str, tuple[str, st.RegressionSettings | N
 
 
 def run(conf: CmpxConf, out_dir: Path) -> None:
+    """Identify P and Q, evaluate eq 19, write the outputs and cache P and Q.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+    out_dir : pathlib.Path
+        The run directory.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -61,6 +84,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     K = st.learning_gain(lc.alpha_t, lc.beta_t)
 
     plant = st.identify_plant(conf)
+    cached = [st.store_plant(plant)]
     P, C, T = plant.plant, plant.controller, plant.closed_loop
     print(f"P identified on the simulated robot along {plant.axis} at the start pose "
           f"({plant.seconds:.1f} s): Lambda_{plant.axis}{plant.axis} = "
@@ -77,6 +101,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
             qs[name] = (label, None, st.PAPER_Q)
         else:
             fit = st.identify_regression(settings, sc.bandwidth)
+            cached.append(st.store_regression(settings, sc.bandwidth, st.SIGNAL_SEED, fit))
             qs[name] = (label, fit, fit.tf)
             own_fit = fit if settings == own else own_fit
 
@@ -118,14 +143,14 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
               f"criterion {verdict}{loop}   [measured T: {measured[name][k]:.3f} at "
               f"{w_meas[k]:.1f} rad/s]")
 
-    pd.DataFrame({"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()}}).to_csv(
-        out_dir / "stability.csv", index=False, float_format="%.6g")
+    atomic_write(out_dir / "stability.csv", pd.DataFrame(
+        {"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()}}).to_csv(
+        index=False, float_format="%.6g"))
     _fig1(out_dir / "fig1.png", w_plot, ratios, margins, qs, band, lc,
           (w_meas, measured))
     _q_bode(out_dir, qs)
     _plant_figure(out_dir / "plant.png", plant)
 
-    cached = plant.fingerprint in st.CACHE["plant"]
     record = {
         "band": list(band), "alpha_t": lc.alpha_t, "beta_t": lc.beta_t,
         "plant": plant.to_dict(),
@@ -142,12 +167,20 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
                   "regression": ({st.regression_key(own, sc.bandwidth): own_fit.tf.to_dict()}
                                  if own_fit is not None else {})},
     }
-    (out_dir / "identification.json").write_text(json.dumps(record, indent=2))
+    atomic_write(out_dir / "identification.json", json.dumps(record, indent=2))
     wall = time.perf_counter() - start
-    print(f"\nP {'matches' if cached else 'is NOT'} the cached identification "
-          f"(cmpx.stability.CACHE, fingerprint {plant.fingerprint})"
-          + ("" if cached else "; its 'cache' entry is in identification.json"))
+    if all(path is not None for path in cached):
+        print(f"\nP and Q cached in {cached[0].parent} (plant {plant.fingerprint}): "
+              "`cmpx learn`, `loo` and `expand` with these settings read the check there")
     print(f"wall time {wall:.1f} s; outputs in {out_dir}")
+
+
+def _save(fig, path: Path, dpi: int) -> None:
+    """Write a figure as PNG, whole or not at all, and close it."""
+    fig.tight_layout()
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=dpi)
+    plt.close(fig)
 
 
 def _roots(r: np.ndarray) -> str:
@@ -182,9 +215,7 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2,
               frameon=False)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
+    _save(fig, path, dpi=130)
 
 
 def _q_bode(out_dir: Path, qs) -> None:
@@ -205,10 +236,9 @@ def _q_bode(out_dir: Path, qs) -> None:
     for a in (a1, a2):
         a.grid(True, which="both", alpha=0.3)
     a1.set_title(r"Q, the recursive regression: $\varepsilon \to \tau_f$")
-    fig.tight_layout()
-    fig.savefig(out_dir / "q_bode.png", dpi=110)
-    plt.close(fig)
-    pd.DataFrame(cols).to_csv(out_dir / "q_bode.csv", index=False, float_format="%.6g")
+    _save(fig, out_dir / "q_bode.png", dpi=110)
+    atomic_write(out_dir / "q_bode.csv",
+                 pd.DataFrame(cols).to_csv(index=False, float_format="%.6g"))
 
 
 def _plant_figure(path, plant: st.PlantIdentification) -> None:
@@ -241,6 +271,4 @@ def _plant_figure(path, plant: st.PlantIdentification) -> None:
     axes[2].set_title("held-out random force")
     for a in axes:
         a.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, dpi=110)
