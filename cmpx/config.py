@@ -1,60 +1,82 @@
-"""Structured configs: the schema every command's Hydra config is composed onto.
+"""The typed schema of every command's configuration, and its range checks.
 
-Each config group (robot, controller, learner, database, task) has one dataclass
-here, registered in Hydra's ConfigStore. The primary configs in ``configs/``
-start their defaults list with ``cmpx_schema``, so every group file and every
-override is merged onto typed nodes: a typo'd key or a wrong type fails while
-Hydra composes, before any output directory exists. Ranges (a forgetting
-factor in (0, 1], positive gains, ...) are not expressible as types and are
-checked by :func:`validate`, which names the offending key.
+The values live in one place: the YAML files under ``configs/`` (a default, its
+unit and the reason for it, in a comment next to it). The dataclasses here are
+the schema only: every field is typed and has no default (omegaconf's
+``MISSING``). Each config group (robot, controller, learner, database, task) has
+one dataclass; the sections without a group (log, noise, collide, stability,
+bench) take their values from ``configs/common.yaml``.
+
+The schema is registered in Hydra's ConfigStore as ``cmpx_schema``; the primary
+configs in ``configs/`` start their defaults list with it, so every group file
+and every override is merged onto typed nodes: a typo'd key, a wrong type or a
+value a group file leaves out fails while Hydra composes, before any output
+directory exists. Ranges (a forgetting factor in (0, 1], positive gains, ...)
+are not expressible as types; each section's ``check`` and :func:`validate`
+test them and name the offending key.
+
+:func:`default_conf` composes the real YAML (for notebooks and tests), as
+``cmpx <command>`` does.
 """
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+#: The Python package that holds the Hydra configs (``configs/`` in the source
+#: tree, shipped as ``cmpx.configs`` in the wheel).
+CONFIG_MODULE = "cmpx.configs"
+
 GENERALIZERS = ("gpr", "lwr", "mean")
+#: The implementations of the 1 kHz loop (cmpx.execution.execute's ``engine``).
+ENGINES = ("auto", "native", "numpy")
+STABILITY_AXES = ("x", "y", "z")
 
 
 class ConfigError(ValueError):
-    """A config value that is well-typed but out of range; the message names the key."""
+    """A config value that is well-typed but out of range.
+
+    Parameters
+    ----------
+    key : str
+        The full key, e.g. ``task.dmp.alpha_s``; the message starts with it.
+    message : str
+        What is wrong with the value.
+    """
 
     def __init__(self, key: str, message: str):
         self.key = key
         super().__init__(f"{key}: {message}")
 
 
-def default_holes() -> list[list[float]]:
-    """The paper's 13 holes: a diamond on a 5 cm grid, the points (i, j) with
-    |i| + |j| <= 2, centred at (0.55, 0) m in the robot base frame.
-
-    Ordered row by row in x, then y: index 0 is the tip nearest the robot
-    (0.45, 0), index 6 the centre (0.55, 0), index 12 the far tip (0.65, 0).
-    """
-    centre = (0.55, 0.0)
-    spacing = 0.05
-    holes = []
-    for i in range(-2, 3):
-        for j in range(-2, 3):
-            if abs(i) + abs(j) <= 2:
-                holes.append([round(centre[0] + i * spacing, 6), round(centre[1] + j * spacing, 6)])
-    return holes
-
-
-def spanning_order(holes: list[list[float]]) -> list[int]:
-    """The default learning order of protocol (c): holes that span the layout
-    first, so that later holes are interpolated (as in the paper's Fig. 4(c)).
+def spanning_order(holes: Sequence[Sequence[float]]) -> list[int]:
+    """The default learning order of protocol (c): holes that span the layout first.
 
     The extremes in x and y first (min x, max y, max x, min y), then again and
     again the hole farthest from those already chosen (farthest-point order;
-    ties go to the lower index). For the 13-hole diamond: the four tips, the
-    centre, the four off-axis corners, the four inner neighbours.
+    ties go to the lower index), so that later holes are interpolated, as in
+    the paper's Fig. 4(c). For the 13-hole diamond of
+    ``configs/task/peg_in_hole.yaml``: the four tips, the centre, the four
+    off-axis corners, the four inner neighbours.
+
+    Parameters
+    ----------
+    holes : sequence of [x, y], shape (H, 2)
+        Hole positions [m].
+
+    Returns
+    -------
+    list of int, length H
+        Every index into ``holes`` once, in learning order.
     """
     pts = np.asarray(holes, dtype=float)
     order: list[int] = []
@@ -69,23 +91,22 @@ def spanning_order(holes: list[list[float]]) -> list[int]:
     return order
 
 
-#: The implementations of the 1 kHz loop (cmpx.execution.execute's ``engine``).
-ENGINES = ("auto", "native", "numpy")
-
 @dataclass
 class RobotConf:
-    """The arm (issue: simulation). Friction and damping are what, with the tool,
-    the torque primitives learn; the arm's own gravity is compensated (gravcomp),
-    as the LWR-4's controller does."""
+    """The arm (``configs/robot/``): its joints' damping, friction and armature,
+    which with the tool the torque primitives learn; the arm's own gravity is
+    compensated (gravcomp), as the LWR-4's controller does."""
 
-    name: str = "lwr4"
-    joint_damping: float = 0.5  # Nm s/rad
-    frictionloss: float = 0.5  # Nm
-    armature: float = 0.1  # kg m^2
-    gravcomp: bool = True
-    timestep: float = 0.001  # s; the LWR-4's FRI runs at 1 kHz
+    name: str = MISSING
+    joint_damping: float = MISSING
+    frictionloss: float = MISSING
+    armature: float = MISSING
+    gravcomp: bool = MISSING
+    timestep: float = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range; ``prefix`` is
+        the section's key with its dot (``"robot."``)."""
         _positive(prefix, self, "timestep")
         for name in ("joint_damping", "frictionloss", "armature"):
             _non_negative(prefix, self, name)
@@ -93,16 +114,17 @@ class RobotConf:
 
 @dataclass
 class ControllerConf:
-    """Gains of the impedance law, eq 11."""
+    """Gains of the impedance law, eq 11 (``configs/controller/``)."""
 
-    name: str = "compliant"
-    kp_pos: float = 500.0  # N/m, K_p for position
-    kp_rot: float = 30.0  # Nm/rad, K_p for orientation
-    damping_ratio: float = 1.0  # K_d from this ratio and the task-space inertia
-    ki: float = 0.0  # K_i on the acceleration error, kg
-    kn: float = 1.0  # K_n, null-space joint damping, Nm s/rad
+    name: str = MISSING
+    kp_pos: float = MISSING
+    kp_rot: float = MISSING
+    damping_ratio: float = MISSING
+    ki: float = MISSING
+    kn: float = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         for name in ("kp_pos", "kp_rot", "damping_ratio"):
             _positive(prefix, self, name)
         for name in ("ki", "kn"):
@@ -111,31 +133,22 @@ class ControllerConf:
 
 @dataclass
 class LearnerConf:
-    """The torque-primitive learner, eqs 12-15 and 21."""
+    """The torque-primitive learner, eqs 12-15, and its stop rule, eq 21
+    (``configs/learner/``)."""
 
-    n_kernels: int = 25  # N of eq 12
-    forgetting: float = 0.995  # lambda of eq 14
-    alpha_t: float = 20.0  # eq 15, 1/s^2-like gain on the position error
-    beta_t: float = 20.0  # eq 15, gain on the velocity error
-    # Kernel width d of eq 5. null: widths tied to the centre spacing,
-    # h_i = 1/(c_{i+1} - c_i)^2; the paper's printed d = 1 makes every kernel
-    # nearly flat on s in [exp(-alpha_s), 1] (see README, deviations).
-    kernel_width: float | None = None
-    # Threshold on e_p (eq 21, summed over the steps of one execution, m);
-    # calibrated once by `make calibrate` and frozen (configs/learner/default.yaml).
-    e_c: float = 23.59
-    max_epochs: int = 20
-    # true: stop at the first e_p <= e_c (the paper); false: learn on to
-    # max_epochs, every epoch recorded, `epochs` still counting to the first e_p <= e_c.
-    stop_at_e_c: bool = True
-    reset_covariance: bool = True  # P = 1 at the start of every epoch
-    # Cap on every P of eq 14 (NOT in the paper; null: eq 14 as printed). With
-    # forgetting, a kernel inactive for most of an epoch winds its P up by
-    # 1/lambda per step and then takes a near-unit gain; the capped update
-    # keeps the paper's gains stable (README, deviations).
-    max_covariance: float | None = 1.0
+    n_kernels: int = MISSING
+    forgetting: float = MISSING
+    alpha_t: float = MISSING
+    beta_t: float = MISSING
+    kernel_width: float | None = MISSING
+    e_c: float = MISSING
+    max_epochs: int = MISSING
+    stop_at_e_c: bool = MISSING
+    reset_covariance: bool = MISSING
+    max_covariance: float | None = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         if self.n_kernels < 2:
             raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
         if not (0.0 < self.forgetting <= 1.0):
@@ -153,14 +166,15 @@ class LearnerConf:
 
 @dataclass
 class DatabaseConf:
-    """The database H of eq 22 and its generalizer F of eq 23."""
+    """The database H of eq 22 and its generalizer F of eq 23 (``configs/database/``)."""
 
-    path: str | None = None  # a database file written by an earlier run
-    generalizer: str = "gpr"  # one of GENERALIZERS
-    lwr_bandwidth: float = 0.05  # m, Gaussian width of locally weighted regression
-    gpr_restarts: int = 3  # restarts of the GP hyper-parameter optimiser
+    path: str | None = MISSING
+    generalizer: str = MISSING
+    lwr_bandwidth: float = MISSING
+    gpr_restarts: int = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         if self.generalizer not in GENERALIZERS:
             raise ConfigError(
                 f"{prefix}generalizer",
@@ -173,14 +187,15 @@ class DatabaseConf:
 
 @dataclass
 class DmpConf:
-    """The Cartesian position DMP, eqs 2-6."""
+    """The Cartesian position DMP, eqs 2-6 (``task.dmp``)."""
 
-    n_kernels: int = 25
-    alpha_z: float = 48.0
-    beta_z: float = 12.0  # alpha_z / 4: critical damping
-    alpha_s: float = 2.0  # eq 6; the phase is shared with the torque primitive
+    n_kernels: int = MISSING
+    alpha_z: float = MISSING
+    beta_z: float = MISSING
+    alpha_s: float = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         if self.n_kernels < 2:
             raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
         for name in ("alpha_z", "beta_z", "alpha_s"):
@@ -189,27 +204,30 @@ class DmpConf:
 
 @dataclass
 class TaskConf:
-    """Peg-in-hole at a set of hole positions (the task parameter c of eq 23)."""
+    """Peg-in-hole at a set of hole positions, the task parameter c of eq 23
+    (``configs/task/``): the holes, the start pose, the hole block, the tool
+    and the timing of the demonstrated movement."""
 
-    name: str = "peg_in_hole"
-    holes: list[list[float]] = field(default_factory=default_holes)  # [[x, y], ...] m
-    only: list[int] | None = None  # indices into holes to run; null: all
-    order: list[int] | None = None  # protocol (c); null: spanning_order(holes)
-    hole_top_z: float = 0.22  # m, top of the hole block in the base frame
-    start: list[float] = field(default_factory=lambda: [0.42, 0.0, 0.42])  # peg tip, m
-    approach_height: float = 0.03  # m above the hole top at the end of the approach
-    insertion_depth: float = 0.035  # m below the hole top at the end of the insertion
-    hole_depth: float = 0.04  # m
-    clearance: float = 0.0005  # m per side
-    chamfer: float = 0.002  # m
-    peg_size: float = 0.02  # m, side of the square peg
-    tool_mass: float = 1.5  # kg, NOT gravity-compensated
-    t_approach: float = 2.0  # s
-    t_insert: float = 1.5  # s
-    t_hold: float = 0.5  # s
-    dmp: DmpConf = field(default_factory=DmpConf)
+    name: str = MISSING
+    holes: list[list[float]] = MISSING
+    only: list[int] | None = MISSING
+    order: list[int] | None = MISSING
+    hole_top_z: float = MISSING
+    start: list[float] = MISSING
+    approach_height: float = MISSING
+    insertion_depth: float = MISSING
+    hole_depth: float = MISSING
+    clearance: float = MISSING
+    chamfer: float = MISSING
+    peg_size: float = MISSING
+    tool_mass: float = MISSING
+    t_approach: float = MISSING
+    t_insert: float = MISSING
+    t_hold: float = MISSING
+    dmp: DmpConf = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range (the dmp too)."""
         if not self.holes:
             raise ConfigError(f"{prefix}holes", "is empty: give at least one [x, y]")
         for k, hole in enumerate(self.holes):
@@ -239,36 +257,38 @@ class TaskConf:
 
 @dataclass
 class LogConf:
-    """What a run records besides its CSV tables."""
+    """What a run records besides its CSV tables (``log`` in ``configs/common.yaml``)."""
 
-    rate_hz: float = 100.0  # per-step MCAP logging rate; 1000: every step at 1 kHz
-    mcap: bool = True  # write run.mcap
-    progress: bool = True  # progress line on stderr (only when it is a terminal)
+    rate_hz: float = MISSING
+    mcap: bool = MISSING
+    progress: bool = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         _positive(prefix, self, "rate_hz")
 
 
 @dataclass
 class CollideConf:
     """``cmpx collide``: an unforeseen obstacle on one hole's approach path
-    (cmpx/tasks/collision.py), hit by the learned compliant CMP and by stiff gains."""
+    (cmpx/tasks/collision.py), hit by the learned compliant CMP and by stiff
+    gains (``collide`` in ``configs/common.yaml``)."""
 
-    hole: int = 12  # index into task.holes (12: the far tip, the longest approach)
-    at: float = 0.7  # fraction of the approach where the peg meets the obstacle's near face
-    thickness: float = 0.015  # m, along the approach direction
-    width: float = 0.12  # m, across it
-    above_path: float = 0.08  # m, the obstacle's top above the path there (it stands on the table)
-    solref: list[float] = field(default_factory=lambda: [0.02, 1.0])  # time constant s, damping
-    solimp: list[float] = field(default_factory=lambda: [0.9, 0.95, 0.001, 0.5, 2.0])
-    friction: float = 0.3
-    max_epochs: int = 20  # learning the hole's TP (without the obstacle), stopped at e_c
-    # Stiff gains without a TP [N/m]; the one whose free-motion mean error is
-    # nearest the learned CMP's is the one compared (the LWR-4 allows 5000).
-    stiff_kp_pos: list[float] = field(default_factory=lambda: [2500.0, 3000.0, 4000.0, 5000.0])
-    impact_window: float = 0.05  # s after the first contact: the impact peak
+    hole: int = MISSING
+    at: float = MISSING
+    thickness: float = MISSING
+    width: float = MISSING
+    above_path: float = MISSING
+    solref: list[float] = MISSING
+    solimp: list[float] = MISSING
+    friction: float = MISSING
+    max_epochs: int = MISSING
+    stiff_kp_pos: list[float] = MISSING
+    impact_window: float = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range (``hole`` against
+        the task's holes is checked where both are known, cmpx/cli.py)."""
         if self.hole < 0:
             raise ConfigError(f"{prefix}hole", f"must be >= 0, got {self.hole}")
         if not (0.0 < self.at < 1.0):
@@ -291,23 +311,22 @@ class CollideConf:
                               f"(the LWR-4's range), got {self.stiff_kp_pos}")
 
 
-STABILITY_AXES = ("x", "y", "z")
-
-
 @dataclass
 class StabilityConf:
-    """The stability check of Section III-C (``cmpx stability``, cmpx/stability.py)."""
+    """The stability check of Section III-C, eqs 18-20 (``cmpx stability``;
+    ``stability`` in ``configs/common.yaml``)."""
 
-    band_low: float = 0.1  # rad/s, lower edge of the band Omega of eq 19
-    band_high: float = 50.0  # rad/s, upper edge
-    axis: str = "z"  # Cartesian axis of the 1-DOF loop, one of STABILITY_AXES
-    amplitude: float = 20.0  # N, chirp force at the tip identifying P
-    chirp_duration: float = 12.0  # s
-    chirp_f0: float = 0.05  # Hz, start of the logarithmic chirp
-    chirp_f1: float = 12.0  # Hz, its end
-    bandwidth: float = 50.0  # rad/s, of the random signals (P validation, Q identification)
+    band_low: float = MISSING
+    band_high: float = MISSING
+    axis: str = MISSING
+    amplitude: float = MISSING
+    chirp_duration: float = MISSING
+    chirp_f0: float = MISSING
+    chirp_f1: float = MISSING
+    bandwidth: float = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         for name in ("band_low", "band_high", "amplitude", "chirp_duration", "chirp_f0",
                      "chirp_f1", "bandwidth"):
             _positive(prefix, self, name)
@@ -324,15 +343,16 @@ class StabilityConf:
 
 @dataclass
 class BenchConf:
-    """The throughput benchmark (``cmpx bench``, cmpx/commands/bench.py)."""
+    """The throughput benchmark (``cmpx bench``, cmpx/commands/bench.py;
+    ``bench`` in ``configs/common.yaml``)."""
 
-    # Batch sizes measured: the selected holes repeated (holes x seeds).
-    sizes: list[int] = field(default_factory=lambda: [13, 52, 130])
-    steps: int | None = None  # steps of each measured epoch; null: a whole epoch of the task
-    naive_steps: int = 400  # steps of the per-simulation Python loop (at sizes[0] simulations)
-    repeats: int = 5  # measurements of bare and loop per size; the fastest is reported
+    sizes: list[int] = MISSING
+    steps: int | None = MISSING
+    naive_steps: int = MISSING
+    repeats: int = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         if not self.sizes or any(n < 1 for n in self.sizes):
             raise ConfigError(f"{prefix}sizes", f"must be batch sizes >= 1, got {self.sizes}")
         if self.steps is not None and self.steps < 1:
@@ -344,55 +364,88 @@ class BenchConf:
 
 @dataclass
 class NoiseConf:
-    """What differs from seed to seed: sensor noise and the arm's joint friction.
+    """What differs from seed to seed: sensor noise and the arm's joint friction
+    (``noise`` in ``configs/common.yaml``).
 
     Each simulation draws its noise from its own generator, seeded by (seed,
     hole, epoch), so a hole's numbers do not depend on its batch; the friction
     is drawn once per seed (one robot) for all holes.
     """
 
-    position_std: float = 5e-5  # m, white noise on the measured tip position (1 kHz)
-    velocity_std: float = 2e-3  # m/s, on the measured tip velocity
-    friction_spread: float = 0.1  # relative std of each joint's friction loss
+    position_std: float = MISSING
+    velocity_std: float = MISSING
+    friction_spread: float = MISSING
 
     def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
         for name in ("position_std", "velocity_std", "friction_spread"):
             _non_negative(prefix, self, name)
 
 
 @dataclass
 class CmpxConf:
-    """The whole configuration of one cmpx command."""
+    """The whole configuration of one cmpx command (``configs/common.yaml``
+    and the groups it names)."""
 
-    seed: int = 0
-    nthread: int = 0  # MuJoCo threads of the batch (0: all cores); results do not depend on it
-    # The 1 kHz loop: "native" (C, run inside MuJoCo's step, cmpx/native/),
-    # "numpy" (the reference), or "auto" (native when a C compiler is there).
-    engine: str = "auto"
-    # Continue an interrupted protocol in its run directory (hydra.run.dir=...):
-    # finished holes are kept, unfinished ones are learned again from the start.
-    resume: bool = False
+    seed: int = MISSING
+    nthread: int = MISSING
+    engine: str = MISSING
+    resume: bool = MISSING
     robot: RobotConf = MISSING
     controller: ControllerConf = MISSING
     learner: LearnerConf = MISSING
     database: DatabaseConf = MISSING
     task: TaskConf = MISSING
-    log: LogConf = field(default_factory=LogConf)
-    noise: NoiseConf = field(default_factory=NoiseConf)
-    collide: CollideConf = field(default_factory=CollideConf)
-    stability: StabilityConf = field(default_factory=StabilityConf)
-    bench: BenchConf = field(default_factory=BenchConf)
-
-
-def default_conf() -> CmpxConf:
-    """The default configuration as dataclasses (the same as the YAML defaults:
-    tests/test_config.py checks it), for notebooks and tests."""
-    return CmpxConf(robot=RobotConf(), controller=ControllerConf(), learner=LearnerConf(),
-                    database=DatabaseConf(), task=TaskConf())
+    log: LogConf = MISSING
+    noise: NoiseConf = MISSING
+    collide: CollideConf = MISSING
+    stability: StabilityConf = MISSING
+    bench: BenchConf = MISSING
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
             "stability", "bench", "noise")
+
+
+def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:
+    """The configuration of ``cmpx <command> <overrides>``, composed from the YAML.
+
+    For notebooks and tests: the same composition as the command line (the
+    package's ``configs/``, the schema first), validated. Each call returns
+    fresh dataclasses, so a caller may change them.
+
+    Parameters
+    ----------
+    overrides : sequence of str
+        Hydra overrides (``key=value``, ``group=option``), as on the command line.
+    command : str
+        The primary config, ``configs/<command>.yaml``.
+
+    Returns
+    -------
+    CmpxConf
+        The validated config (Hydra's own ``hydra`` node left out).
+
+    Raises
+    ------
+    ConfigError
+        A value out of range.
+    omegaconf.errors.OmegaConfBaseException, hydra.errors.HydraException
+        An override that names no key, has the wrong type, or does not parse.
+        Also raised (``ValueError``) when called inside a running Hydra app,
+        whose global state Hydra's compose API cannot share.
+    """
+    return copy.deepcopy(_composed(command, tuple(overrides)))
+
+
+@functools.lru_cache(maxsize=16)
+def _composed(command: str, overrides: tuple[str, ...]) -> CmpxConf:
+    # Composing and validating costs ~0.3 s; tests compose the same config many times.
+    from hydra import compose, initialize_config_module
+
+    register()
+    with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
+        return to_conf(compose(command, overrides=list(overrides)))
 
 
 def _positive(prefix: str, obj: Any, name: str) -> None:
@@ -426,18 +479,64 @@ def to_conf(cfg: DictConfig) -> CmpxConf:
     The config is merged once more onto a fresh schema so that keys added with
     Hydra's ``+key=value`` (which composition accepts even onto a schema) are
     rejected too; ``hydra`` (Hydra's own node) is left out.
+
+    Parameters
+    ----------
+    cfg : DictConfig
+        A config composed by Hydra (with or without its ``hydra`` node).
+
+    Returns
+    -------
+    CmpxConf
+
+    Raises
+    ------
+    omegaconf.errors.MissingMandatoryValue
+        A key no YAML file gives a value (a group file that leaves one out).
+    omegaconf.errors.ConfigKeyError, omegaconf.errors.ValidationError
+        An unknown key or a value of the wrong type.
+    ConfigError
+        A value out of range (:func:`validate`).
     """
     mine = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
     plain = OmegaConf.to_container(mine, resolve=True)
     merged = OmegaConf.merge(OmegaConf.structured(CmpxConf), plain)
+    missing = _first_missing(merged)
+    if missing is not None:
+        raise ConfigError(missing, "has no value: a group file must give every key of its "
+                                   "section (or extend the default with a defaults list)")
     conf = OmegaConf.to_object(merged)
     assert isinstance(conf, CmpxConf)
     validate(conf)
     return conf
 
 
+def _first_missing(cfg: DictConfig, prefix: str = "") -> str | None:
+    """The full key of the first value left ``???``, or None."""
+    for key in cfg.keys():
+        if OmegaConf.is_missing(cfg, key):
+            return f"{prefix}{key}"
+        node = cfg[key]
+        if isinstance(node, DictConfig):
+            found = _first_missing(node, f"{prefix}{key}.")
+            if found is not None:
+                return found
+    return None
+
+
 def validate(conf: CmpxConf) -> None:
-    """Range checks no type can express; raises ConfigError naming the key."""
+    """Range checks no type can express.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+        A config whose every value is typed (as :func:`to_conf` returns it).
+
+    Raises
+    ------
+    ConfigError
+        The first value out of range; its message starts with the full key.
+    """
     if conf.nthread < 0:
         raise ConfigError("nthread", f"must be >= 0, got {conf.nthread}")
     if conf.engine not in ENGINES:

@@ -26,7 +26,7 @@ from cmpx.execution import Execution, LearningGains, execute
 from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import compile_scene
-from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains, scene_params
+from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains
 
 #: Stream id of the per-seed friction draw (sensor noise uses (seed, hole, epoch)).
 _FRICTION_STREAM = 0xF41C
@@ -88,7 +88,7 @@ class Setup:
         dt = conf.robot.timestep
         reference, dmp = hole_reference(conf.task, holes, dt)
         stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
-        model = compile_scene(scene_params(conf))
+        model = compile_scene(conf.robot, conf.task)
         # One robot per seed: its joints' friction drawn once (not per hole).
         spread = conf.noise.friction_spread
         draw = np.random.default_rng([conf.seed, _FRICTION_STREAM]).standard_normal(model.nv)

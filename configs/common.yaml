@@ -1,5 +1,6 @@
 # Shared by every command's primary config. The schema comes first so that every
-# group file and every override is merged onto typed nodes (cmpx/config.py);
+# group file and every override is merged onto typed nodes (cmpx/config.py, which
+# holds no values: every default is here or in a group file);
 # _self_ sits early and experiment last, so an experiment file overrides the rest.
 defaults:
   - cmpx_schema
@@ -21,14 +22,14 @@ noise:                 # drawn per seed (seed=...): sensor noise and joint frict
   friction_spread: 0.1 # relative std of each joint's friction loss, one draw per seed
 log:
   rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
-  mcap: true
+  mcap: true           # write run.mcap
   progress: true       # progress line on stderr when it is a terminal
 bench:                 # `cmpx bench` (cmpx/commands/bench.py)
   sizes: [13, 52, 130] # batch sizes: the holes repeated (holes x seeds)
   steps: null          # steps per measured epoch (null: the task's whole epoch)
   naive_steps: 400     # steps of the per-simulation Python loop, for reference
   repeats: 5           # measurements per case; the fastest counts (other processes share the cores)
-stability:             # `cmpx stability` (Section III-C, eqs 18-20; cmpx/stability.py)
+stability:             # `cmpx stability` (Section III-C, eqs 18-20)
   band_low: 0.1        # rad/s, the band Omega of eq 19
   band_high: 50.0      # rad/s
   axis: z              # Cartesian axis of the 1-DOF loop (x, y, z)
@@ -44,8 +45,8 @@ collide:               # `cmpx collide`: an obstacle on one hole's approach (cmp
   width: 0.12          # m, across it
   above_path: 0.08     # m, top above the path there; the box stands on the table
   solref: [0.02, 1.0]  # its contact: time constant 20 ms, critically damped (soft-ish)
-  solimp: [0.9, 0.95, 0.001, 0.5, 2.0]
-  friction: 0.3
+  solimp: [0.9, 0.95, 0.001, 0.5, 2.0]  # MuJoCo's dmin, dmax, width (m), midpoint, power
+  friction: 0.3        # sliding friction of its contact
   max_epochs: 20       # learning the hole's TP without the obstacle (stops at e_c)
   stiff_kp_pos: [2500.0, 3000.0, 4000.0, 5000.0]  # N/m; the nearest free-motion error to the CMP's is compared
   impact_window: 0.05  # s after the first contact: the impact peak

@@ -5,7 +5,7 @@ Writes two PNGs into ``--out`` (default ``docs/``) and prints their paths:
 ``scene.png``
     An offscreen MuJoCo render (``mujoco.Renderer``, headless EGL) of the LWR-4 at its
     start pose (keyframe :data:`cmpx.sim.START_KEY`, peg tip at
-    :data:`cmpx.sim.START_TIP_POS`) above the table with all 13 hole blocks.  The compiled
+    ``task.start`` of the default config) above the table with all 13 hole blocks.  The compiled
     scene has ONE hole body, placed by ``body_pos``; for the picture the other 12 are
     visual-only copies of its geoms (contype = conaffinity = 0), each hole marked by a
     small sphere at its top centre, coloured by its index.  A top-down close-up of the
@@ -40,14 +40,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cmpx.sim import (  # noqa: E402
-    DEFAULT_HOLES,
-    HOLE_BODY,
-    START_KEY,
-    START_TIP_POS,
-    SceneParams,
-    build_scene,
-)
+from cmpx.config import CmpxConf, default_conf  # noqa: E402
+from cmpx.sim import HOLE_BODY, START_KEY, build_scene  # noqa: E402
+from cmpx.sim.scene import block_half_widths, layout_centre, table_z  # noqa: E402
+
+#: The pictured configuration: the default one (configs/).
+CONF = default_conf()
 
 #: Image size of ``scene.png`` [px].
 WIDTH, HEIGHT = 960, 720
@@ -83,23 +81,18 @@ def hole_colours(n: int) -> np.ndarray:
     return np.asarray(plt.get_cmap("viridis")(np.linspace(0.0, 0.9, n)))
 
 
-def block_half_sizes(params: SceneParams) -> tuple[float, float]:
-    """Half-widths [m] of the hole block and of its opening (as in cmpx.sim.scene)."""
-    hole_half = params.tool.peg_size / 2 + params.hole.clearance
-    return hole_half + params.hole.wall, hole_half
-
-
-def build_picture_spec(holes=DEFAULT_HOLES, params: SceneParams | None = None,
+def build_picture_spec(holes=None, conf: CmpxConf = CONF,
                        markers: bool = True) -> mujoco.MjSpec:
     """The scene's spec at its start keyframe, plus visual copies of the hole block.
 
-    The compiled hole body stays where ``params.hole_xy`` puts it; every hole of
-    ``holes`` (n, 2) [m] at another position gets a static body with copies of the hole
-    block's geoms that collide with nothing.  With ``markers`` each hole gets a sphere
-    site at its top centre named by its index (shown in site group MARKER_SITE_GROUP).
+    The compiled hole body stays at the layout's centre; every hole of ``holes``
+    (n, 2) [m; default ``conf.task.holes``] at another position gets a static body with
+    copies of the hole block's geoms that collide with nothing.  With ``markers`` each
+    hole gets a sphere site at its top centre named by its index (shown in site group
+    MARKER_SITE_GROUP).
     """
-    params = params or SceneParams(start_keyframe=True)
-    spec = build_scene(params)
+    holes = conf.task.holes if holes is None else holes
+    spec = build_scene(conf.robot, conf.task)
     spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, WIDTH)
     spec.visual.global_.offheight = max(spec.visual.global_.offheight, HEIGHT)
     # A little more light than the defaults, so the picture is not dim.
@@ -122,15 +115,15 @@ def build_picture_spec(holes=DEFAULT_HOLES, params: SceneParams | None = None,
         g.size = [0.99 * g.size[0], *g.size[1:]]
 
     hole = spec.body(HOLE_BODY)
-    table_z = params.hole.table_z
-    top = params.hole.depth
-    compiled_xy = np.asarray(params.hole_xy, float)
+    table = table_z(conf.task)
+    top = conf.task.hole_depth
+    compiled_xy = np.asarray(layout_centre(conf.task), float)
     colours = hole_colours(len(holes))
     for k, xy in enumerate(np.asarray(holes, float)):
         if np.allclose(xy, compiled_xy):
             body = hole
         else:
-            body = spec.worldbody.add_body(name=f"hole_copy{k}", pos=[xy[0], xy[1], table_z])
+            body = spec.worldbody.add_body(name=f"hole_copy{k}", pos=[xy[0], xy[1], table])
             for g in hole.geoms:
                 body.add_geom(name=f"{g.name}_copy{k}", type=g.type, size=g.size, pos=g.pos,
                               quat=g.quat, rgba=g.rgba, density=0.0, contype=0,
@@ -176,7 +169,7 @@ def _render(model: mujoco.MjModel, data: mujoco.MjData, camera: CameraParams, wi
 
 def render_scene(path: Path | None = None, *, width: int = WIDTH, height: int = HEIGHT,
                  camera: CameraParams = SCENE_CAMERA, show_robot: bool = True,
-                 inset: bool = True, markers: bool = True, holes=DEFAULT_HOLES) -> np.ndarray:
+                 inset: bool = True, markers: bool = True, holes=None) -> np.ndarray:
     """Render the scene at the start pose, (height, width, 3) uint8; write it to ``path``.
 
     The main view is from ``camera``; with ``inset`` a top-down close-up of the holes
@@ -223,8 +216,9 @@ def _save_with_captions(path: Path, image: np.ndarray, inset: bool) -> None:
     fig = plt.figure(figsize=(width / dpi, height / dpi), dpi=dpi)
     fig.figimage(image, 0, 0)
     box = dict(boxstyle="round,pad=0.25", facecolor="white", alpha=0.8, edgecolor="none")
+    start = CONF.task.start
     fig.text(0.012, 0.985, "KUKA LWR-4 at the start pose (peg tip at "
-             f"{START_TIP_POS[0]:.2f}, {START_TIP_POS[1]:.2f}, {START_TIP_POS[2]:.2f} m)\n"
+             f"{start[0]:.2f}, {start[1]:.2f}, {start[2]:.2f} m)\n"
              "and the 13 hole positions (one compiled hole body; 12 visual copies)",
              ha="left", va="top", fontsize=10, bbox=box)
     if inset:
@@ -238,12 +232,12 @@ def _save_with_captions(path: Path, image: np.ndarray, inset: bool) -> None:
     plt.close(fig)
 
 
-def plot_holes_top(path: Path, holes=DEFAULT_HOLES, params: SceneParams | None = None,
+def plot_holes_top(path: Path, holes=None, conf: CmpxConf = CONF,
                    size_in: tuple[float, float] = (10.0, 5.4), dpi: int = 120) -> Path:
     """Top view of the holes (x, y in the base frame, m) to ``path``; returns the path."""
-    params = params or SceneParams()
-    holes = np.asarray(holes, float)
-    block, opening = block_half_sizes(params)
+    holes = np.asarray(conf.task.holes if holes is None else holes, float)
+    block, opening = block_half_widths(conf.task)
+    start = conf.task.start
     colours = hole_colours(len(holes))
 
     fig, ax = plt.subplots(figsize=size_in, dpi=dpi)
@@ -255,13 +249,13 @@ def plot_holes_top(path: Path, holes=DEFAULT_HOLES, params: SceneParams | None =
                                    facecolor=colours[k], edgecolor="k", lw=0.6))
         ax.annotate(str(k), (x, y), xytext=(0, 8), textcoords="offset points",
                     ha="center", va="bottom", fontsize=9, fontweight="bold")
-    base_r = build_scene(SceneParams(start_keyframe=False)).geom(f"{ARM_ROOT_BODY}_geom").size[0]
+    base_r = build_scene(conf.robot, conf.task, start_keyframe=False).geom(
+        f"{ARM_ROOT_BODY}_geom").size[0]
     ax.add_patch(plt.Circle((0.0, 0.0), base_r, facecolor="0.55", edgecolor="k", lw=0.8,
                             label=f"robot base at the origin (r = {base_r * 100:.0f} cm)"))
     ax.plot(0.0, 0.0, marker="+", ms=10, color="k", ls="none")
-    ax.plot(START_TIP_POS[0], START_TIP_POS[1], marker="x", ms=10, mew=2.5, color="tab:red",
-            ls="none", label=f"start tip ({START_TIP_POS[0]:.2f}, {START_TIP_POS[1]:.2f}, "
-                             f"{START_TIP_POS[2]:.2f}) m")
+    ax.plot(start[0], start[1], marker="x", ms=10, mew=2.5, color="tab:red",
+            ls="none", label=f"start tip ({start[0]:.2f}, {start[1]:.2f}, {start[2]:.2f}) m")
     ax.add_patch(plt.Rectangle((0, 0), 0, 0, facecolor=(0.2, 0.4, 0.8, 0.12),
                                edgecolor=(0.2, 0.4, 0.8), lw=0.8,
                                label=f"hole block, {2 * block * 100:.1f} cm square (they overlap)"))

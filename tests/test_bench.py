@@ -3,16 +3,20 @@ results do not depend on the MuJoCo thread count, and the fast loop computes
 what the plain one does."""
 
 import csv
+import dataclasses
 
 import numpy as np
 
-from cmpx.config import ControllerConf, TaskConf
+from cmpx.config import default_conf
 from cmpx.execution import LearningGains, execute
 from cmpx.primitives import TorquePrimitive
 from cmpx.provenance import library_versions
-from cmpx.sim import DEFAULT_HOLES, compile_scene
+from cmpx.sim import compile_scene
 from cmpx.sim.batch import SceneBatch
 from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
+
+CONF = default_conf()
+HOLES = np.asarray(CONF.task.holes)
 
 
 def test_bench_runs_and_writes_the_csv(cmpx):
@@ -40,11 +44,11 @@ def test_bench_runs_and_writes_the_csv(cmpx):
 
 
 def test_results_are_bit_identical_at_any_thread_count():
-    model = compile_scene()
-    task = TaskConf(t_approach=0.3, t_insert=0.2, t_hold=0.1)
-    holes = DEFAULT_HOLES[[0, 3, 6, 9, 12]]
+    model = compile_scene(CONF.robot, CONF.task)
+    task = dataclasses.replace(CONF.task, t_approach=0.3, t_insert=0.2, t_hold=0.1)
+    holes = HOLES[[0, 3, 6, 9, 12]]
     ref = hole_reference(task, holes, 0.001)[0]
-    gains = impedance_gains(ControllerConf())
+    gains = impedance_gains(CONF.controller)
 
     def run(nthread):
         sim = SceneBatch(model, holes, nthread=nthread)
@@ -90,11 +94,11 @@ def _plain_execute(sim, ref, gains, tp, learning):
 
 
 def test_the_fast_loop_computes_what_the_plain_loop_computes():
-    model = compile_scene()
-    task = TaskConf(t_approach=0.3, t_insert=0.2, t_hold=0.1)
-    holes = DEFAULT_HOLES[[0, 6, 12]]
+    model = compile_scene(CONF.robot, CONF.task)
+    task = dataclasses.replace(CONF.task, t_approach=0.3, t_insert=0.2, t_hold=0.1)
+    holes = HOLES[[0, 6, 12]]
     ref = hole_reference(task, holes, 0.001)[0]
-    gains = impedance_gains(ControllerConf())
+    gains = impedance_gains(CONF.controller)
     learning = LearningGains(20.0, 20.0)
 
     def tp():

@@ -117,10 +117,13 @@ REFUSED = {
 
 @pytest.fixture
 def scene():
-    from cmpx.sim import DEFAULT_HOLES, compile_scene
+    import numpy as np
+
+    from cmpx.config import default_conf
+    from cmpx.sim import compile_scene
     from cmpx.sim.batch import SceneBatch
 
-    return SceneBatch(compile_scene(), DEFAULT_HOLES[:1], nthread=1)
+    return SceneBatch(compile_scene(), np.asarray(default_conf().task.holes)[:1], nthread=1)
 
 
 @pytest.mark.parametrize("setup", REFUSED.values(), ids=REFUSED.keys())

@@ -5,7 +5,7 @@ import yaml
 
 from cmpx.cli import check_output_dir, expand_sweeps, main
 from cmpx.commands import COMMANDS
-from cmpx.config import default_holes
+from cmpx.config import default_conf
 
 
 def test_help_lists_every_command_with_one_line(cmpx):
@@ -28,7 +28,7 @@ def test_cfg_job_prints_the_composed_config(cmpx):
     out = cmpx("learn", "--cfg", "job")
     assert out.returncode == 0, out.stderr
     cfg = yaml.safe_load(out.stdout)
-    assert cfg["task"]["holes"] == default_holes()
+    assert cfg["task"]["holes"] == default_conf().task.holes
     assert cfg["learner"]["n_kernels"] == 25
     assert cfg["learner"]["forgetting"] == 0.995
     assert cfg["controller"]["name"] == "compliant"
@@ -115,10 +115,19 @@ def test_typo_in_a_group_file_is_caught(cmpx, tmp_path):
     out = cmpx("learn", "--config-dir", str(tmp_path / "myconf"), "learner=mine")
     assert out.returncode == 2
     assert "alpah" in out.stderr and out.stderr.strip().count("\n") == 0
+    # A group file that leaves a key out: the key is named (the defaults live in
+    # the YAML only) ...
     (user / "mine.yaml").write_text("n_kernels: 30\n")
     out = cmpx("learn", "--config-dir", str(tmp_path / "myconf"), "learner=mine", "--cfg", "job")
+    assert out.returncode == 2
+    assert "learner.forgetting: has no value" in out.stderr
+    assert out.stderr.strip().count("\n") == 0
+    # ... and one that extends the default file takes the rest from it.
+    (user / "mine.yaml").write_text("defaults:\n  - default\n  - _self_\nn_kernels: 30\n")
+    out = cmpx("learn", "--config-dir", str(tmp_path / "myconf"), "learner=mine", "--cfg", "job")
     assert out.returncode == 0, out.stderr
-    assert yaml.safe_load(out.stdout)["learner"]["n_kernels"] == 30
+    learner = yaml.safe_load(out.stdout)["learner"]
+    assert learner["n_kernels"] == 30 and learner["forgetting"] == 0.995
 
 
 def test_traceback_only_when_asked(cmpx):

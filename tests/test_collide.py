@@ -8,21 +8,19 @@ import pytest
 
 from cmpx.commands.collide import BARE, CMP, COLUMNS, STIFF
 from cmpx.config import (
-    CollideConf,
     ConfigError,
-    ControllerConf,
     default_conf,
     validate,
 )
 from cmpx.execution import execute
 from cmpx.sim.lwr4 import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
 from cmpx.tasks import collision
-from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains, scene_params
+from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains
 
 CONF = default_conf()
 HOLE = np.array([CONF.task.holes[CONF.collide.hole]])
-COMPLIANT = impedance_gains(ControllerConf())  # 500 N/m
-STIFF_GAINS = impedance_gains(ControllerConf(name="stiff", kp_pos=2500.0, kp_rot=150.0))
+COMPLIANT = impedance_gains(CONF.controller)  # 500 N/m
+STIFF_GAINS = impedance_gains(default_conf(["controller=stiff"]).controller)
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +33,7 @@ def obstacle():
 
 @pytest.fixture(scope="module")
 def model(obstacle):
-    return collision.compile_with_obstacle(scene_params(CONF), obstacle)
+    return collision.compile_with_obstacle(CONF.robot, CONF.task, obstacle)
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +130,7 @@ def test_collision_metrics_of_a_known_signal():
     (dict(max_epochs=0), "collide.max_epochs"),
 ])
 def test_bad_collide_config_names_the_key(change, key):
-    conf = dataclasses.replace(CONF, collide=dataclasses.replace(CollideConf(), **change))
+    conf = dataclasses.replace(CONF, collide=dataclasses.replace(CONF.collide, **change))
     with pytest.raises(ConfigError) as err:
         validate(conf)
     assert err.value.key == key

@@ -48,9 +48,9 @@ def test_deviations_writes_one_row_per_variant(tmp_path, capsys):
     assert list(summary.columns) == deviations.summary_columns()
     assert summary["variant"].tolist() == ["defaults", "uncapped_b5"]
     assert (summary["epochs_run"] == 2).all() and (summary["holes"] == 1).all()
-    from cmpx.config import LearnerConf
+    from cmpx.config import default_conf
 
-    assert (summary["e_c"] == LearnerConf().e_c).all()  # the frozen e_c, not the run's tiny one
+    assert (summary["e_c"] == default_conf().learner.e_c).all()  # the frozen e_c, not the run's tiny one
     curves = pd.read_csv(tmp_path / "curves.csv")
     assert list(curves.columns) == deviations.CURVE_COLUMNS
     assert len(curves) == 2 * 1 * 2

@@ -99,7 +99,7 @@ def test_all_13_holes_in_the_inset(gl):
     # The inset looks straight down on lookat at the holes' height: pixels per metre.
     cam = rs.INSET_CAMERA
     scale = ih / (2 * cam.distance * np.tan(np.deg2rad(45.0 / 2)))  # fovy 45 deg
-    for k, (x, y) in enumerate(rs.DEFAULT_HOLES):
+    for k, (x, y) in enumerate(rs.CONF.task.holes):
         u = int(round(iw / 2 + (x - cam.lookat[0]) * scale))
         v = int(round(ih / 2 - (y - cam.lookat[1]) * scale))
         assert diff[v - 1:v + 2, u - 1:u + 2].min() > 25, f"no marker at hole {k}"

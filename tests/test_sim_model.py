@@ -2,25 +2,30 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+import dataclasses
 
 import mujoco
 import mujoco.batch
 import numpy as np
 import pytest
 
+from cmpx.config import default_conf
 from cmpx.sim import lwr4
 from cmpx.sim import scene as sc
+
+CONF = default_conf()
+TASK = CONF.task
+HOLES = np.asarray(TASK.holes)
 
 
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return sc.compile_scene()
+    return sc.compile_scene(CONF.robot, TASK)
 
 
 @pytest.fixture(scope="module")
 def arm_model() -> mujoco.MjModel:
-    return lwr4.build_lwr4_spec().compile()
+    return lwr4.build_lwr4_spec(CONF.robot).compile()
 
 
 def _arm_bodies(m: mujoco.MjModel) -> list[int]:
@@ -65,21 +70,54 @@ def test_compiles_with_seven_joints_and_motors(model):
     assert model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
 
 
-def test_joint_parameters_follow_params():
-    p = lwr4.LWR4Params(damping=1.5, frictionloss=0.7, armature=0.2, gravcomp=0.5)
-    m = sc.compile_scene(sc.SceneParams(robot=p))
+def test_joint_parameters_follow_the_robot_config():
+    robot = dataclasses.replace(CONF.robot, joint_damping=1.5, frictionloss=0.7, armature=0.2,
+                                gravcomp=False, timestep=0.002)
+    m = sc.compile_scene(robot, TASK)
     np.testing.assert_allclose(m.dof_damping, 1.5)
     np.testing.assert_allclose(m.dof_frictionloss, 0.7)
     np.testing.assert_allclose(m.dof_armature, 0.2)
+    assert m.opt.timestep == 0.002
     links = [m.body(f"lwr_link{k}").id for k in range(1, 8)]
-    np.testing.assert_allclose(m.body_gravcomp[links], 0.5)
+    np.testing.assert_allclose(m.body_gravcomp[links], 0.0)
+
+
+def test_tool_and_hole_follow_the_task_config():
+    task = dataclasses.replace(TASK, tool_mass=2.0, peg_size=0.016, hole_top_z=0.25,
+                               hole_depth=0.05, start=[0.45, 0.05, 0.45])
+    m = sc.compile_scene(CONF.robot, task)
+    assert m.body_mass[m.body(sc.TOOL_BODY).id] == 2.0
+    np.testing.assert_allclose(m.geom(sc.PEG_GEOM).size[:2], 0.008)
+    table = m.geom(sc.TABLE_GEOM)
+    assert table.pos[2] + table.size[2] == pytest.approx(0.20)
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(sc.START_KEY).id)
+    mujoco.mj_kinematics(m, d)
+    np.testing.assert_allclose(d.site(sc.HOLE_TOP_SITE).xpos[2], 0.25, atol=1e-12)
+    np.testing.assert_allclose(d.site(sc.PEG_TIP_SITE).xpos, task.start, atol=1e-4)
+
+
+def _saved(m: mujoco.MjModel) -> bytes:
+    buf = np.zeros(mujoco.mj_sizeModel(m), dtype=np.uint8)
+    mujoco.mj_saveModel(m, None, buf)
+    return buf.tobytes()
+
+
+def test_without_sections_the_scene_is_the_default_configs(model):
+    assert _saved(sc.compile_scene()) == _saved(model)
+
+
+def test_the_block_is_compiled_at_the_layouts_centre(model):
+    np.testing.assert_array_equal(model.body_pos[sc.hole_body_id(model), :2], [0.55, 0.0])
+    one = dataclasses.replace(TASK, holes=[[0.5, 0.1]])
+    assert sc.layout_centre(one) == (0.5, 0.1)
 
 
 def test_gravcomp_on_links_not_on_tool(model):
     links = [model.body(f"lwr_link{k}").id for k in range(1, 8)]
     np.testing.assert_allclose(model.body_gravcomp[links], 1.0)
     assert model.body_gravcomp[model.body(sc.TOOL_BODY).id] == 0.0
-    np.testing.assert_allclose(model.body_mass[model.body(sc.TOOL_BODY).id], 1.5)
+    np.testing.assert_allclose(model.body_mass[model.body(sc.TOOL_BODY).id], TASK.tool_mass)
 
 
 def test_arm_mass_and_inertia_triangle(model, arm_model):
@@ -93,7 +131,7 @@ def test_arm_mass_and_inertia_triangle(model, arm_model):
             assert np.all(I > 0), m.body(b).name
             assert I[0] + I[1] >= I[2] * (1 - 1e-9), m.body(b).name
     # The unscaled CAD set.
-    m_cad = lwr4.build_lwr4_spec(lwr4.LWR4Params(total_mass=None)).compile()
+    m_cad = lwr4.build_lwr4_spec(CONF.robot, total_mass=None).compile()
     assert m_cad.body_mass[_arm_bodies(m_cad)].sum() == pytest.approx(13.626, abs=1e-3)
     np.testing.assert_allclose(m_cad.body_mass[m_cad.body("lwr_link2").id], 2.3034354)
 
@@ -105,8 +143,7 @@ def test_forward_kinematics_q0(model):
     np.testing.assert_allclose(flange.xpos, [0, 0, 1.1785], atol=1e-12)
     assert lwr4.FLANGE_HEIGHT_Q0 == pytest.approx(0.3105 + 0.40 + 0.39 + 0.078)
     np.testing.assert_allclose(flange.xmat.reshape(3, 3), np.eye(3), atol=1e-12)
-    tool = sc.ToolParams()
-    np.testing.assert_allclose(d.site(sc.PEG_TIP_SITE).xpos, [0, 0, 1.1785 + tool.length],
+    np.testing.assert_allclose(d.site(sc.PEG_TIP_SITE).xpos, [0, 0, 1.1785 + sc.TOOL_LENGTH],
                                atol=1e-12)
 
 
@@ -124,7 +161,7 @@ def test_dh_table_agrees_with_model(arm_model):
 
 
 def test_gravcomp_keeps_arm_without_tool_still(model, arm_model):
-    q0 = sc.start_configuration(model).q
+    q0 = sc.start_configuration(model, TASK.start).q
     d = mujoco.MjData(arm_model)
     d.qpos[:] = q0
     for _ in range(1000):  # 1 s, zero torques
@@ -136,7 +173,7 @@ def test_tool_weight_is_not_compensated(model):
     """At rest the uncompensated generalized force is exactly the tool's gravity torque,
     and with zero torques the arm sags under it."""
     qadr, dadr = sc.arm_indices(model)
-    q0 = sc.start_configuration(model).q
+    q0 = sc.start_configuration(model, TASK.start).q
     d = mujoco.MjData(model)
     d.qpos[qadr] = q0
     mujoco.mj_forward(model, d)
@@ -156,29 +193,15 @@ def test_tool_weight_is_not_compensated(model):
 # --- holes and IK ------------------------------------------------------------------
 
 
-def test_default_holes():
-    H = sc.DEFAULT_HOLES
-    assert H.shape == (13, 2)
-    assert len({tuple(np.round(h, 6)) for h in H}) == 13
-    assert np.all(np.abs(sc.DEFAULT_HOLE_GRID).sum(axis=1) <= 2)
-    np.testing.assert_allclose(H[6], (0.55, 0.0))
-    np.testing.assert_allclose(H.mean(axis=0), (0.55, 0.0), atol=1e-12)
-    assert list(map(tuple, sc.DEFAULT_HOLE_GRID)) == sorted(map(tuple, sc.DEFAULT_HOLE_GRID))
-    cfg = Path(__file__).resolve().parents[1] / "configs" / "task" / "peg_in_hole.yaml"
-    yaml = pytest.importorskip("yaml")
-    if cfg.exists():
-        np.testing.assert_allclose(np.array(yaml.safe_load(cfg.read_text())["holes"]), H)
-
-
 def test_hole_geometry(model):
-    h = sc.HoleParams()
-    assert h.top_z == pytest.approx(0.22)
     d = mujoco.MjData(model)
     mujoco.mj_kinematics(model, d)
-    top = sc.hole_top_pos(model, sc.DEFAULT_HOLE_CENTRE)
+    top = sc.hole_top_pos(model, sc.layout_centre(TASK))
+    assert top[2] == pytest.approx(TASK.hole_top_z)
     np.testing.assert_allclose(d.site(sc.HOLE_TOP_SITE).xpos, top)
-    a = sc.ToolParams().peg_size / 2 + h.clearance
-    c = h.chamfer
+    b, a = sc.block_half_widths(TASK)
+    assert a == TASK.peg_size / 2 + TASK.clearance and b == a + sc.HOLE_WALL
+    c = TASK.chamfer
     geomid = np.array([-1], dtype=np.int32)
 
     def ray_z(dx, dy):
@@ -190,7 +213,7 @@ def test_hole_geometry(model):
 
     for sgn_x, sgn_y in ((1, 0), (-1, 0), (0, 1), (0, -1)):
         # Inside the hole the ray reaches the table (the hole's bottom) ...
-        assert ray_z(sgn_x * (a - 1e-4), sgn_y * (a - 1e-4)) == pytest.approx(h.table_z)
+        assert ray_z(sgn_x * (a - 1e-4), sgn_y * (a - 1e-4)) == pytest.approx(sc.table_z(TASK))
         # ... on the chamfer it meets the 45 deg slope ...
         for f in (0.25, 0.5, 0.75):
             r = a + f * c
@@ -200,7 +223,7 @@ def test_hole_geometry(model):
 
 
 def test_ik_start_pose(model):
-    r = sc.start_configuration(model)
+    r = sc.start_configuration(model, TASK.start)
     assert r.converged and r.pos_err < 1e-4 and r.rot_err < 1e-3
     assert np.all(np.abs(r.q) <= lwr4.JOINT_SOFT_LIMITS + 1e-9)
     assert r.q[3] > 0  # elbow up
@@ -208,19 +231,19 @@ def test_ik_start_pose(model):
     d = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, d, model.key(sc.START_KEY).id)
     mujoco.mj_kinematics(model, d)
-    np.testing.assert_allclose(d.site(sc.PEG_TIP_SITE).xpos, sc.START_TIP_POS, atol=1e-4)
+    np.testing.assert_allclose(d.site(sc.PEG_TIP_SITE).xpos, TASK.start, atol=1e-4)
     np.testing.assert_allclose(d.site(sc.PEG_TIP_SITE).xmat.reshape(3, 3), sc.PEG_DOWN_MAT,
                                atol=1e-3)
 
 
-@pytest.mark.parametrize("hole", range(13))
+@pytest.mark.parametrize("hole", range(len(HOLES)))
 def test_ik_above_and_at_depth_of_every_hole(model, hole):
-    xy = sc.DEFAULT_HOLES[hole]
+    xy = HOLES[hole]
     top = sc.hole_top_pos(model, xy)
     d = mujoco.MjData(model)
     qadr, _ = sc.arm_indices(model)
     q_prev = None
-    for dz in (0.03, -sc.HoleParams().depth):
+    for dz in (TASK.approach_height, -TASK.hole_depth):
         r = sc.solve_ik(model, top + [0, 0, dz], q_init=q_prev)
         assert r.converged, (xy, dz, r)
         assert np.all(np.abs(r.q) <= lwr4.JOINT_SOFT_LIMITS + 1e-9)
@@ -237,22 +260,22 @@ def test_ik_above_and_at_depth_of_every_hole(model, hole):
 
 
 def test_batch_moves_hole_per_simulation(model):
-    n = len(sc.DEFAULT_HOLES)
+    n = len(HOLES)
     batch = mujoco.batch.Batch(model, nsim=n, nthread=1)
     hid = sc.hole_body_id(model)
-    batch.expand("body_pos")[:, hid] = sc.hole_body_positions(model, sc.DEFAULT_HOLES)
+    batch.expand("body_pos")[:, hid] = sc.hole_body_positions(model, HOLES)
     geom_xpos = batch.bind("geom_xpos")  # bind before the call: derived fields
     site_xpos = batch.bind("site_xpos")
     batch.forward()
     hole_geoms = np.flatnonzero(model.geom_bodyid == hid)
     assert len(hole_geoms) == 12
     top_site = model.site(sc.HOLE_TOP_SITE).id
-    np.testing.assert_allclose(site_xpos[:, top_site, :2], sc.DEFAULT_HOLES, atol=1e-12)
-    np.testing.assert_allclose(site_xpos[:, top_site, 2], 0.22, atol=1e-12)
+    np.testing.assert_allclose(site_xpos[:, top_site, :2], HOLES, atol=1e-12)
+    np.testing.assert_allclose(site_xpos[:, top_site, 2], TASK.hole_top_z, atol=1e-12)
     d = mujoco.MjData(model)
     mujoco.mj_kinematics(model, d)
     compiled_xy = model.body_pos[hid, :2]
-    for i, xy in enumerate(sc.DEFAULT_HOLES):
+    for i, xy in enumerate(HOLES):
         shift = np.array([*(xy - compiled_xy), 0.0])
         np.testing.assert_allclose(geom_xpos[i, hole_geoms], d.geom_xpos[hole_geoms] + shift,
                                    atol=1e-12)
@@ -261,11 +284,12 @@ def test_batch_moves_hole_per_simulation(model):
 
 
 def test_set_hole_moves_single_model():
-    m = sc.compile_scene()
+    m = sc.compile_scene(CONF.robot, TASK)
     sc.set_hole(m, (0.6, 0.05))
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    np.testing.assert_allclose(d.site(sc.HOLE_TOP_SITE).xpos, [0.6, 0.05, 0.22], atol=1e-12)
+    np.testing.assert_allclose(d.site(sc.HOLE_TOP_SITE).xpos, [0.6, 0.05, TASK.hole_top_z],
+                               atol=1e-12)
 
 
 # --- contact -----------------------------------------------------------------------
@@ -275,8 +299,8 @@ def test_set_hole_moves_single_model():
 def test_peg_placed_above_hole_inserts(hole, offset):
     """Peg 3 mm above the hole (with a lateral offset onto the chamfer), pushed down
     at 0.1 m/s by a 2000 N/m Cartesian PD for 0.3 s: it enters the hole."""
-    m = sc.compile_scene()
-    xy = sc.DEFAULT_HOLES[hole]
+    m = sc.compile_scene(CONF.robot, TASK)
+    xy = HOLES[hole]
     sc.set_hole(m, xy)
     top = sc.hole_top_pos(m, xy)
     start = top + [offset, 0.0, 0.003]
@@ -296,5 +320,5 @@ def test_peg_placed_above_hole_inserts(hole, offset):
     assert sc.insertion_depth(m, d) > 0.005
     # Inside the hole, the tip is within the clearance of the hole's axis.
     tip = d.site(sc.PEG_TIP_SITE).xpos
-    assert np.abs(tip[:2] - xy).max() < sc.HoleParams().clearance + 2e-4
+    assert np.abs(tip[:2] - xy).max() < TASK.clearance + 2e-4
     assert touched or offset == 0.0

@@ -1,38 +1,41 @@
 """The simulated peg-in-hole under eq 11, batched over the 13 holes (simulation issue)."""
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
 
-from cmpx.config import ControllerConf, TaskConf
+from cmpx.config import default_conf
 from cmpx.control import ImpedanceGains, null_space_projector, task_inertia
 from cmpx.execution import LearningGains, execute
 from cmpx.primitives import TorquePrimitive
-from cmpx.sim import DEFAULT_HOLES, compile_scene
+from cmpx.sim import compile_scene
 from cmpx.sim.batch import SceneBatch
-from cmpx.sim.scene import SceneParams
 from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
 
-STIFF = impedance_gains(ControllerConf(name="stiff", kp_pos=2500.0, kp_rot=150.0))
-COMPLIANT = impedance_gains(ControllerConf())
+CONF = default_conf()
+HOLES = np.asarray(CONF.task.holes)
+STIFF = impedance_gains(default_conf(["controller=stiff"]).controller)
+COMPLIANT = impedance_gains(CONF.controller)
 #: A stiff run must push the tip at least this far into every hole: the
 #: reference goes to 35 mm; the tool's weight sags a stiff arm by ~6 mm more.
-MIN_STIFF_DEPTH = 0.8 * TaskConf().insertion_depth
+MIN_STIFF_DEPTH = 0.8 * CONF.task.insertion_depth
 
 
 @pytest.fixture(scope="module")
 def model():
-    return compile_scene()
+    return compile_scene(CONF.robot, CONF.task)
 
 
 @pytest.fixture(scope="module")
 def reference():
-    return hole_reference(TaskConf(), DEFAULT_HOLES, 0.001)[0]
+    return hole_reference(CONF.task, HOLES, 0.001)[0]
 
 
 @pytest.fixture(scope="module")
 def runs(model, reference):
-    sim = SceneBatch(model, DEFAULT_HOLES, nthread=2)
+    sim = SceneBatch(model, HOLES, nthread=2)
     return {name: execute(sim, reference, gains, log_stride=10)
             for name, gains in (("stiff", STIFF), ("compliant", COMPLIANT))}
 
@@ -80,13 +83,11 @@ def test_null_space_torque_gives_no_task_acceleration(model):
     Friction loss is a constraint whose force depends on the applied torque, so
     it is switched off for this check; the arm is at its start pose, out of contact.
     """
-    params = SceneParams()
-    params.robot.frictionloss = 0.0
-    m = compile_scene(params)
+    m = compile_scene(dataclasses.replace(CONF.robot, frictionloss=0.0), CONF.task)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("start").id)
     d.qvel[:] = np.linspace(-0.3, 0.3, 7)
-    sim = SceneBatch(m, DEFAULT_HOLES[:1], nthread=1)
+    sim = SceneBatch(m, HOLES[:1], nthread=1)
     sim.reset()
     sim.qvel[:] = d.qvel
     sim.batch.forward()
@@ -106,8 +107,8 @@ def test_null_space_torque_gives_no_task_acceleration(model):
 
 
 def test_batched_runs_are_bit_identical_to_each_hole_alone(model):
-    task = TaskConf(t_approach=0.4, t_insert=0.3, t_hold=0.1)
-    holes = DEFAULT_HOLES[[0, 6, 12]]
+    task = dataclasses.replace(CONF.task, t_approach=0.4, t_insert=0.3, t_hold=0.1)
+    holes = HOLES[[0, 6, 12]]
     ref = hole_reference(task, holes, 0.001)[0]
     s_eps = ref.s[-1]
 
@@ -125,7 +126,7 @@ def test_batched_runs_are_bit_identical_to_each_hole_alone(model):
 
 
 def test_a_diverging_simulation_is_marked_and_the_others_go_on(model, reference):
-    sim = SceneBatch(model, DEFAULT_HOLES[:3], nthread=1)
+    sim = SceneBatch(model, HOLES[:3], nthread=1)
     sim.reset()
     tau = np.zeros((3, 7))
     for step in range(20):

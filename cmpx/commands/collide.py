@@ -39,7 +39,6 @@ from cmpx.learner import HoleResult, Setup, learn_holes
 from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
 from cmpx.tasks import collision
-from cmpx.tasks.peg_in_hole import scene_params
 
 COLUMNS = (
     "role", "controller", "kp_pos", "kp_rot", "torque_primitive", "tp_epochs", "tp_converged",
@@ -128,7 +127,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
             solref=cc.solref, solimp=cc.solimp, friction=cc.friction)
     except ValueError as exc:
         raise InputError(f"collide: {exc}") from None
-    obstacle_model = collision.compile_with_obstacle(scene_params(conf), obstacle)
+    obstacle_model = collision.compile_with_obstacle(conf.robot, conf.task, obstacle)
 
     learned = learn_holes(setup, [cc.hole], np.zeros((1, conf.learner.n_kernels,
                                                       setup.model.nu)), "zero")[0]

@@ -1,31 +1,35 @@
 """The KUKA LWR-4 arm, built with ``mujoco.MjSpec``.
 
 Kinematics
-    URDF-style frames (CentroEPiaggio/kuka-lwr ``lwr_description/model/kuka_lwr.urdf.xacro``):
-    every link frame has the world's orientation at q = 0, the arm stands straight up,
-    and the joint axes are z, -y, z, +y, z, -y, z.  The offsets along z are
-    base -> joint 1: 0.11 m, then 0.2005, 0.20, 0.20, 0.20, 0.19, 0.078 m; joint 7 sits
-    in the flange plane, so the flange is 1.1785 m above the base at q = 0.  This is the
-    standard DH table of the LWR-4 (d = 0.3105, 0, 0.40, 0, 0.39, 0, 0.078 m; all a = 0;
-    alpha = +-pi/2): 0.11 + 0.2005 = d1, 0.20 + 0.20 = d3, 0.20 + 0.19 = d5, 0.078 = d7.
-    :func:`dh_flange_pose` evaluates that table; the tests check that both agree.
+    URDF-style frames, as in the University of Pisa's robot description [1]_: every
+    link frame has the world's orientation at q = 0, the arm stands straight up, and
+    the joint axes are z, -y, z, +y, z, -y, z.  The offsets along z are base -> joint
+    1: 0.11 m, then 0.2005, 0.20, 0.20, 0.20, 0.19, 0.078 m; joint 7 sits in the flange
+    plane, so the flange is 1.1785 m above the base at q = 0.  This is the standard DH
+    table of the LWR-4 (d = 0.3105, 0, 0.40, 0, 0.39, 0, 0.078 m; all a = 0; alpha =
+    +-pi/2): 0.11 + 0.2005 = d1, 0.20 + 0.20 = d3, 0.20 + 0.19 = d5, 0.078 = d7.
+    :func:`dh_flange_pose` evaluates that table; the tests check that both agree.  The
+    joint limits (hard +-170/120 deg, soft 10 deg inside) and the maximum joint
+    velocities are those of [1]_, the maximum torques those of the datasheet [3]_.
 
 Dynamics (one published set, with documented fixes)
-    Masses, centres of mass and inertias are the ISIR CAD values
-    (kuka-isir/rtt_lwr ``lwr_description/urdf/lwr.urdf.xacro``), with these changes:
+    KUKA's own dynamic parameters are confidential, and the identified ones of [4]_
+    are not published as a full set.  Masses, centres of mass and inertias are
+    therefore the CAD values of ISIR's robot description [2]_, with these changes:
 
-    * ISIR places joints 1, 3 and 5 8-8.5 mm lower than the frames used here (its offsets
-      are 0.102/0.2085/0.1915/0.2085/0.1915/0.1985/0.078 m; the same DH table), so the
-      centres of mass of links 1, 3 and 5 are shifted by that amount into these frames.
-    * ISIR's inertias of links 1, 6 and 7 (and of the fixed base) are implausible (link 1
+    * [2]_ places joints 1, 3 and 5 8-8.5 mm lower than the frames used here (its
+      offsets are 0.102/0.2085/0.1915/0.2085/0.1915/0.1985/0.078 m; the same DH
+      table), so the centres of mass of links 1, 3 and 5 are shifted by that amount
+      into these frames.
+    * Its inertias of links 1, 6 and 7 (and of the fixed base) are implausible (link 1
       is ten times its mirror link 3; link 7, 0.11 kg, has 0.04 kg m^2).  Link 1 takes
       link 3's tensor mirrored in y (the links are mirror images: COM y = +-0.0233 m);
       links 6 and 7 and the base take solid cylinders of their mass and size.
     * The CAD set totals 13.63 kg (base 1.21 kg included) against the datasheet's 16 kg
-      (KUKA LWR 4+ specification; CAD models lack cables and electronics), so all masses
-      and inertias are scaled by one factor to ``total_mass`` (None keeps the CAD masses).
-      The arm's gravity is compensated (``gravcomp``), so the scale only changes the
-      inertial forces, not the statics.
+      [3]_ (CAD models lack cables and electronics), so all masses and inertias are
+      scaled by one factor to ``total_mass`` (None keeps the CAD masses).  The arm's
+      gravity is compensated (``gravcomp``), so the scale only changes the inertial
+      forces, not the statics.
 
 Actuation
     One ``motor`` per joint (gear 1, torque in Nm), ctrlrange and forcerange at the
@@ -37,14 +41,31 @@ Actuation
 Collision
     Simple capsules per link, in the collision group ``COLLIDE_ARM``: they touch the
     environment (table, hole block) but not each other nor the tool.
+
+References
+----------
+.. [1] Centro di Ricerca "E. Piaggio", University of Pisa, ``kuka-lwr``: ROS packages
+   for the KUKA LWR 4+, robot description ``lwr_description`` (kuka_lwr.urdf.xacro).
+.. [2] ISIR, Sorbonne Université, ``rtt_lwr``: OROCOS/ROS components for the KUKA
+   LWR 4+, robot description ``lwr_description`` (lwr.urdf.xacro), CAD inertial
+   parameters.
+.. [3] KUKA Roboter GmbH, *KUKA LWR 4+* specification (mass 16 kg; maximum joint
+   torques 176, 176, 100, 100, 100, 38, 38 Nm).
+.. [4] A. Jubien, M. Gautier and A. Janot, "Dynamic identification of the Kuka
+   LightWeight robot: comparison between actual and confidential Kuka's parameters",
+   IEEE/ASME Int. Conf. on Advanced Intelligent Mechatronics (AIM), 2014.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+
+if TYPE_CHECKING:
+    from cmpx.config import RobotConf
 
 # Collision bit groups (contype is the geom's own bit, conaffinity the bits it collides with).
 COLLIDE_ENV = 1  # table, hole block, floor
@@ -70,11 +91,11 @@ DH_ALPHA = np.array([np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, -n
 
 #: Hard joint limits [rad]: +-170 deg for the roll joints, +-120 deg for the pitch joints.
 JOINT_LIMITS = np.deg2rad(np.array([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 170.0]))
-#: KUKA's soft limits [rad] (CentroEPiaggio safety_controller), 10 deg inside the hard ones.
+#: KUKA's soft limits [rad] (the safety controller of [1]), 10 deg inside the hard ones.
 JOINT_SOFT_LIMITS = np.deg2rad(np.array([160.0, 110.0, 160.0, 110.0, 160.0, 110.0, 160.0]))
 #: Maximum joint torques [Nm].
 TORQUE_LIMITS = np.array([176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0])
-#: Maximum joint velocities [rad/s] (CentroEPiaggio URDF: 110, 110, 128, 128, 204, 184,
+#: Maximum joint velocities [rad/s] ([1]: 110, 110, 128, 128, 204, 184,
 #: 184 deg/s).  Not enforced by the model; for controllers and checks.
 VELOCITY_LIMITS = np.deg2rad(np.array([110.0, 110.0, 128.0, 128.0, 204.0, 184.0, 184.0]))
 
@@ -98,8 +119,8 @@ def _cylinder(mass: float, radius: float, length: float) -> tuple[float, ...]:
     return (ixx, ixx, 0.5 * mass * radius**2, 0.0, 0.0, 0.0)
 
 
-# ISIR CAD set (masses, COMs, inertia tensors about the COM), fixed as the module
-# docstring explains.  Products of inertia below 1e-6 kg m^2 in the source are dropped.
+# ISIR's CAD set [2] (masses, COMs, inertia tensors about the COM), fixed as the
+# module docstring explains.  Products of inertia below 1e-6 kg m^2 in the source are dropped.
 _ISIR_BASE = _Inertial(1.2103245, (0.0, 0.0, 0.055), _cylinder(1.2103245, 0.07, 0.11))
 _ISIR_LINKS = (
     # link 1: mirror of link 3 (y -> -y flips iyz); COM z 0.118146 - 0.008 (ISIR joint 1
@@ -136,58 +157,84 @@ _LINK_CAPSULES = (
 )
 
 
-@dataclass
-class LWR4Params:
-    """Parameters of the arm model (a Hydra ``robot`` group maps onto these fields).
-
-    Attributes:
-        damping: viscous joint damping [Nm s/rad], every joint.
-        frictionloss: Coulomb joint friction [Nm], every joint.
-        armature: reflected rotor inertia [kg m^2], every joint.
-        gravcomp: fraction of the links' gravity compensated (1: the KRC's compensation).
-        total_mass: scale the CAD masses and inertias to this total [kg], base included;
-            None keeps the CAD set (13.63 kg).
-        prefix: prefix of every name the arm adds to a spec.
-    """
-
-    damping: float = 0.5
-    frictionloss: float = 0.5
-    armature: float = 0.1
-    gravcomp: float = 1.0
-    total_mass: float | None = DATASHEET_MASS
-    prefix: str = "lwr_"
+#: Prefix of every name the arm adds to a spec.
+PREFIX = "lwr_"
 
 
 @dataclass
 class LWR4Handles:
-    """Names of what :func:`add_lwr4` added (look them up in the compiled model)."""
+    """Names of what :func:`add_lwr4` added (look them up in the compiled model).
+
+    Attributes
+    ----------
+    base : str
+        The base body (welded to its parent).
+    links, joints, actuators : list of str, length 7
+        Link 1..7 bodies, joint 1..7, motor 1..7.
+    flange_site : str
+        The flange frame (the DH flange frame of :func:`dh_flange_pose`).
+    flange_body : str
+        Link 7, where tools attach.
+    """
 
     base: str
-    links: list[str] = field(default_factory=list)  # link 1..7 bodies
-    joints: list[str] = field(default_factory=list)  # joint 1..7
-    actuators: list[str] = field(default_factory=list)  # motor 1..7
+    links: list[str] = field(default_factory=list)
+    joints: list[str] = field(default_factory=list)
+    actuators: list[str] = field(default_factory=list)
     flange_site: str = ""
-    flange_body: str = ""  # link 7, where tools attach
+    flange_body: str = ""
 
 
-def mass_scale(params: LWR4Params) -> float:
-    """Factor applied to the CAD masses and inertias (1 when ``total_mass`` is None)."""
-    return 1.0 if params.total_mass is None else params.total_mass / CAD_TOTAL_MASS
+def mass_scale(total_mass: float | None) -> float:
+    """Factor applied to the CAD masses and inertias.
+
+    Parameters
+    ----------
+    total_mass : float or None
+        The arm's total mass [kg], base included; None keeps the CAD set.
+
+    Returns
+    -------
+    float
+        ``total_mass / CAD_TOTAL_MASS``, or 1 when ``total_mass`` is None.
+    """
+    return 1.0 if total_mass is None else total_mass / CAD_TOTAL_MASS
 
 
-def add_lwr4(spec: mujoco.MjSpec, params: LWR4Params | None = None,
-             parent: mujoco.MjsBody | None = None, pos=(0.0, 0.0, 0.0)) -> LWR4Handles:
-    """Add the LWR-4 to ``spec``, its base on ``parent`` (default the world) at ``pos`` [m].
+def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | None = None,
+             pos=(0.0, 0.0, 0.0), total_mass: float | None = DATASHEET_MASS,
+             prefix: str = PREFIX) -> LWR4Handles:
+    """Add the LWR-4 to ``spec``, its base on ``parent`` at ``pos``.
 
     The spec's compiler must use radians (``spec.compiler.degree = False``), which
     :func:`new_spec` sets.
 
-    Returns:
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+        The spec to add the arm to (the motors are spec-level elements).
+    robot : RobotConf
+        The ``robot`` section of the config: ``joint_damping`` [Nm s/rad],
+        ``frictionloss`` [Nm] and ``armature`` [kg m^2] of every joint, and
+        ``gravcomp`` (the links' gravity compensated, as by the KRC).
+    parent : mujoco.MjsBody, optional
+        The body the base is welded to; default the world.
+    pos : (3,) array_like
+        The base's position in ``parent`` [m].
+    total_mass : float or None
+        Scale the CAD masses and inertias to this total [kg], base included
+        (default the datasheet's 16 kg); None keeps the CAD set (13.63 kg).
+    prefix : str
+        Prefix of every name the arm adds.
+
+    Returns
+    -------
+    LWR4Handles
         The names of the bodies, joints, motors and the flange site.
     """
-    p = params or LWR4Params()
-    n = p.prefix
-    scale = mass_scale(p)
+    n = prefix
+    scale = mass_scale(total_mass)
+    gravcomp = 1.0 if robot.gravcomp else 0.0
     h = LWR4Handles(base=f"{n}base")
     if not isinstance(spec, mujoco.MjSpec):
         raise TypeError("add_lwr4 takes the spec (the motors are spec-level elements)")
@@ -206,12 +253,12 @@ def add_lwr4(spec: mujoco.MjSpec, params: LWR4Params | None = None,
     for i in range(NJOINT):
         k = i + 1
         body = body.add_body(name=f"{n}link{k}", pos=[0, 0, JOINT_OFFSETS[i]],
-                             gravcomp=p.gravcomp)
+                             gravcomp=gravcomp)
         _set_inertial(body, _ISIR_LINKS[i], scale)
         joint = body.add_joint(
             name=f"{n}joint{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=JOINT_AXES[i].tolist(),
-            range=[-JOINT_LIMITS[i], JOINT_LIMITS[i]], damping=p.damping,
-            frictionloss=p.frictionloss, armature=p.armature,
+            range=[-JOINT_LIMITS[i], JOINT_LIMITS[i]], damping=robot.joint_damping,
+            frictionloss=robot.frictionloss, armature=robot.armature,
         )
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         if i < len(_LINK_CAPSULES):
@@ -245,31 +292,69 @@ def add_lwr4(spec: mujoco.MjSpec, params: LWR4Params | None = None,
     return h
 
 
-def new_spec(timestep: float = 0.001) -> mujoco.MjSpec:
-    """An empty spec in radians with the 1 ms implicitfast step the project uses [s]."""
+def new_spec(timestep: float) -> mujoco.MjSpec:
+    """An empty spec in radians with the implicitfast integrator.
+
+    Parameters
+    ----------
+    timestep : float
+        The simulation step [s] (``robot.timestep``: 1 ms, the FRI rate).
+
+    Returns
+    -------
+    mujoco.MjSpec
+    """
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
     spec.compiler.autolimits = True
-    spec.option.timestep = timestep  # 1 kHz, the FRI rate
+    spec.option.timestep = timestep
     # implicitfast integrates the joint damping implicitly: stable with light distal links.
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     return spec
 
 
-def build_lwr4_spec(params: LWR4Params | None = None, timestep: float = 0.001) -> mujoco.MjSpec:
-    """A spec with only the arm on the world (no tool, no scene), base at the origin."""
-    spec = new_spec(timestep)
+def build_lwr4_spec(robot: RobotConf | None = None, *,
+                    total_mass: float | None = DATASHEET_MASS) -> mujoco.MjSpec:
+    """A spec with only the arm on the world (no tool, no scene), base at the origin.
+
+    Parameters
+    ----------
+    robot : RobotConf, optional
+        The ``robot`` section of the config (its ``timestep`` too); default the
+        composed default configuration's (:func:`cmpx.config.default_conf`).
+    total_mass : float or None
+        As for :func:`add_lwr4`.
+
+    Returns
+    -------
+    mujoco.MjSpec
+    """
+    if robot is None:
+        from cmpx.config import default_conf
+
+        robot = default_conf().robot
+    spec = new_spec(robot.timestep)
     spec.modelname = "lwr4"
-    add_lwr4(spec, params)
+    add_lwr4(spec, robot, total_mass=total_mass)
     return spec
 
 
 def dh_flange_pose(q) -> np.ndarray:
-    """Flange pose (4x4 homogeneous, base frame, m) from the standard DH table.
+    """Flange pose from the standard DH table.
 
-    The DH joint angles are this model's joint angles ``q`` [rad] with no sign change, and
-    the DH flange frame is the model's flange site frame (measured: the two agree to
-    1e-15 at random q).
+    The DH joint angles are this model's joint angles with no sign change, and the DH
+    flange frame is the model's flange site frame (measured: the two agree to 1e-15 at
+    random q).
+
+    Parameters
+    ----------
+    q : (7,) array_like
+        Joint angles [rad].
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        The homogeneous transform of the flange in the base frame [m].
     """
     T = np.eye(4)
     for theta, d, alpha in zip(np.asarray(q, float), DH_D, DH_ALPHA, strict=True):

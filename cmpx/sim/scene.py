@@ -1,40 +1,52 @@
 """The peg-in-hole scene: the LWR-4, a square peg on its flange, a hole block on a table.
 
+The scene is built from the config's own sections (:class:`~cmpx.config.RobotConf`
+and :class:`~cmpx.config.TaskConf`, under their own names): the joints' damping,
+friction and armature, the time step, the tool's mass, the peg, the hole's
+clearance, depth and chamfer, the height of the holes' tops and the start pose.
+What the config does not set (the tool's length, the block's walls, the contact
+parameters) are the constants of this module.
+
 One compiled model serves every hole position.  The hole block is ONE static body
 (:data:`HOLE_BODY`, a child of the world without joints) whose ``body_pos`` places it, so a
 ``mujoco.batch.Batch`` of one model runs many holes at once::
 
-    model = compile_scene()
-    batch = mujoco.batch.Batch(model, nsim=len(DEFAULT_HOLES))
-    batch.expand("body_pos")[:, hole_body_id(model)] = hole_body_positions(model, DEFAULT_HOLES)
+    conf = default_conf()
+    model = compile_scene(conf.robot, conf.task)
+    batch = mujoco.batch.Batch(model, nsim=len(conf.task.holes))
+    batch.expand("body_pos")[:, hole_body_id(model)] = hole_body_positions(model, conf.task.holes)
 
 and a single simulation moves its hole with :func:`set_hole`.
 
 Frames and units: the world frame is the robot base frame (z up), lengths in m, masses in
 kg, angles in rad, time in s.  The hole body's frame sits at the hole's centre on the
-table surface, so its z is ``table_z`` and the hole's top is at ``table_z + depth``.
+table surface, so its z is :func:`table_z` and the hole's top is at ``task.hole_top_z``.
 
-Contact settings follow /work/shared/reference/lwr4.md (measured with MuJoCo 4.0.1): box
-peg in a hole of boxes (analytic box-box collision), 1 ms implicitfast, elliptic cone,
-Newton, zero margin (a margin would eat the 0.5 mm clearance), a stiff solref (timeconst
-2 ms; the default 20 ms lets the peg sink 0.2-0.3 mm into a wall) and a hard solimp.
+Contact settings (:data:`CONTACT`), chosen by measurement with MuJoCo 4.0.1: a box peg
+in a hole of boxes (analytic box-box collision; cylinders and meshes go through the
+slower generic convex collision, and a mesh hole would be its convex hull), 1 ms
+implicitfast, elliptic cone, Newton, zero margin (a margin would eat the 0.5 mm
+clearance), a stiff solref (time constant 2 ms; the default 20 ms lets the peg sink
+0.2-0.3 mm into a wall) and a hard solimp.  With a 2 mm 45 deg chamfer a peg offset
+laterally by up to ~2 mm still inserts; without one, 1 mm sticks on the rim.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from cmpx.config import RobotConf, TaskConf
 from cmpx.sim.lwr4 import (
     COLLIDE_ARM,
     COLLIDE_ENV,
     COLLIDE_TOOL,
     JOINT_LIMITS,
     NJOINT,
+    PREFIX,
     LWR4Handles,
-    LWR4Params,
     add_lwr4,
     new_spec,
 )
@@ -53,21 +65,14 @@ TABLE_GEOM = "table"
 START_KEY = "start"
 USERDATA_SLOTS = 2
 
-#: Centre of the 13-hole diamond in the base frame [m] and its grid spacing [m].
-DEFAULT_HOLE_CENTRE = (0.55, 0.0)
-HOLE_SPACING = 0.05
-#: Grid indices (i, j) of the 13 holes, |i| + |j| <= 2, ordered by i, then j (x, then y).
-DEFAULT_HOLE_GRID = np.array(
-    [(i, j) for i in range(-2, 3) for j in range(-2, 3) if abs(i) + abs(j) <= 2], dtype=int
-)
-#: The 13 hole positions (x, y) [m], same order as :data:`DEFAULT_HOLE_GRID` and as
-#: configs/task/peg_in_hole.yaml: index 0 the near tip (0.45, 0), 4 the right tip
-#: (0.55, -0.10), 6 the centre (0.55, 0), 8 the left tip (0.55, 0.10), 12 the far tip (0.65, 0).
-DEFAULT_HOLES = np.asarray(DEFAULT_HOLE_CENTRE) + HOLE_SPACING * DEFAULT_HOLE_GRID
-DEFAULT_HOLES.setflags(write=False)
+#: The tool: a holder between the flange and the peg [m], and the peg below it [m].
+HOLDER_LENGTH = 0.02
+PEG_LENGTH = 0.10
+#: Flange to peg tip [m].
+TOOL_LENGTH = HOLDER_LENGTH + PEG_LENGTH
+#: Wall thickness of the hole block around the hole [m].
+HOLE_WALL = 0.03
 
-#: Peg tip at the start of every epoch [m].
-START_TIP_POS = (0.42, 0.0, 0.42)
 #: Peg pointing down: the flange frame rotated by pi about the world y axis
 #: (x -> -x, z -> -z), quaternion (w, x, y, z).  Keeps joint 7 near 0 at every hole (a
 #: target of diag(1, -1, -1), a rotation about x, needs joint 7 at +-pi, beyond its limit).
@@ -80,73 +85,32 @@ PEG_DOWN_MAT = np.diag([-1.0, 1.0, -1.0])
 ELBOW_UP_POSTURE = np.array([0.0, -0.5, 0.0, 1.6, 0.0, -1.05, 0.0])
 
 
-@dataclass
-class ToolParams:
-    """The tool on the flange: a holder and a square peg, gravity NOT compensated.
-
-    Attributes:
-        mass: total tool mass [kg] (holder, peg, and what a real tool carries).
-        peg_size: side of the square peg [m].
-        peg_length: length of the peg below the holder [m].
-        holder_length: holder between flange and peg [m].
-        com_offset: tool COM along the flange z axis [m]; None: half the tool length.
-    """
-
-    mass: float = 1.5
-    peg_size: float = 0.020
-    peg_length: float = 0.10
-    holder_length: float = 0.02
-    com_offset: float | None = None
-
-    @property
-    def length(self) -> float:
-        """Flange to peg tip [m]."""
-        return self.holder_length + self.peg_length
-
-
-@dataclass
-class HoleParams:
-    """The hole block: four walls of boxes on the table with a 45 deg chamfer.
-
-    Attributes:
-        clearance: gap per side between peg and hole [m].
-        depth: hole depth, table surface to the top of the block [m].
-        chamfer: width (= height) of the 45 deg chamfer on the hole's top edges [m]; 0: none.
-        table_z: height of the table surface in the base frame [m]; the hole top is at
-            ``table_z + depth`` (0.22 m with the defaults, as in the probe).
-        wall: wall thickness around the hole [m].
-    """
-
-    clearance: float = 0.0005
-    depth: float = 0.04
-    chamfer: float = 0.002
-    table_z: float = 0.18
-    wall: float = 0.03
-
-    @property
-    def top_z(self) -> float:
-        """Height of the hole's top [m]."""
-        return self.table_z + self.depth
-
-
-@dataclass
+@dataclass(frozen=True)
 class ContactParams:
     """Simulation options and the contact parameters of every colliding geom.
 
-    Attributes:
-        timestep: [s].
-        impratio: frictional-to-normal impedance ratio (elliptic cone).
-        solref_timeconst: contact time constant [s] (>= 2 timesteps).
-        solref_dampratio: contact damping ratio.
-        solimp: (dmin, dmax, width [m], midpoint, power).
-        friction: sliding friction coefficient.
-        condim: contact dimensionality (3: sliding friction; 4 adds torsion).
-        margin: contact margin [m] (0: a margin would eat the clearance).
-        tolerance: Newton solver tolerance.
-        iterations: solver iterations.
+    Attributes
+    ----------
+    impratio : float
+        Frictional-to-normal impedance ratio (elliptic cone).
+    solref_timeconst : float
+        Contact time constant [s] (>= 2 time steps).
+    solref_dampratio : float
+        Contact damping ratio.
+    solimp : tuple of 5 float
+        (dmin, dmax, width [m], midpoint, power).
+    friction : float
+        Sliding friction coefficient.
+    condim : int
+        Contact dimensionality (3: sliding friction; 4 adds torsion).
+    margin : float
+        Contact margin [m] (0: a margin would eat the clearance).
+    tolerance : float
+        Newton solver tolerance.
+    iterations : int
+        Solver iterations.
     """
 
-    timestep: float = 0.001
     impratio: float = 5.0
     solref_timeconst: float = 0.002
     solref_dampratio: float = 1.0
@@ -158,30 +122,64 @@ class ContactParams:
     iterations: int = 100
 
 
-@dataclass
-class SceneParams:
-    """All parameters of the scene.
+#: The contact parameters of the scene.
+CONTACT = ContactParams()
 
-    ``hole_xy`` is the hole's position compiled in [m]; ``start_keyframe`` adds the
-    keyframe :data:`START_KEY` with the arm at :func:`start_configuration` (peg tip at
-    ``start_tip``, default :data:`START_TIP_POS`, peg down), for ``mj_resetDataKeyframe``
-    or ``batch.reset(keyframe=...)``.
+
+def table_z(task: TaskConf) -> float:
+    """Height of the table surface in the base frame [m]: the holes' tops less the
+    hole's depth (the block stands on the table)."""
+    return task.hole_top_z - task.hole_depth
+
+
+def layout_centre(task: TaskConf) -> tuple[float, float]:
+    """The middle of the holes' bounding box (x, y) [m], where the compiled model
+    places the hole block until a simulation moves it to its own hole."""
+    holes = np.asarray(task.holes, dtype=float)
+    lo, hi = holes.min(axis=0), holes.max(axis=0)
+    return float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2)
+
+
+def build_scene(robot: RobotConf | None = None, task: TaskConf | None = None, *,
+                hole_xy=None, start_keyframe: bool = True) -> mujoco.MjSpec:
+    """The peg-in-hole scene as a spec (edit it further or call ``.compile()``).
+
+    Parameters
+    ----------
+    robot : RobotConf, optional
+        The config's ``robot`` section (joints, gravity compensation, time step);
+        default the composed default configuration's
+        (:func:`cmpx.config.default_conf`).
+    task : TaskConf, optional
+        The config's ``task`` section (tool, hole block, start pose); default
+        as for ``robot``.
+    hole_xy : (2,) array_like, optional
+        Where the hole block is compiled (x, y) [m]; default
+        :func:`layout_centre`.
+    start_keyframe : bool
+        Add the keyframe :data:`START_KEY` with the arm at
+        :func:`start_configuration` (peg tip at ``task.start``, peg down), for
+        ``mj_resetDataKeyframe`` or ``batch.reset(keyframe=...)``.
+
+    Returns
+    -------
+    mujoco.MjSpec
+
+    Raises
+    ------
+    RuntimeError
+        ``start_keyframe`` and the start pose has no IK solution.
     """
+    if robot is None or task is None:
+        from cmpx.config import default_conf
 
-    robot: LWR4Params = field(default_factory=LWR4Params)
-    tool: ToolParams = field(default_factory=ToolParams)
-    hole: HoleParams = field(default_factory=HoleParams)
-    contact: ContactParams = field(default_factory=ContactParams)
-    hole_xy: tuple[float, float] = DEFAULT_HOLE_CENTRE
-    start_keyframe: bool = True
-    start_tip: tuple[float, float, float] = START_TIP_POS
-
-
-def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
-    """The peg-in-hole scene as a spec (edit it further or call ``.compile()``)."""
-    p = params or SceneParams()
-    c = p.contact
-    spec = new_spec(c.timestep)
+        default = default_conf()
+        robot = robot if robot is not None else default.robot
+        task = task if task is not None else default.task
+    if hole_xy is None:
+        hole_xy = layout_centre(task)
+    c = CONTACT
+    spec = new_spec(robot.timestep)
     spec.modelname = "lwr4_peg_in_hole"
     # Two userdata slots (simulation index, execution cookie): how the native
     # loop's control callback tells which simulation MuJoCo is stepping.
@@ -199,14 +197,13 @@ def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
                    rgba=[0.8, 0.8, 0.8, 1], contype=COLLIDE_ENV,
                    conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
     # A finite table top in front of the robot (a plane at table_z would cut the base).
-    h = p.hole
     world.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.35, 0.45, 0.015],
-                   pos=[0.60, 0.0, h.table_z - 0.015], rgba=[0.6, 0.45, 0.3, 1],
+                   pos=[0.60, 0.0, table_z(task) - 0.015], rgba=[0.6, 0.45, 0.3, 1],
                    contype=COLLIDE_ENV, conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
 
-    arm = add_lwr4(spec, p.robot)
-    _add_tool(spec, arm, p.tool)
-    _add_hole(spec, p.hole, p.tool.peg_size, p.hole_xy)
+    arm = add_lwr4(spec, robot)
+    _add_tool(spec, arm, task)
+    _add_hole(spec, task, hole_xy)
 
     # The same contact parameters on every colliding geom, so that mixing never softens
     # the peg-hole contact.
@@ -218,62 +215,88 @@ def build_scene(params: SceneParams | None = None) -> mujoco.MjSpec:
             g.condim = c.condim
             g.margin = c.margin
 
-    if p.start_keyframe:
+    if start_keyframe:
         # The IK needs a compiled model; compiling twice costs a few ms.
         model = spec.compile()
-        r = start_configuration(model, tip_pos=p.start_tip)
+        start = tuple(task.start)
+        r = start_configuration(model, start)
         if not r.converged:
-            raise RuntimeError(f"no IK solution for the start pose {p.start_tip}: "
+            raise RuntimeError(f"no IK solution for the start pose {start}: "
                                f"position error {r.pos_err:.2g} m, rotation {r.rot_err:.2g} rad")
         qpos = model.qpos0.copy()
-        qpos[arm_indices(model, p.robot.prefix)[0]] = r.q
+        qpos[arm_indices(model)[0]] = r.q
         spec.add_key(name=START_KEY, qpos=qpos.tolist())
     return spec
 
 
-def compile_scene(params: SceneParams | None = None) -> mujoco.MjModel:
-    """Compile :func:`build_scene`."""
-    return build_scene(params).compile()
+def compile_scene(robot: RobotConf | None = None, task: TaskConf | None = None,
+                  **kwargs) -> mujoco.MjModel:
+    """Compile :func:`build_scene` (same parameters).
+
+    Returns
+    -------
+    mujoco.MjModel
+    """
+    return build_scene(robot, task, **kwargs).compile()
 
 
-def _add_tool(spec: mujoco.MjSpec, arm: LWR4Handles, t: ToolParams) -> None:
+def _add_tool(spec: mujoco.MjSpec, arm: LWR4Handles, task: TaskConf) -> None:
+    """The holder and the square peg (``task.peg_size``) on the flange, of mass
+    ``task.tool_mass`` as a solid cylinder, the tip site and the touch sensor."""
     flange = spec.body(arm.flange_body)
     # gravcomp 0: the KRC does not know the tool; its weight is what the TPs learn.
     tool = flange.add_body(name=TOOL_BODY, pos=[0, 0, 0], gravcomp=0.0)
-    com = t.length / 2 if t.com_offset is None else t.com_offset
+    mass = task.tool_mass
     tool.explicitinertial = True
-    tool.mass = t.mass
-    tool.ipos = [0, 0, com]
+    tool.mass = mass
+    tool.ipos = [0, 0, TOOL_LENGTH / 2]
     # A solid cylinder of the holder's width and the tool's length.
     r = 0.03
-    ixx = t.mass * (3 * r**2 + t.length**2) / 12
-    tool.fullinertia = [ixx, ixx, 0.5 * t.mass * r**2, 0, 0, 0]
+    ixx = mass * (3 * r**2 + TOOL_LENGTH**2) / 12
+    tool.fullinertia = [ixx, ixx, 0.5 * mass * r**2, 0, 0, 0]
     tool.add_geom(name="holder", type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=[0.025, 0.025, t.holder_length / 2], pos=[0, 0, t.holder_length / 2],
+                  size=[0.025, 0.025, HOLDER_LENGTH / 2], pos=[0, 0, HOLDER_LENGTH / 2],
                   rgba=[0.3, 0.3, 0.35, 1], contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
     tool.add_geom(name=PEG_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=[t.peg_size / 2, t.peg_size / 2, t.peg_length / 2],
-                  pos=[0, 0, t.holder_length + t.peg_length / 2], rgba=[0.7, 0.7, 0.75, 1],
+                  size=[task.peg_size / 2, task.peg_size / 2, PEG_LENGTH / 2],
+                  pos=[0, 0, HOLDER_LENGTH + PEG_LENGTH / 2], rgba=[0.7, 0.7, 0.75, 1],
                   contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
     # The tip site has the flange's orientation: its z axis points along the peg.
-    tool.add_site(name=PEG_TIP_SITE, pos=[0, 0, t.length], size=[0.003, 0, 0],
+    tool.add_site(name=PEG_TIP_SITE, pos=[0, 0, TOOL_LENGTH], size=[0.003, 0, 0],
                   rgba=[1, 0, 0, 1])
     # 2 mm larger than the tool all round, so every contact point on it lies inside.
     tool.add_site(name=TOOL_TOUCH_SITE, type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=[0.027, 0.027, t.length / 2 + 0.002], pos=[0, 0, t.length / 2],
+                  size=[0.027, 0.027, TOOL_LENGTH / 2 + 0.002], pos=[0, 0, TOOL_LENGTH / 2],
                   rgba=[0, 0, 0, 0])
     spec.add_sensor(name=CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_TOUCH,
                     objtype=mujoco.mjtObj.mjOBJ_SITE, objname=TOOL_TOUCH_SITE)
 
 
-def _add_hole(spec: mujoco.MjSpec, h: HoleParams, peg_size: float, xy) -> None:
+def block_half_widths(task: TaskConf) -> tuple[float, float]:
+    """Half-widths of the hole block and of its opening [m].
+
+    Parameters
+    ----------
+    task : TaskConf
+        ``peg_size`` and ``clearance`` [m].
+
+    Returns
+    -------
+    (float, float)
+        The block's half-width (opening plus :data:`HOLE_WALL`) and the opening's
+        (half the peg plus the clearance).
+    """
+    a = task.peg_size / 2 + task.clearance
+    return a + HOLE_WALL, a
+
+
+def _add_hole(spec: mujoco.MjSpec, task: TaskConf, xy) -> None:
     """Four walls, each a lower box, and with a chamfer an upper box set back by the
     chamfer width plus a square prism rotated 45 deg whose face is the chamfer."""
-    body = spec.worldbody.add_body(name=HOLE_BODY, pos=[xy[0], xy[1], h.table_z])
-    a = peg_size / 2 + h.clearance  # half-width of the hole
-    b = a + h.wall  # half-width of the block
-    c = h.chamfer
-    D = h.depth
+    body = spec.worldbody.add_body(name=HOLE_BODY, pos=[xy[0], xy[1], table_z(task)])
+    b, a = block_half_widths(task)
+    c = task.chamfer
+    D = task.hole_depth
     rgba = [0.2, 0.4, 0.8, 1]
 
     def box(name, size, pos, tilt_axis=None):
@@ -317,16 +340,39 @@ def hole_body_id(model: mujoco.MjModel) -> int:
 
 
 def hole_body_pos(model: mujoco.MjModel, hole_xy) -> np.ndarray:
-    """The ``body_pos`` row [m] that puts the hole's centre at ``hole_xy`` = (x, y) [m].
+    """The ``body_pos`` row that puts the hole's centre at ``hole_xy``.
 
-    z is the compiled table height, so the hole stays on the table.
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene.
+    hole_xy : (2,) array_like
+        The hole's centre (x, y) [m].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        [m]; z is the compiled table height, so the hole stays on the table.
     """
     z = model.body_pos[hole_body_id(model), 2]
     return np.array([hole_xy[0], hole_xy[1], z], dtype=float)
 
 
 def hole_body_positions(model: mujoco.MjModel, holes) -> np.ndarray:
-    """``body_pos`` rows (n, 3) [m] for the holes (n, 2), for ``batch.expand("body_pos")``."""
+    """The ``body_pos`` rows for ``batch.expand("body_pos")``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene.
+    holes : (n, 2) array_like
+        Hole centres (x, y) [m], e.g. ``task.holes``.
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        [m], as :func:`hole_body_pos`.
+    """
     holes = np.atleast_2d(np.asarray(holes, float))
     return np.stack([hole_body_pos(model, xy) for xy in holes])
 
@@ -352,7 +398,19 @@ def insertion_depth(model: mujoco.MjModel, data: mujoco.MjData) -> float:
 
 @dataclass
 class IKResult:
-    """Outcome of :func:`solve_ik`: joint angles [rad], errors [m, rad], iterations."""
+    """Outcome of :func:`solve_ik`.
+
+    Attributes
+    ----------
+    q : ndarray, shape (7,)
+        Joint angles [rad].
+    converged : bool
+        Both errors within their tolerances.
+    pos_err, rot_err : float
+        The position [m] and rotation [rad] errors at ``q``.
+    iterations : int
+        Iterations taken.
+    """
 
     q: np.ndarray
     converged: bool
@@ -361,8 +419,21 @@ class IKResult:
     iterations: int
 
 
-def arm_indices(model: mujoco.MjModel, prefix: str = "lwr_") -> tuple[np.ndarray, np.ndarray]:
-    """qpos and dof addresses of the arm's 7 joints, in joint order."""
+def arm_indices(model: mujoco.MjModel, prefix: str = PREFIX) -> tuple[np.ndarray, np.ndarray]:
+    """The qpos and dof addresses of the arm's 7 joints.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A model with the arm (:func:`cmpx.sim.lwr4.add_lwr4`).
+    prefix : str
+        The arm's name prefix.
+
+    Returns
+    -------
+    qpos_adr, dof_adr : ndarray of int, shape (7,)
+        In joint order.
+    """
     ids = [model.joint(f"{prefix}joint{k}").id for k in range(1, NJOINT + 1)]
     return model.jnt_qposadr[ids].copy(), model.jnt_dofadr[ids].copy()
 
@@ -412,10 +483,34 @@ def solve_ik(
     elbow up).  Converged: position error < ``pos_tol`` [m] and rotation error <
     ``rot_tol`` [rad].  Other joints (none in this scene) keep their qpos0.
 
-    Args:
-        target_pos: site position in the world [m].
-        target_quat: site orientation (w, x, y, z); default peg down.
-        q_init: initial joint angles [rad]; default the posture.
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A model with the arm.
+    target_pos : (3,) array_like
+        The site's position in the world [m].
+    target_quat : (4,) array_like
+        The site's orientation (w, x, y, z); default peg down.
+    site : str
+        The site to place.
+    q_init : (7,) array_like, optional
+        Initial joint angles [rad]; default the posture.
+    q_posture : (7,) array_like, optional
+        The null-space posture [rad]; default :func:`posture_for` the target.
+    limit_margin : float
+        Kept from the joint limits [rad].
+    damping : float
+        Of the pseudo-inverse.
+    posture_gain : float
+        k of the null-space term, per iteration.
+    max_iter : int
+        Iterations at most.
+    pos_tol, rot_tol : float
+        Convergence tolerances [m], [rad].
+
+    Returns
+    -------
+    IKResult
     """
     qadr, dadr = arm_indices(model)
     data = mujoco.MjData(model)
@@ -455,7 +550,23 @@ def solve_ik(
                     pos_err=pos_err, rot_err=rot_err, iterations=it)
 
 
-def start_configuration(model: mujoco.MjModel, tip_pos=START_TIP_POS,
-                        tip_quat=PEG_DOWN_QUAT, **kwargs) -> IKResult:
-    """Joint configuration [rad] with the peg tip at ``tip_pos`` [m], peg down (IK)."""
+def start_configuration(model: mujoco.MjModel, tip_pos, tip_quat=PEG_DOWN_QUAT,
+                        **kwargs) -> IKResult:
+    """The joint configuration with the peg tip at ``tip_pos``, peg down (:func:`solve_ik`).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A model with the arm and the tool.
+    tip_pos : (3,) array_like
+        The peg tip [m] (``task.start``).
+    tip_quat : (4,) array_like
+        The tip's orientation (w, x, y, z); default peg down.
+    **kwargs
+        Passed to :func:`solve_ik`.
+
+    Returns
+    -------
+    IKResult
+    """
     return solve_ik(model, tip_pos, tip_quat, **kwargs)

@@ -56,10 +56,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from cmpx.config import TaskConf
+from cmpx.config import RobotConf, TaskConf
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.lwr4 import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
-from cmpx.sim.scene import CONTACT_SENSOR, TOOL_BODY, SceneParams, build_scene
+from cmpx.sim.scene import CONTACT_SENSOR, TOOL_BODY, build_scene
 
 OBSTACLE_BODY = "obstacle"
 OBSTACLE_GEOM = "obstacle"
@@ -238,13 +238,14 @@ def add_obstacle(spec: mujoco.MjSpec, obstacle: Obstacle) -> None:
     spec.add_sensor(name=DEPTH_SENSOR, intprm=[_DATA_DIST, _REDUCE_MINDIST, 1], **on_obstacle)
 
 
-def compile_with_obstacle(params: SceneParams, obstacle: Obstacle) -> mujoco.MjModel:
-    """The peg-in-hole scene of ``params`` with the obstacle added, compiled.
+def compile_with_obstacle(robot: RobotConf, task: TaskConf,
+                          obstacle: Obstacle) -> mujoco.MjModel:
+    """The peg-in-hole scene of the config with the obstacle added, compiled.
 
     Parameters
     ----------
-    params : SceneParams
-        The scene.
+    robot, task : RobotConf, TaskConf
+        The config's sections the scene is built from (:func:`cmpx.sim.scene.build_scene`).
     obstacle : Obstacle
         The box to add.
 
@@ -252,7 +253,7 @@ def compile_with_obstacle(params: SceneParams, obstacle: Obstacle) -> mujoco.MjM
     -------
     mujoco.MjModel
     """
-    spec = build_scene(params)
+    spec = build_scene(robot, task)
     add_obstacle(spec, obstacle)
     return spec.compile()
 

@@ -18,16 +18,22 @@ import numpy as np
 from cmpx.config import CmpxConf, ConfigError, ControllerConf, TaskConf
 from cmpx.control import ImpedanceGains
 from cmpx.primitives import DMP
-from cmpx.sim.lwr4 import LWR4Params
-from cmpx.sim.scene import ContactParams, HoleParams, SceneParams, ToolParams
 
 
 @dataclass
 class Reference:
     """Desired motion of every simulation of a batch.
 
-    t: (T,) [s]; s: (T,) the shared phase of eq 6; p, pd, pdd: (H, T, 3) desired
-    tip position [m], velocity [m/s], acceleration [m/s^2]; hole_top: (H, 3) [m].
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Time [s].
+    s : ndarray, shape (T,)
+        The shared phase of eq 6.
+    p, pd, pdd : ndarray, shape (H, T, 3)
+        Desired tip position [m], velocity [m/s], acceleration [m/s^2] (eq 11).
+    hole_top : ndarray, shape (H, 3)
+        The top centre of each hole [m].
     """
 
     t: np.ndarray
@@ -39,27 +45,67 @@ class Reference:
 
     @property
     def n_steps(self) -> int:
+        """T, the steps of one execution."""
         return len(self.t)
 
     def take(self, index) -> Reference:
-        """The reference of some holes only (index into the H axis), e.g. to repeat
-        each hole for several seeds."""
+        """The reference of some holes only, e.g. to repeat each hole for several seeds.
+
+        Parameters
+        ----------
+        index : int array or slice
+            Into the H axis.
+
+        Returns
+        -------
+        Reference
+        """
         return Reference(self.t, self.s, self.p[index], self.pd[index], self.pdd[index],
                          self.hole_top[index])
 
 
 def minimum_jerk(p0: np.ndarray, p1: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Minimum-jerk interpolation from p0 to p1 (..., 3) at normalised times tau (T,)."""
+    """Minimum-jerk interpolation from p0 to p1.
+
+    Parameters
+    ----------
+    p0, p1 : ndarray, shape (..., 3)
+        Start and end [m].
+    tau : ndarray, shape (T,)
+        Normalised times in [0, 1].
+
+    Returns
+    -------
+    ndarray, shape (..., T, 3)
+        The positions [m].
+    """
     blend = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
     return p0[..., None, :] + (p1 - p0)[..., None, :] * blend[:, None]
 
 
 def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """The demonstrated tip path of each hole: t (T,) and y (H, T, 3).
+    """The demonstrated tip path of each hole.
 
-    Approach (t_approach) from task.start to approach_height above the hole's
-    top, insertion (t_insert) straight down to insertion_depth below it, hold
-    (t_hold). Each segment is sampled on the common dt grid.
+    Approach (``t_approach``) from ``task.start`` to ``approach_height`` above
+    the hole's top, insertion (``t_insert``) straight down to
+    ``insertion_depth`` below it, hold (``t_hold``). Each segment is sampled on
+    the common dt grid.
+
+    Parameters
+    ----------
+    task : TaskConf
+        The config's ``task`` section.
+    holes : array_like, shape (H, 2)
+        Hole centres (x, y) [m].
+    dt : float
+        Time step [s].
+
+    Returns
+    -------
+    t : ndarray, shape (T,)
+        Time [s].
+    y : ndarray, shape (H, T, 3)
+        Tip positions [m].
     """
     holes = np.atleast_2d(np.asarray(holes, dtype=float))
     n = len(holes)
@@ -80,11 +126,29 @@ def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndar
 
 def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
                    fit_method: str = "lstsq") -> tuple[Reference, DMP]:
-    """Fit one position DMP per hole to its demonstration and integrate it at dt.
+    """Fit one position DMP per hole (eqs 2-4) to its demonstration and integrate it.
 
     The batch least-squares fit is used by default: the insertion needs the
     desired path straight over the hole to a fraction of the 0.5 mm
     clearance, which it meets (the per-kernel LWR fit bends it by ~1 mm).
+
+    Parameters
+    ----------
+    task : TaskConf
+        The config's ``task`` section (its ``dmp`` too).
+    holes : array_like, shape (H, 2)
+        Hole centres (x, y) [m].
+    dt : float
+        Time step [s].
+    fit_method : str
+        The DMP's fit (:class:`cmpx.primitives.DMP`).
+
+    Returns
+    -------
+    reference : Reference
+        The rollout, H holes.
+    dmp : DMP
+        The fitted DMP.
     """
     t, y = demonstration(task, holes, dt)
     d = task.dmp
@@ -97,31 +161,47 @@ def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
     return Reference(t_roll, s, p, pd, pdd, top), dmp
 
 
-def scene_params(conf: CmpxConf) -> SceneParams:
-    """The MuJoCo scene the config describes (robot, tool, hole block, start pose)."""
-    r, t = conf.robot, conf.task
-    return SceneParams(
-        robot=LWR4Params(damping=r.joint_damping, frictionloss=r.frictionloss,
-                         armature=r.armature, gravcomp=1.0 if r.gravcomp else 0.0),
-        tool=ToolParams(mass=t.tool_mass, peg_size=t.peg_size),
-        hole=HoleParams(clearance=t.clearance, depth=t.hole_depth, chamfer=t.chamfer,
-                        table_z=t.hole_top_z - t.hole_depth),
-        contact=ContactParams(timestep=r.timestep),
-        start_tip=tuple(t.start),
-    )
-
-
 def impedance_gains(controller: ControllerConf) -> ImpedanceGains:
-    """The gains of eq 11 from the controller config."""
+    """The gains of eq 11 from the config's ``controller`` section.
+
+    Parameters
+    ----------
+    controller : ControllerConf
+
+    Returns
+    -------
+    ImpedanceGains
+    """
     return ImpedanceGains(kp_pos=controller.kp_pos, kp_rot=controller.kp_rot,
                           damping_ratio=controller.damping_ratio, ki=controller.ki,
                           kn=controller.kn)
 
 
 def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
-    """The selected holes the arm cannot work at, with the reason: off the table,
-    or no inverse-kinematics solution (peg down, within the joint limits) for the
-    point above the hole or the bottom of the insertion. Empty when all are fine."""
+    """The selected holes the arm cannot work at, with the reason.
+
+    A hole is bad when it is off the table, when the block collides with the
+    arm at the start pose, or when the point above the hole or the bottom of
+    the insertion has no inverse-kinematics solution (peg down, within the
+    joint limits).
+
+    Parameters
+    ----------
+    conf : CmpxConf
+        The config (``task.holes``, ``task.only`` select the holes).
+    model : mujoco.MjModel, optional
+        The compiled scene of ``conf``; default compiled here.
+
+    Returns
+    -------
+    list of (int, str)
+        Index into ``task.holes`` and the reason; empty when all are fine.
+
+    Raises
+    ------
+    ConfigError
+        ``task.start`` has no IK solution.
+    """
     import mujoco
 
     from cmpx.sim.scene import (
@@ -135,7 +215,7 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
 
     if model is None:
         try:
-            model = compile_scene(scene_params(conf))
+            model = compile_scene(conf.robot, conf.task)
         except RuntimeError as exc:  # the start pose has no IK solution
             raise ConfigError("task.start", str(exc)) from None
     data = mujoco.MjData(model)

@@ -1,9 +1,9 @@
-# KUKA LWR-4 (kinematics, masses and limits: README, "The robot model").
+# KUKA LWR-4 (kinematics, masses and limits: cmpx/sim/lwr4.py, with its sources).
 # The arm's own gravity is compensated (gravcomp), as by the KRC controller;
 # joint friction, damping and the tool's weight are not.
 name: lwr4
-joint_damping: 0.5   # Nm s/rad
-frictionloss: 0.5    # Nm
-armature: 0.1        # kg m^2
-gravcomp: true
+joint_damping: 0.5   # Nm s/rad, viscous, every joint
+frictionloss: 0.5    # Nm, Coulomb friction, every joint (spread per seed: noise.friction_spread)
+armature: 0.1        # kg m^2, reflected rotor inertia, every joint
+gravcomp: true       # the links' gravity compensated (the tool's is not)
 timestep: 0.001      # s (1 kHz, as FRI)

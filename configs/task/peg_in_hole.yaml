@@ -23,20 +23,20 @@ only: null             # indices to run; null: all
 # these 13 holes: [0, 8, 12, 4, 6, 1, 3, 9, 11, 2, 5, 7, 10] -- the four tips,
 # the centre, the four off-axis corners, the four inner neighbours.
 order: null
-hole_top_z: 0.22       # m
-start: [0.42, 0.0, 0.42]  # peg tip at the start, m
+hole_top_z: 0.22       # m, top of the hole block in the base frame (the table at hole_top_z - hole_depth)
+start: [0.42, 0.0, 0.42]  # m, the peg tip at the start of every epoch (peg down; the arm's pose by IK)
 approach_height: 0.03  # m above the hole top at the end of the approach
 insertion_depth: 0.035 # m below the hole top at the end of the insertion
-hole_depth: 0.04       # m
-clearance: 0.0005      # m per side
-chamfer: 0.002         # m
-peg_size: 0.02         # m
-tool_mass: 1.5         # kg, not gravity-compensated
+hole_depth: 0.04       # m, the table surface to the block's top
+clearance: 0.0005      # m per side between peg and hole
+chamfer: 0.002         # m, width (= height) of the 45 deg chamfer on the hole's edges
+peg_size: 0.02         # m, side of the square peg
+tool_mass: 1.5         # kg, not gravity-compensated: its weight is what the TPs learn
 t_approach: 2.0        # s, minimum-jerk approach to above the hole
 t_insert: 1.5          # s, straight vertical insertion
 t_hold: 0.5            # s, hold at depth
-dmp:
+dmp:                   # the Cartesian position DMP of each hole's path (eqs 2-6)
   n_kernels: 25
   alpha_z: 48.0
-  beta_z: 12.0
+  beta_z: 12.0         # alpha_z / 4: critical damping
   alpha_s: 2.0         # eq 6; shared by the DMP and the torque primitive
