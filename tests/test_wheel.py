@@ -1,4 +1,5 @@
-"""The configs ship inside the wheel: an installed cmpx works outside the checkout."""
+"""The wheel holds every package and the configs: an installed cmpx works outside the
+checkout."""
 
 import os
 import subprocess
@@ -28,6 +29,12 @@ def test_wheel_installs_and_finds_its_configs(tmp_path):
                    "experiment/quick.yaml", "__init__.py"):
         assert f"cmpx/configs/{config}" in names
     assert "cmpx/native/loop.c" in names  # the native loop is built from it on first use
+    # every package of the checkout ships (pyproject.toml lists them by hand)
+    in_wheel = {n.rsplit("/", 1)[0].replace("/", ".") for n in names if n.endswith("/__init__.py")}
+    in_checkout = {"cmpx", "cmpx.configs"} | {
+        ".".join(init.parent.relative_to(ROOT).parts)
+        for init in (ROOT / "cmpx").rglob("__init__.py") if "__pycache__" not in init.parts}
+    assert in_checkout <= in_wheel, f"not in the wheel: {sorted(in_checkout - in_wheel)}"
 
     # A fresh venv with only the wheel; its dependencies are borrowed from this
     # interpreter's site-packages through a .pth (paths in a .pth are not
