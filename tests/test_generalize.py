@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from sklearn.exceptions import ConvergenceWarning
 
+from cmpx.config import default_conf
 from cmpx.database import (
     Database,
     GPRGeneralizer,
@@ -18,9 +19,8 @@ from cmpx.database import (
 )
 
 C0 = np.array([0.55, 0.0])
-# The paper's layout as probed: 13 holes on a 5 cm diamond around (0.55, 0) m.
-DIAMOND = np.array([C0 + 0.05 * np.array([i, j])
-                    for i in range(-2, 3) for j in range(-2, 3) if abs(i) + abs(j) <= 2])
+# The paper's layout: 13 holes on a 5 cm diamond around C0 (configs/task/peg_in_hole.yaml).
+DIAMOND = np.asarray(default_conf().task.holes)
 
 
 def _features(C):

@@ -1,4 +1,4 @@
-"""The simulated peg-in-hole under eq 11, batched over the 13 holes (simulation issue)."""
+"""The simulated peg-in-hole under eq 11, batched over the 13 holes."""
 
 import dataclasses
 
