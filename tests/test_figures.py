@@ -2,8 +2,9 @@
 
 Small synthetic runs (4 holes, two seeds, learn / loo with two generalizers /
 expand) are written into tmp_path; the scripts' ``main`` must reproduce a hand
-computation of the means and standard errors, keep every input row, draw
-non-blank PNGs, and refuse inputs lacking a column with one line and exit 2.
+computation of the means and standard errors, keep every input row, draw PNGs
+that are not blank and Figures whose bars, markers, circles and numbers are the
+ones the CSVs imply, and refuse inputs lacking a column with one line and exit 2.
 """
 
 import csv
@@ -16,6 +17,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import load_experiment
+from matplotlib.container import BarContainer, ErrorbarContainer
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = ("protocol", "seed", "hole", "x", "y", "order", "epochs", "converged", "initial",
@@ -100,6 +104,24 @@ def _assert_png(path: Path) -> None:
     rgb = image[..., :3]
     assert rgb.std() > 0.05  # not one flat colour
     assert (rgb.mean(axis=2) < 0.5).mean() > 0.005  # some ink on it
+    background = np.abs(rgb - 1.0).max(axis=2) > 0.02  # anything not white
+    assert 0.03 < background.mean() < 0.9
+    assert (rgb.max(axis=2) - rgb.min(axis=2) > 0.2).mean() > 0.005  # some colour, not only grey
+
+
+@pytest.fixture
+def saved(monkeypatch) -> list[Figure]:
+    """Every matplotlib Figure saved while the test runs, kept for inspection after the
+    script has written (and closed) it."""
+    figures = []
+    original = Figure.savefig
+
+    def keep(self, *args, **kwargs):
+        figures.append(self)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return figures
 
 
 def test_fig5_table_summary_and_png(runs, tmp_path, capsys):
@@ -153,12 +175,83 @@ def test_fig5_single_seed_pooled_se(tmp_path):
     _assert_png(out / "fig5.png")
 
 
+def test_fig5_draws_one_bar_per_table_row_and_the_paper_markers(runs, tmp_path, saved):
+    out = tmp_path / "figs"
+    assert fig5.main([*runs, "--out", str(out)]) == 0
+    (figure,) = saved
+    (ax,) = figure.axes
+    table = pd.read_csv(out / "table.csv", keep_default_na=False)
+    (bars,) = [c for c in ax.containers if isinstance(c, BarContainer)]
+    assert len(bars) == len(table) == 4
+    heights = [bar.get_height() for bar in bars]
+    assert heights == pytest.approx(table["mean_epochs"].tolist(), rel=1e-12)
+    assert [bar.get_x() + bar.get_width() / 2 for bar in bars] == pytest.approx(range(4))
+    # the error bars: one vertical segment per bar, mean -/+ SE
+    errors = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+    ours = errors[0]
+    segments = ours.lines[2][0].get_segments()
+    assert len(segments) == len(table)
+    for seg, mean, se in zip(segments, table["mean_epochs"], table["se_epochs"], strict=True):
+        assert seg[:, 1] == pytest.approx([mean - se, mean + se], rel=1e-12)
+    # the paper's values: one diamond per bar, at the middle of its range
+    diamonds = [line for line in ax.lines if line.get_marker() == "D"]
+    assert len(diamonds) == len(errors) - 1 == 4
+    expected = {"learn": 5.0, "loo": 2.0, "expand": 2.5}
+    for line, x, protocol in zip(diamonds, range(4), table["protocol"], strict=True):
+        assert line.get_xdata().tolist() == pytest.approx([x + 0.2])
+        assert line.get_ydata().tolist() == pytest.approx([expected[protocol]])
+    assert [t.get_text().split("\n")[0] for t in ax.get_xticklabels()] == [
+        "(a) without", "(b) leave-one-out,", "(b) leave-one-out,", "(c) gradually building"]
+
+
+def test_fig5_bars_follow_the_csv_given(tmp_path, saved):
+    """Two groups in, two bars out (the figure is not a fixed drawing)."""
+    path = _write(tmp_path / "two.csv", _rows("learn", "zero", 0) + _rows("loo", "mean", 0))
+    assert fig5.main([str(path), "--out", str(tmp_path / "out")]) == 0
+    (bars,) = [c for c in saved[0].axes[0].containers if isinstance(c, BarContainer)]
+    assert [bar.get_height() for bar in bars] == pytest.approx([5.0, 3.0])  # 20/4, 12/4
+
+
 def test_fig4_png(runs, tmp_path, capsys):
     out = tmp_path / "figs"
     assert fig4.main([*runs, "--out", str(out)]) == 0
     assert capsys.readouterr().out.strip().endswith("fig4.png")
     _assert_png(out / "fig4.png")
     assert sorted(p.name for p in out.iterdir()) == ["fig4.png"]
+
+
+def test_fig4_draws_each_hole_of_each_panel_with_its_epochs(runs, tmp_path, saved):
+    assert fig4.main([*runs, "--out", str(tmp_path / "figs")]) == 0
+    (figure,) = saved
+    panels = figure.axes[:3]  # the fourth is the colour bar
+    assert len(figure.axes) == 4
+    groups = {"learn": ("learn", "zero"), "loo": ("loo", "gpr"), "expand": ("expand", "gpr")}
+    for ax, protocol in zip(panels, fig4.PANELS, strict=True):
+        circles = [p for p in ax.patches if isinstance(p, Circle)]
+        assert len(circles) == len(HOLES), protocol
+        centres = sorted(tuple(np.round(c.center, 6)) for c in circles)
+        assert centres == sorted(HOLES.values())
+        # the number in each circle: that hole's mean epochs over the two seeds
+        key = groups[protocol]
+        by_hole = {h: np.mean([MAX_EPOCHS if e[h] is None else e[h]
+                               for k, e in EPOCHS.items() if k[:2] == key]) for h in HOLES}
+        numbers = {}
+        for text in ax.texts:
+            x, y = text.get_position()
+            for hole, centre in HOLES.items():
+                if np.allclose((x, y), centre):
+                    numbers[hole] = text.get_text()
+        assert numbers == {h: f"{v:.1f}" for h, v in by_hole.items()}, protocol
+        # a hole with a run that did not converge has a red dashed outline
+        red = [c for c in circles if c.get_linestyle() == "--"]
+        not_converged = [h for h in HOLES
+                         if any(e[h] is None for k, e in EPOCHS.items() if k[:2] == key)]
+        assert len(red) == len(not_converged) == (1 if protocol == "learn" else 0)
+    # panel (c): the learning order as a dashed path through the holes
+    (path,) = [line for line in panels[2].lines if line.get_linestyle() == "--"]
+    drawn = np.column_stack([path.get_xdata(), path.get_ydata()])
+    assert np.allclose(drawn, [HOLES[h] for h in EXPAND_ORDER], rtol=0, atol=1e-12)
+    assert not [line for line in panels[0].lines + panels[1].lines]
 
 
 def test_fig4_per_hole_mean_over_seeds():
