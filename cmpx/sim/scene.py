@@ -127,14 +127,36 @@ CONTACT = ContactParams()
 
 
 def table_z(task: TaskConf) -> float:
-    """Height of the table surface in the base frame [m]: the holes' tops less the
-    hole's depth (the block stands on the table)."""
+    """The height of the table surface: the holes' tops less the hole's depth (the
+    block stands on the table).
+
+    Parameters
+    ----------
+    task : TaskConf
+        ``hole_top_z`` and ``hole_depth`` [m].
+
+    Returns
+    -------
+    float
+        [m], base frame.
+    """
     return task.hole_top_z - task.hole_depth
 
 
 def layout_centre(task: TaskConf) -> tuple[float, float]:
-    """The middle of the holes' bounding box (x, y) [m], where the compiled model
-    places the hole block until a simulation moves it to its own hole."""
+    """The middle of the holes' bounding box, where the compiled model places the hole
+    block until a simulation moves it to its own hole.
+
+    Parameters
+    ----------
+    task : TaskConf
+        ``holes`` (H, 2) [m].
+
+    Returns
+    -------
+    (float, float)
+        (x, y) [m]; for the default diamond, exactly its centre hole.
+    """
     holes = np.asarray(task.holes, dtype=float)
     lo, hi = holes.min(axis=0), holes.max(axis=0)
     return float((lo[0] + hi[0]) / 2), float((lo[1] + hi[1]) / 2)
@@ -335,7 +357,18 @@ def _add_hole(spec: mujoco.MjSpec, task: TaskConf, xy) -> None:
 
 
 def hole_body_id(model: mujoco.MjModel) -> int:
-    """Id of the hole block's body (its row in ``body_pos``)."""
+    """The id of the hole block's body.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene.
+
+    Returns
+    -------
+    int
+        Its row in ``body_pos``.
+    """
     return model.body(HOLE_BODY).id
 
 
@@ -378,18 +411,52 @@ def hole_body_positions(model: mujoco.MjModel, holes) -> np.ndarray:
 
 
 def set_hole(model: mujoco.MjModel, hole_xy) -> None:
-    """Move the hole of a single model to ``hole_xy`` [m] (run mj_forward afterwards)."""
+    """Move the hole of a single model (run ``mj_forward`` afterwards).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene; changed in place.
+    hole_xy : (2,) array_like
+        The hole's centre (x, y) [m].
+    """
     model.body_pos[hole_body_id(model)] = hole_body_pos(model, hole_xy)
 
 
 def hole_top_pos(model: mujoco.MjModel, hole_xy) -> np.ndarray:
-    """World position [m] of the hole's top centre when the hole is at ``hole_xy``."""
+    """The hole's top centre when the hole is at ``hole_xy``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene.
+    hole_xy : (2,) array_like
+        The hole's centre (x, y) [m].
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        World position [m].
+    """
     site = model.site(HOLE_TOP_SITE)
     return hole_body_pos(model, hole_xy) + site.pos
 
 
 def insertion_depth(model: mujoco.MjModel, data: mujoco.MjData) -> float:
-    """How far the peg tip is below the hole's top [m] (negative: above), after kinematics."""
+    """How far the peg tip is below the hole's top.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The compiled scene.
+    data : mujoco.MjData
+        Its state, after kinematics.
+
+    Returns
+    -------
+    float
+        Depth [m]; negative: above.
+    """
     return float(data.site(HOLE_TOP_SITE).xpos[2] - data.site(PEG_TIP_SITE).xpos[2])
 
 
@@ -439,17 +506,38 @@ def arm_indices(model: mujoco.MjModel, prefix: str = PREFIX) -> tuple[np.ndarray
 
 
 def posture_for(target_pos) -> np.ndarray:
-    """:data:`ELBOW_UP_POSTURE` with joint 1 aimed at the target's azimuth [rad]."""
+    """:data:`ELBOW_UP_POSTURE` with joint 1 aimed at the target's azimuth.
+
+    Parameters
+    ----------
+    target_pos : (3,) array_like
+        The target [m], base frame.
+
+    Returns
+    -------
+    ndarray, shape (7,)
+        Joint angles [rad].
+    """
     q = ELBOW_UP_POSTURE.copy()
     q[0] = np.arctan2(target_pos[1], target_pos[0])
     return q
 
 
 def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis times angle) [rad] of a 3x3 rotation matrix (log map).
+    """The rotation vector (axis times angle) of a rotation matrix (log map).
 
     With ``R = R_target @ R_current.T`` it is the world-frame orientation error that
     the rotational Jacobian (mj_jacSite's jacr) maps joint velocities onto.
+
+    Parameters
+    ----------
+    R : ndarray, shape (3, 3)
+        A rotation matrix.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        [rad].
     """
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, R.ravel())
