@@ -44,6 +44,7 @@ from cmpx.config import CmpxConf
 from cmpx.control import impedance_torque, orientation_error
 from cmpx.execution import execute
 from cmpx.learner import Setup
+from cmpx.output.atomic import atomic_open
 from cmpx.primitives import feedback_error
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import CONTACT_SENSOR, PEG_DOWN_MAT, PEG_TIP_SITE, START_KEY, set_hole
@@ -161,7 +162,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
 
     for path in (CSV_PATH, Path(out_dir) / "bench.csv"):
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "w", newline="") as f:
+        with atomic_open(path, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=COLUMNS)
             writer.writeheader()
             for r in rows:

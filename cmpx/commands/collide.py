@@ -36,6 +36,7 @@ from cmpx.config import CmpxConf
 from cmpx.control import ImpedanceGains
 from cmpx.execution import Execution, execute
 from cmpx.learner import HoleResult, Setup, learn_holes
+from cmpx.output.atomic import atomic_open
 from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
 from cmpx.tasks import collision
@@ -218,14 +219,12 @@ def _row(r: Run, learned: HoleResult, dt: float, window: float) -> dict:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         writer.writeheader()
         for row in rows:
             writer.writerow({k: repr(float(v)) if isinstance(v, float) else v
                              for k, v in row.items()})
-    tmp.replace(path)
 
 
 def format_table(rows: list[dict], conf: CmpxConf, obstacle: collision.Obstacle,
@@ -349,4 +348,5 @@ def plot(path: Path, cmp: Run, stiff: Run, t: np.ndarray, dt: float,
     ax_err.set_title("tracking error", fontsize=10)
     ax_err.grid(alpha=0.3, which="both")
     ax_err.legend(fontsize=7, loc="lower right")
-    fig.savefig(path, dpi=120)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=120)

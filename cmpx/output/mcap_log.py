@@ -48,6 +48,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from cmpx.output.atomic import atomic_open
 from cmpx.provenance import library_versions
 
 _CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
@@ -314,7 +315,7 @@ def recover(path: Path, out: Path) -> int:
         The number of messages copied.
     """
     count = 0
-    with open(path, "rb") as f, open(out, "wb") as g:
+    with open(path, "rb") as f, atomic_open(out, "wb") as g:
         writer = Writer(g, compression=CompressionType.ZSTD)
         writer.start(profile="", library="cmpx (recovered)")
         schemas: dict[int, int] = {}
