@@ -432,8 +432,6 @@ def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxC
         A value out of range.
     omegaconf.errors.OmegaConfBaseException, hydra.errors.HydraException
         An override that names no key, has the wrong type, or does not parse.
-        Also raised (``ValueError``) when called inside a running Hydra app,
-        whose global state Hydra's compose API cannot share.
     """
     return copy.deepcopy(_composed(command, tuple(overrides)))
 
@@ -442,10 +440,20 @@ def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxC
 def _composed(command: str, overrides: tuple[str, ...]) -> CmpxConf:
     # Composing and validating costs ~0.3 s; tests compose the same config many times.
     from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
 
     register()
-    with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
-        return to_conf(compose(command, overrides=list(overrides)))
+    # Hydra's compose API needs its global state to itself: a running Hydra app's
+    # (or an enclosing initialize block's) is set aside and put back.
+    running = GlobalHydra.instance().hydra if GlobalHydra.instance().is_initialized() else None
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
+            return to_conf(compose(command, overrides=list(overrides)))
+    finally:
+        if running is not None:
+            GlobalHydra.instance().clear()
+            GlobalHydra.instance().initialize(running)
 
 
 def _positive(prefix: str, obj: Any, name: str) -> None:

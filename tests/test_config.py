@@ -107,3 +107,15 @@ def test_validation_names_nested_keys():
     conf.task.dmp.alpha_s = -1.0
     with pytest.raises(ConfigError, match=r"^task\.dmp\.alpha_s: must be > 0"):
         validate(conf)
+
+
+def test_default_conf_inside_a_hydra_context_leaves_it_as_it_was():
+    from hydra.core.global_hydra import GlobalHydra
+
+    register()
+    with initialize_config_module(CONFIG_MODULE, version_base="1.3"):
+        outer = GlobalHydra.instance().hydra
+        assert default_conf(["seed=7"]).seed == 7
+        assert GlobalHydra.instance().hydra is outer
+        assert compose("learn", overrides=["seed=3"]).seed == 3
+    assert not GlobalHydra.instance().is_initialized()
