@@ -152,22 +152,12 @@ def _fallback() -> Path:
     return path
 
 
-def _writable_dir(path: Path) -> bool:
-    """Create ``path`` (mode 0700 for what is created) and tell whether the
-    user can write in it."""
-    try:
-        path.mkdir(mode=0o700, parents=True, exist_ok=True)
-    except OSError:
-        return False
-    return os.access(path, os.W_OK | os.X_OK)
-
-
 def trusted_cache_dir() -> Path:
     """The cache directory, created if needed, checked with :func:`check_trusted`.
 
-    :func:`cache_dir` (its symbolic links resolved, so that what was checked
-    is what is used); if it cannot be created or written, :func:`fallback_dir`
-    (mode exactly 0700, no symbolic link).
+    :func:`cache_dir`, its symbolic links resolved so that what was checked is
+    what is used; if it cannot be created, or is the user's own but read-only,
+    :func:`fallback_dir` (mode exactly 0700, no symbolic link).
 
     Returns
     -------
@@ -181,6 +171,11 @@ def trusted_cache_dir() -> Path:
         the user named (or owns) a place that others can write, and is told.
     """
     path = cache_dir()
-    if _writable_dir(path):
-        return check_trusted(path.resolve())
-    return _fallback()
+    try:
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:  # read-only, or a file in the way
+        return _fallback()
+    real = check_trusted(path.resolve())
+    if not os.access(real, os.W_OK | os.X_OK):
+        return _fallback()
+    return real

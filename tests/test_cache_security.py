@@ -237,3 +237,16 @@ def test_a_cache_entry_that_is_no_regular_file_is_refused(tmp_path):
     os.mkfifo(fifo)
     with pytest.raises(UntrustedCacheError, match="neither a directory nor a regular file"):
         check_trusted(fifo)
+
+
+def test_a_read_only_cache_of_the_user_falls_back_to_the_private_temporary_one(tmp_path,
+                                                                               monkeypatch):
+    d = tmp_path / "cache"
+    d.mkdir()
+    monkeypatch.setenv("CMPX_CACHE_DIR", str(d))
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    # root may write anywhere: a read-only directory is what os.access says
+    monkeypatch.setattr(cache.os, "access", lambda p, mode: os.path.realpath(p) != str(d.resolve()))
+    assert trusted_cache_dir() == tmp / f"cmpx-{os.geteuid()}"

@@ -3,6 +3,7 @@ against the numpy loop of cmpx.execution: the same numbers up to rounding, on
 every path the learner uses; and its failure handling and fallback."""
 
 import ctypes
+import ctypes.util
 import dataclasses
 
 import numpy as np
@@ -283,3 +284,9 @@ def test_a_stale_mirror_of_a_changed_loop_c_is_not_loaded(tmp_path, monkeypatch)
     assert native.load() is None
     assert "'learn' at offset" in native.unavailable()
     assert len(list((tmp_path / "cache").glob("loop-*.so"))) == 1  # built, then refused
+
+
+def test_a_library_without_the_layout_table_is_refused():
+    libm = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+    with pytest.raises(native.LayoutError, match="no layout table"):
+        native.check_layout(libm)

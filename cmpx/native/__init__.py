@@ -225,11 +225,14 @@ def check_layout(lib: ctypes.CDLL, struct: type | None = None) -> None:
     """
     struct = Loop if struct is None else struct
     fields = list(struct._fields_)
-    n = ctypes.c_int.in_dll(lib, "cmpx_layout_count").value
-    names = (ctypes.c_char_p * n).in_dll(lib, "cmpx_layout_name")
-    offsets = (ctypes.c_long * n).in_dll(lib, "cmpx_layout_offset")
-    sizes = (ctypes.c_long * n).in_dll(lib, "cmpx_layout_size")
-    kinds = (ctypes.c_int * n).in_dll(lib, "cmpx_layout_kind")
+    try:
+        n = ctypes.c_int.in_dll(lib, "cmpx_layout_count").value
+        names = (ctypes.c_char_p * n).in_dll(lib, "cmpx_layout_name")
+        offsets = (ctypes.c_long * n).in_dll(lib, "cmpx_layout_offset")
+        sizes = (ctypes.c_long * n).in_dll(lib, "cmpx_layout_size")
+        kinds = (ctypes.c_int * n).in_dll(lib, "cmpx_layout_kind")
+    except ValueError as exc:  # ctypes' "symbol not found"
+        raise LayoutError(f"{STRUCT}: the library has no layout table ({exc})") from exc
     kind_name = {KIND_INTEGER: "integer", KIND_POINTER: "pointer", KIND_REAL: "real"}
     for k in range(max(n, len(fields))):
         if k >= n or k >= len(fields):
