@@ -59,7 +59,7 @@ import numpy as np
 from cmpx.config import RobotConf, TaskConf
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.lwr4 import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
-from cmpx.sim.scene import CONTACT_SENSOR, TOOL_BODY, build_scene
+from cmpx.sim.scene import CONTACT_SENSOR, TOOL_BODY, build_scene, table_z
 
 OBSTACLE_BODY = "obstacle"
 OBSTACLE_GEOM = "obstacle"
@@ -190,15 +190,15 @@ def place_obstacle(task: TaskConf, hole_xy, at: float, thickness: float, width: 
         raise ValueError(f"the approach to hole {tuple(hole_xy)} is vertical: no side to block")
     yaw = float(np.arctan2(horizontal[1], horizontal[0]))
     u = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-    table_z = task.hole_top_z - task.hole_depth
+    table = table_z(task)
     top = point[2] + above_path
-    if top <= table_z:
-        raise ValueError(f"obstacle top {top:.3f} m is not above the table ({table_z:.3f} m)")
+    if top <= table:
+        raise ValueError(f"obstacle top {top:.3f} m is not above the table ({table:.3f} m)")
     near = point + (task.peg_size / 2) * u
     centre = near + (thickness / 2) * u
-    centre[2] = (top + table_z) / 2
+    centre[2] = (top + table) / 2
     return Obstacle(centre=tuple(float(c) for c in centre),
-                    half_size=(thickness / 2, width / 2, (top - table_z) / 2), yaw=yaw,
+                    half_size=(thickness / 2, width / 2, (top - table) / 2), yaw=yaw,
                     solref=tuple(solref), solimp=tuple(solimp), friction=float(friction))
 
 
