@@ -5,6 +5,8 @@ controller with its current TP as tau_f (eq 11); during the execution the TP
 is updated online by eqs 13-14 with the feedback error of eq 15; at the end
 e_p (eq 21) decides: e_p <= e_c, converged (the TP as it stands at the end of
 that execution is the learned one), else another epoch, up to max_epochs.
+With ``learner.stop_at_e_c`` false a converged hole learns on to max_epochs
+(its epochs still counted to the first e_p <= e_c).
 
 Holes that do not depend on each other run in one lockstep batch; a hole that
 converges leaves the batch, which is rebuilt for the next epoch from the holes
@@ -20,6 +22,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from cmpx.analysis.epochs import epochs_to_threshold
 from cmpx.config import CmpxConf
 from cmpx.control import ImpedanceGains
 from cmpx.execution import Execution, LearningGains, execute
@@ -36,10 +39,26 @@ _FRICTION_STREAM = 0xF41C
 class HoleResult:
     """The outcome of learning one hole.
 
-    epochs: executions up to and including the first with e_p <= e_c (or the
-    number run, if none did); e_p: (epochs,) per execution; weights: the TP
-    (N, M) at the end of the last execution; failed/reason: the simulation
-    diverged.
+    Attributes
+    ----------
+    hole : int
+        Index into ``task.holes``.
+    epochs : int
+        The required epochs (:func:`~cmpx.analysis.epochs.epochs_to_threshold`):
+        up to and including the first execution with e_p <= e_c, or the number
+        run if none met it.
+    converged : bool
+        Whether one did.
+    e_p : list of float
+        e_p of eq 21 [m, summed over steps] of every execution run: ``epochs``
+        of them, or ``max_epochs`` with ``learner.stop_at_e_c`` false.
+    weights : ndarray, shape (N, M)
+        The TP [Nm] at the end of the first execution with e_p <= e_c, or of
+        the last one if none met it.
+    initial : str
+        Where the initial TP came from.
+    failed, reason
+        The simulation diverged, and why.
     """
 
     hole: int
@@ -54,16 +73,35 @@ class HoleResult:
 
 @dataclass
 class EpochReport:
-    """One epoch of a batch, for the output writers: the holes (B,), their
-    epoch numbers (B,), the execution, which of them converged this epoch, and
-    the TPs of those (so a database can take them at once)."""
+    """One epoch of a batch, for the output writers.
+
+    Attributes
+    ----------
+    holes : ndarray of int, shape (B,)
+        The holes executed (indices into ``task.holes``).
+    epochs : ndarray of int, shape (B,)
+        Their epoch numbers (1-based).
+    execution : Execution
+        What the B simulations produced.
+    converged : ndarray of bool, shape (B,)
+        Which of them met e_c for the first time this epoch.
+    duration : float
+        [s] of one execution.
+    learned : dict of int to ndarray (N, M)
+        hole -> the TP of each that converged this epoch (so a database can
+        take them at once).
+    index : ndarray of int, shape (B,)
+        Each simulation's position in the ``holes`` given to :func:`learn_holes`
+        (a hole may be there more than once).
+    """
 
     holes: np.ndarray
     epochs: np.ndarray
     execution: Execution
     converged: np.ndarray
     duration: float
-    learned: dict[int, np.ndarray] = field(default_factory=dict)  # hole -> TP (N, M)
+    learned: dict[int, np.ndarray] = field(default_factory=dict)
+    index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
 
 @dataclass
@@ -126,25 +164,48 @@ class Setup:
 
 def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,
                 on_epoch: Callable[[EpochReport], None] | None = None,
-                extra_epochs: int = 0,
-                on_done: Callable[[HoleResult], None] | None = None) -> list[HoleResult]:
-    """Learn the TPs of some holes together.
+                on_done: Callable[[HoleResult], None] | None = None,
+                learning: LearningGains | None = None) -> list[HoleResult]:
+    """Learn the TPs of some holes together (Section III-B).
 
-    Args:
-        holes: indices into ``setup.holes``.
-        initial: their initial TP weights (len(holes), N, M), e.g. zeros or a
-            generalizer's estimate (eq 23).
-        initial_name: where ``initial`` came from, for the tables.
-        on_epoch: called after every epoch with what it produced.
-        extra_epochs: keep learning this many epochs past convergence (the
-            long-run check); the result still counts epochs to the first e_p <= e_c.
-        on_done: called with each hole's result as soon as it is finished.
+    Each epoch every hole still learning executes once and its e_p (eq 21) is
+    recorded. With ``learner.stop_at_e_c`` true a hole stops at its first
+    e_p <= e_c; with it false every hole learns on to ``learner.max_epochs``
+    (the long-run experiments) and all its epochs are recorded. Either way the
+    result counts the epochs by :func:`cmpx.analysis.epochs.epochs_to_threshold`
+    (the first e_p <= e_c; the epochs run if none), and the TP it returns is
+    the one at that first e_p <= e_c. A hole whose simulation failed stops there.
 
-    Returns the results in the order of ``holes``.
+    Parameters
+    ----------
+    setup : Setup
+        The run's scene, references and gains.
+    holes : list of int, length n
+        Indices into ``setup.holes``; one may repeat (e.g. at several learning
+        gains).
+    initial : ndarray, shape (n, N, M)
+        Their initial TP weights [Nm], e.g. zeros or a generalizer's estimate
+        (eq 23).
+    initial_name : str
+        Where ``initial`` came from, for the tables.
+    on_epoch : callable, optional
+        Called after every epoch with what it produced.
+    on_done : callable, optional
+        Called with each hole's result as soon as it is finished.
+    learning : LearningGains, optional
+        alpha_t, beta_t of eq 15, scalars or arrays of shape (n, 1), one row per
+        hole; default the config's (``setup.learning``).
+
+    Returns
+    -------
+    list of HoleResult, length n
+        In the order of ``holes``.
     """
     lc = setup.conf.learner
     holes = list(holes)
     n = len(holes)
+    learning = setup.learning if learning is None else learning
+    per_hole = [np.ndim(g) > 0 for g in (learning.alpha_t, learning.beta_t)]
     weights = np.array(initial, dtype=float, copy=True)
     covariance = np.ones_like(weights)
     e_p: list[list[float]] = [[] for _ in range(n)]
@@ -165,7 +226,10 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
         if not lc.reset_covariance:
             tp.covariance = covariance[idx]
         ref = setup.reference.take(batch_holes)
-        ex = execute(sim, ref, setup.gains, tp, setup.learning, setup.log_stride,
+        gains = LearningGains(*(np.asarray(g)[idx] if split else g
+                                for g, split in zip((learning.alpha_t, learning.beta_t),
+                                                    per_hole, strict=True)))
+        ex = execute(sim, ref, setup.gains, tp, gains, setup.log_stride,
                      noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
         weights[idx] = tp.weights
         covariance[idx] = tp.covariance
@@ -174,26 +238,32 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
             e_p[k].append(float(ex.e_p[b]))
             if ex.failed[b]:
                 failed[k], reasons[k] = True, ex.reason[b]
-            elif not first_converged[k] and ex.e_p[b] <= lc.e_c:
-                first_converged[k] = epoch
-                learned[k] = tp.weights[b].copy()
-                now_converged[b] = True
+            elif not first_converged[k]:
+                count, met = epochs_to_threshold(e_p[k], lc.e_c)
+                if met:
+                    first_converged[k] = int(count)
+                    learned[k] = tp.weights[b].copy()
+                    now_converged[b] = True
         if on_epoch is not None:
             on_epoch(EpochReport(holes=np.array([holes[k] for k in active]),
                                  epochs=np.full(len(active), epoch), execution=ex,
                                  converged=now_converged,
                                  duration=float(setup.reference.t[-1]),
                                  learned={holes[k]: learned[k] for b, k in enumerate(active)
-                                          if now_converged[b]}))
+                                          if now_converged[b]},
+                                 index=idx))
         still = []
         for k in active:
-            end = first_converged[k] + extra_epochs if first_converged[k] else limit
-            if not failed[k] and epoch < end:
+            stop = failed[k] or epoch >= limit or (lc.stop_at_e_c and bool(first_converged[k]))
+            if not stop:
                 still.append(k)
                 continue
-            ok = bool(first_converged[k])
+            curve = np.array(e_p[k])
+            if failed[k]:
+                curve[-1] = np.nan  # a failed execution never meets e_c
+            count, ok = epochs_to_threshold(curve, lc.e_c)
             results[k] = HoleResult(
-                hole=holes[k], epochs=first_converged[k] if ok else len(e_p[k]), converged=ok,
+                hole=holes[k], epochs=int(count), converged=bool(ok),
                 e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
                 initial=initial_name, failed=failed[k], reason=reasons[k])
             if on_done is not None:

@@ -12,11 +12,13 @@ hole x seed rows) and ``OUT/fig5.png``. Reads CSVs only.
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import fig5  # noqa: E402  (a sibling script)
+from cmpx.analysis.summaries import SUMMARY_FILE
+
+FIG5 = Path(__file__).resolve().with_name("fig5.py")
 
 
 def main(argv=None) -> int:
@@ -24,14 +26,16 @@ def main(argv=None) -> int:
     parser.add_argument("sweep", type=Path, help="a sweep directory (hydra.sweep.dir)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    files = sorted(args.sweep.rglob("summary.csv"))
+    files = sorted(args.sweep.rglob(SUMMARY_FILE))
     files = [f for f in files if args.out.resolve() not in f.resolve().parents]
     if not files:
-        print(f"aggregate_sweep.py: error: no summary.csv below {args.sweep}", file=sys.stderr)
+        print(f"aggregate_sweep.py: error: no {SUMMARY_FILE} below {args.sweep}",
+              file=sys.stderr)
         return 2
     print(f"{len(files)} run(s): " + ", ".join(str(f.parent.relative_to(args.sweep))
-                                               for f in files))
-    return fig5.main([*map(str, files), "--out", str(args.out)])
+                                               for f in files), flush=True)
+    return subprocess.run([sys.executable, str(FIG5), *map(str, files),
+                           "--out", str(args.out)]).returncode
 
 
 if __name__ == "__main__":

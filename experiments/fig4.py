@@ -13,7 +13,7 @@ Usage::
 
 Each input is a ``summary.csv`` or a run directory holding one; writes
 ``DIR/fig4.png``. The generalizer of a row is that of ``fig5.py`` (see
-``_summaries.py``). When the requested generalizer is absent the panel uses the
+``cmpx.analysis.summaries``). When the requested generalizer is absent the panel uses the
 first present (GPR, LWR, mean baseline, ...) and says which.
 
 With several seeds each circle holds the hole's mean epochs over the seeds (one
@@ -41,14 +41,14 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _summaries import (  # noqa: E402
+from cmpx.analysis.summaries import (  # noqa: E402
     GENERALIZER_ORDER,
     InputError,
     generalizer_label,
     group_label,
     load_summaries,
 )
+from cmpx.output.atomic import atomic_open  # noqa: E402
 
 #: Columns fig4 needs in every input.
 REQUIRED = ("protocol", "seed", "hole", "x", "y", "order", "epochs", "converged", "initial")
@@ -197,7 +197,8 @@ def plot(df: pd.DataFrame, path: Path, loo_generalizer: str, expand_generalizer:
     n_holes = df["hole"].nunique()
     fig.suptitle(f"TP learning for the peg-in-hole task at the {n_holes} hole positions "
                  "(cf. the paper's Fig. 4)", fontsize=12)
-    fig.savefig(path, dpi=150)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=150)
     plt.close(fig)
 
 

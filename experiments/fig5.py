@@ -51,23 +51,22 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _summaries import (  # noqa: E402
+from cmpx.analysis.summaries import (  # noqa: E402
     PAPER_APPROX,
+    TABLE_COLUMNS,
     InputError,
-    group_key,
+    epochs_table,
+    format_table,
     group_label,
     load_summaries,
-    standard_error,
     write_csv,
 )
+from cmpx.output.atomic import atomic_open  # noqa: E402
+
+__all__ = ["TABLE_COLUMNS", "epochs_table", "main"]
 
 #: Columns fig5 needs in every input.
 REQUIRED = ("protocol", "seed", "hole", "epochs", "converged", "initial")
-TABLE_COLUMNS = (
-    "protocol", "generalizer", "label", "n", "seeds", "mean_epochs", "se_epochs",
-    "converged", "not_converged", "failed", "paper_approx",
-)
 #: Bar colours per protocol (loo bars get successive shades).
 COLORS = {
     "learn": ["#8c8c8c"],
@@ -76,42 +75,6 @@ COLORS = {
 }
 OTHER_COLOR = "#c9a227"
 PAPER_COLOR = "#c0392b"
-
-
-def paper_text(protocol: str) -> str:
-    if protocol not in PAPER_APPROX:
-        return ""
-    low, high = PAPER_APPROX[protocol]
-    return f"{low:g}" if low == high else f"{low:g}-{high:g}"
-
-
-def epochs_table(df: pd.DataFrame) -> pd.DataFrame:
-    """One row per (protocol, generalizer), in the figure's order."""
-    rows = []
-    for (protocol, generalizer), g in df.groupby(["protocol", "generalizer"], sort=False):
-        rows.append({
-            "protocol": protocol,
-            "generalizer": generalizer,
-            "label": group_label(protocol, generalizer),
-            "n": len(g),
-            "seeds": g["seed"].nunique(),
-            "mean_epochs": float(g["epochs"].mean()),
-            "se_epochs": standard_error(g["epochs"]),
-            "converged": int(g["converged"].sum()),
-            "not_converged": int((~g["converged"]).sum()),
-            "failed": int(g["failed"].sum()),
-            "paper_approx": paper_text(protocol),
-        })
-    rows.sort(key=lambda r: group_key(r["protocol"], r["generalizer"]))
-    return pd.DataFrame(rows, columns=TABLE_COLUMNS)
-
-
-def format_table(table: pd.DataFrame) -> str:
-    shown = table.drop(columns=["label"]).copy()
-    shown["mean_epochs"] = shown["mean_epochs"].map(lambda v: f"{v:.2f}")
-    shown["se_epochs"] = shown["se_epochs"].map(lambda v: "-" if math.isnan(v) else f"{v:.2f}")
-    shown["paper_approx"] = shown["paper_approx"].replace("", "-")
-    return shown.to_string(index=False)
 
 
 def _tick_label(row: pd.Series) -> str:
@@ -173,7 +136,8 @@ def plot(table: pd.DataFrame, path: Path) -> None:
     ax.set_axisbelow(True)
     ax.legend(loc="upper right", fontsize=9.5, framealpha=0.95)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=150)
     plt.close(fig)
 
 

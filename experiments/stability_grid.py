@@ -1,12 +1,13 @@
 """Does gamma < 1 (eq 19) predict which learning gains keep converging?
 
 On a grid of (alpha_t, beta_t) the learner runs ``--epochs`` epochs at a few
-holes without stopping (learning does not depend on e_c, which only decides
-when to stop), every grid point and hole in ONE batch (eq 15's gains are
+holes without stopping (``learner.stop_at_e_c=false``), every grid point and
+hole in ONE batch (eq 15's gains are
 per-simulation arrays), from an empty database; for each variant of the
 regression (``capped``: the defaults, P capped at 1; ``uncapped``: eq 14 as
 printed) gamma of eq 19 is computed with P identified on the simulated robot
-and Q identified from that variant of our regression (cmpx/stability.py).
+and Q identified from that variant of our regression (``cmpx.stability``; the
+metrics are in ``cmpx.analysis.grid``).
 
 Outcome of a hole, from its e_p curve (fixed before looking at the results):
 ``diverged`` -- a simulation failed or e_p at the last epoch >= e_p at the
@@ -48,156 +49,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from scipy import stats  # noqa: E402
 
-from cmpx import stability as st  # noqa: E402
-from cmpx.config import CmpxConf  # noqa: E402
-
-VARIANTS = {"capped": ["learner.max_covariance=1.0"],
-            "uncapped": ["learner.max_covariance=null"]}
-GROWING = 1.25  # e_p(last) / min e_p above this: growing
-TAIL = 5  # epochs of the late growth factor
-EARLY = 5  # epochs of the early decay factor
-ORDER = {"converging": 0, "growing": 1, "diverged": 2}
-
-
-def compose_conf(overrides: list[str]) -> CmpxConf:
-    from hydra import compose, initialize_config_module
-
-    from cmpx.config import register, to_conf
-
-    register()
-    with initialize_config_module("cmpx.configs", version_base="1.3"):
-        return to_conf(compose("learn", overrides=list(overrides)))
-
-
-def classify(e_p: np.ndarray, failed: bool) -> str:
-    if failed or not np.all(np.isfinite(e_p)) or e_p[-1] >= e_p[0]:
-        return "diverged"
-    return "growing" if e_p[-1] > GROWING * e_p.min() else "converging"
-
-
-def growth_factor(e_p: np.ndarray, tail: int = TAIL) -> float:
-    y = np.log(np.maximum(e_p[-tail:], 1e-12))
-    return float(np.exp(np.polyfit(np.arange(len(y)), y, 1)[0])) if len(y) > 1 else np.nan
-
-
-def dominant_frequency(e: np.ndarray, dt: float, band=(1.0, 60.0)) -> float:
-    """Frequency [rad/s] of the largest spectral peak of the error e (K, 3) within band."""
-    x = _detrend(e)
-    spec = (np.abs(np.fft.rfft(x * np.hanning(len(x))[:, None], axis=0)) ** 2).sum(axis=1)
-    w = 2 * np.pi * np.fft.rfftfreq(len(x), dt)
-    keep = (w >= band[0]) & (w <= band[1])
-    return float(w[keep][np.argmax(spec[keep])])
-
-
-def _detrend(e: np.ndarray) -> np.ndarray:
-    t = np.arange(len(e))
-    coef = np.polyfit(t, e, 1)
-    return e - (np.outer(t, coef[0]) + coef[1])
-
-
-def simulate(conf: CmpxConf, grid: list[tuple[float, float]], holes: list[int], epochs: int,
-             variant: str) -> tuple[pd.DataFrame, dict]:
-    """Learn every (grid point, hole) for ``epochs`` epochs in one batch."""
-    from cmpx.execution import LearningGains, execute
-    from cmpx.learner import Setup
-
-    setup = Setup.from_conf(conf)
-    cases = [(a, b, h) for (a, b) in grid for h in holes]
-    B = len(cases)
-    alpha = np.array([c[0] for c in cases], dtype=float)[:, None]
-    beta = np.array([c[1] for c in cases], dtype=float)[:, None]
-    hole_idx = [c[2] for c in cases]
-    sim = setup.scene_batch(hole_idx)  # this seed's robot (joint friction)
-    ref = setup.reference.take(hole_idx)
-    tp = setup.torque_primitive(B)
-    gains = LearningGains(alpha, beta)
-    stride = max(1, int(round(0.005 / conf.robot.timestep)))  # 200 Hz error log
-    failed = np.zeros(B, dtype=bool)
-    rows, last_error = [], None
-    for epoch in range(1, epochs + 1):
-        t0 = time.perf_counter()
-        if conf.learner.reset_covariance:
-            tp.reset_covariance()
-        ex = execute(sim, ref, setup.gains, tp, gains, stride,
-                     noise=setup.sensor_noise(hole_idx, epoch), engine=setup.engine)
-        failed |= ex.failed
-        for b, (a, be, h) in enumerate(cases):
-            rows.append({"variant": variant, "alpha_t": a, "beta_t": be, "hole": h,
-                         "epoch": epoch, "e_p": float(ex.e_p[b]) if not failed[b] else np.nan,
-                         "saturated_steps": int(ex.saturated_steps[b]),
-                         "failed": bool(failed[b])})
-        last_error = ex.log["e"]
-        print(f"  {variant} epoch {epoch}/{epochs}: {time.perf_counter() - t0:.1f} s, "
-              f"median e_p {np.nanmedian(ex.e_p):.2f}", file=sys.stderr, flush=True)
-    freq = {cases[b]: dominant_frequency(last_error[b], stride * conf.robot.timestep)
-            for b in range(B)}
-    return pd.DataFrame(rows), freq
-
-
-def decay_early(e_p: np.ndarray, epochs: int = EARLY) -> float:
-    """Geometric-mean factor per epoch by which e_p falls over the first epochs."""
-    n = min(epochs, len(e_p))
-    return float((e_p[n - 1] / e_p[0]) ** (1.0 / (n - 1))) if n > 1 else np.nan
-
-
-def summarize(curves: pd.DataFrame, freq: dict, margins: dict) -> tuple[pd.DataFrame,
-                                                                       pd.DataFrame]:
-    """(one row per grid point, one row per grid point and hole)."""
-    rows, per_hole = [], []
-    for (variant, a, b), g in curves.groupby(["variant", "alpha_t", "beta_t"], sort=False):
-        outcomes, rebounds, growth, omegas, decays = [], [], [], [], []
-        for h, gh in g.groupby("hole"):
-            e = gh.sort_values("epoch")["e_p"].to_numpy()
-            fail = bool(gh["failed"].any())
-            outcomes.append(classify(e, fail))
-            rebounds.append(np.inf if fail else float(e[-1] / np.nanmin(e)))
-            growth.append(np.nan if fail else growth_factor(e))
-            omegas.append(freq.get((a, b, h), np.nan) if freq else np.nan)
-            decays.append(decay_early(e))
-            per_hole.append({"variant": variant, "alpha_t": a, "beta_t": b, "hole": h,
-                             "outcome": outcomes[-1], "rebound": rebounds[-1],
-                             "growth_late": growth[-1], "decay_early": decays[-1],
-                             "omega_error": omegas[-1]})
-        m, ratio_low = margins[(variant, a, b)]
-        worst = max(outcomes, key=ORDER.get)
-        e_all = g.groupby("epoch")["e_p"].mean()
-        rows.append({
-            "variant": variant, "alpha_t": a, "beta_t": b, "gamma": m.gamma,
-            "omega_peak": m.omega_peak, "epoch_loop_stable": m.epoch_loop_stable,
-            "predicted": "converging" if m.converges else "not guaranteed",
-            "outcome": worst, "holes_converging": outcomes.count("converging"),
-            "holes": len(outcomes),
-            "e_p_first": float(e_all.iloc[0]), "e_p_min": float(e_all.min()),
-            "epoch_min": int(e_all.idxmin()), "e_p_last": float(e_all.iloc[-1]),
-            "rebound_max": float(np.max(rebounds)),
-            "growth_late_median": float(np.nanmedian(growth)) if np.any(np.isfinite(growth))
-            else np.nan,
-            "omega_error_median": float(np.nanmedian(omegas)) if freq else np.nan,
-            "ratio_movement": ratio_low,
-            "decay_early_median": float(np.nanmedian(decays)),
-            "saturated_steps": int(g["saturated_steps"].sum()),
-            "failed_holes": int(g.groupby("hole")["failed"].any().sum()),
-        })
-    return pd.DataFrame(rows), pd.DataFrame(per_hole)
-
-
-def margins_for(conf_by_variant: dict[str, CmpxConf], grid) -> dict:
-    """(variant, alpha_t, beta_t) -> (Margin, |ratio| at the movement's fundamental
-    2 pi / duration, the slowest content of one epoch's error)."""
-    out = {}
-    for variant, conf in conf_by_variant.items():
-        P, C, _ = st.plant_for(conf)
-        settings = st.RegressionSettings.from_conf(conf)
-        Q, _ = st.regression_for(settings, conf.stability.bandwidth)
-        band = (conf.stability.band_low, conf.stability.band_high)
-        w_low = np.array([2 * np.pi / settings.duration])
-        for a, b in grid:
-            K = st.learning_gain(a, b)
-            out[(variant, a, b)] = (st.gamma(P, C, K, Q, band),
-                                    float(np.abs(st.convergence_ratio(w_low, P, C, K, Q))[0]))
-    return out
+from cmpx.analysis.compose import OverrideError, compose_conf  # noqa: E402
+from cmpx.analysis.grid import (  # noqa: E402
+    EARLY,
+    GROWING,
+    VARIANTS,
+    margins_for,
+    simulate,
+    summarize,
+    threshold_scores,
+)
+from cmpx.output.atomic import atomic_open  # noqa: E402
 
 
 def plot(summary: pd.DataFrame, path: Path) -> None:
@@ -240,7 +103,7 @@ def plot(summary: pd.DataFrame, path: Path) -> None:
         ax.set_xlabel(r"$\gamma$ (eq 19)")
         ax.set_ylabel(r"worst hole: $e_p$(last) / min $e_p$")
         ax.legend(fontsize=8)
-        rho = stats.spearmanr(s["gamma"], s["rebound_max"].replace(np.inf, 1e6)).statistic
+        rho = threshold_scores(s)[0]["spearman"]
         ax.set_title(f"rebound vs $\\gamma$ (Spearman {rho:.2f})")
         ax.grid(True, which="both", alpha=0.3)
         ax = row[2]
@@ -273,7 +136,8 @@ def plot(summary: pd.DataFrame, path: Path) -> None:
         ax.legend(fontsize=8)
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
     plt.close(fig)
 
 
@@ -283,19 +147,14 @@ def print_table(summary: pd.DataFrame) -> None:
             "rebound_max", "omega_error_median", "ratio_movement", "decay_early_median"]
     with pd.option_context("display.width", 200, "display.max_rows", 500):
         print(summary[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-    for variant, s in summary.groupby("variant", sort=False):
-        hit = ((s["gamma"] < 1) == (s["outcome"] == "converging")).mean()
-        rho = stats.spearmanr(s["gamma"], s["rebound_max"].replace(np.inf, 1e6)).statistic
-        conv = s["outcome"] == "converging"
-        best = max(((float(np.mean((s["gamma"] < g) == conv)), g)
-                    for g in np.unique(s["gamma"]) + 1e-9), key=lambda x: x[0])
-        print(f"{variant}: gamma < 1 at {int((s['gamma'] < 1).sum())}/{len(s)} grid points, "
-              f"converging at {int(conv.sum())}/{len(s)}; 'gamma < 1 <=> converging' right "
-              f"at {100 * hit:.0f} %; the best threshold, gamma < {best[1]:.3f}, right at "
-              f"{100 * best[0]:.0f} %; Spearman(gamma, rebound) = {rho:.2f}; "
-              f"converging gamma {s.loc[conv, 'gamma'].min():.3f}-"
-              f"{s.loc[conv, 'gamma'].max():.3f}, not converging "
-              f"{s.loc[~conv, 'gamma'].min():.3f}-{s.loc[~conv, 'gamma'].max():.3f}")
+    for r in threshold_scores(summary):
+        print(f"{r['variant']}: gamma < 1 at {r['below_one']}/{r['points']} grid points, "
+              f"converging at {r['converging']}/{r['points']}; 'gamma < 1 <=> converging' "
+              f"right at {100 * r['hit']:.0f} %; the best threshold, gamma < "
+              f"{r['best_threshold']:.3f}, right at {100 * r['best_hit']:.0f} %; "
+              f"Spearman(gamma, rebound) = {r['spearman']:.2f}; converging gamma "
+              f"{r['gamma_converging'][0]:.3f}-{r['gamma_converging'][1]:.3f}, not converging "
+              f"{r['gamma_other'][0]:.3f}-{r['gamma_other'][1]:.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -309,31 +168,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/stability"))
     ap.add_argument("--plot-only", action="store_true", help="redraw from <out>/grid.csv")
     args = ap.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
     if args.plot_only:
         summary = pd.read_csv(args.out / "grid.csv")
         plot(summary, args.out / "grid.png")
         print_table(summary)
         return 0
+    try:
+        confs = {v: compose_conf(["nthread=1", *VARIANTS[v], *args.overrides])
+                 for v in args.variants}
+    except OverrideError as exc:
+        print(f"stability_grid.py: error: {exc}", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     grid = [(float(a), float(b)) for a in args.alphas for b in args.betas]
-    confs = {v: compose_conf(["nthread=1", *VARIANTS[v], *args.overrides])
-             for v in args.variants}
     margins = margins_for(confs, grid)
-    curves, freqs = [], {}
-    for variant, conf in confs.items():
-        c, f = simulate(conf, grid, args.holes, args.epochs, variant)
-        curves.append(c)
-        freqs.update({(variant, *k): v for k, v in f.items()})
-    curves = pd.concat(curves, ignore_index=True)
-    parts = [summarize(curves[curves["variant"] == v],
-                       {k[1:]: x for k, x in freqs.items() if k[0] == v}, margins)
-             for v in confs]
+    parts, all_curves = [], []
+    for variant in confs:
+        curves, freq = simulate(["nthread=1", *VARIANTS[variant], *args.overrides], grid,
+                                args.holes, args.epochs, variant)
+        all_curves.append(curves)
+        parts.append(summarize(curves, freq, margins))
+    curves = pd.concat(all_curves, ignore_index=True)
     summary = pd.concat([p[0] for p in parts], ignore_index=True)
     holes = pd.concat([p[1] for p in parts], ignore_index=True)
-    curves.to_csv(args.out / "grid_epochs.csv", index=False, float_format="%.6g")
-    holes.to_csv(args.out / "grid_holes.csv", index=False, float_format="%.6g")
-    summary.to_csv(args.out / "grid.csv", index=False, float_format="%.6g")
+    args.out.mkdir(parents=True, exist_ok=True)
+    for frame, name in ((curves, "grid_epochs.csv"), (holes, "grid_holes.csv"),
+                        (summary, "grid.csv")):
+        with atomic_open(args.out / name, newline="") as f:
+            frame.to_csv(f, index=False, float_format="%.6g")
     plot(summary, args.out / "grid.png")
     print_table(summary)
     print(f"wall time {time.perf_counter() - start:.0f} s; outputs in {args.out}")

@@ -1,14 +1,21 @@
-"""experiments/long_run.py and experiments/deviations.py on a reduced task: their
-CSVs (and figures) are written and read back with the expected columns and rows."""
+"""The experiment scripts on a reduced task: long_run.py, deviations.py,
+calibrate_e_c.py write their CSVs, figures and READMEs, with the numbers the
+CSVs hold; bad input exits 2 before anything is written."""
 
+import numpy as np
 import pandas as pd
+import pytest
 from conftest import load_experiment
 
-QUICK = ["experiment=quick", "task.only=[0]", "log.mcap=false"]
+from cmpx.analysis.compose import compose_conf
+from cmpx.analysis.epochs import epochs_to_threshold
+
+QUICK = ["experiment=quick", "task.only=[0]", "log.mcap=false", "nthread=1"]
 
 
 long_run = load_experiment("long_run")
 deviations = load_experiment("deviations")
+calibrate_e_c = load_experiment("calibrate_e_c")
 
 
 def test_long_run_writes_curves_past_convergence(tmp_path):
@@ -18,7 +25,6 @@ def test_long_run_writes_curves_past_convergence(tmp_path):
     assert csv == tmp_path / "long_run_test.csv" and png.stat().st_size > 0
     back = pd.read_csv(csv)
     assert list(back.columns) == long_run.COLUMNS
-    assert len(back) == 3
     assert back["epoch"].tolist() == [1, 2, 3]
     assert (back["hole"] == 0).all() and (back["converged_at"] == 1).all()
     assert back["e_p"].tolist() == df["e_p"].tolist()
@@ -26,19 +32,57 @@ def test_long_run_writes_curves_past_convergence(tmp_path):
     row = summary.iloc[0]
     assert row["epochs_after"] == 2 and bool(row["stayed_below"])
     assert row["final"] == back["e_p"].iloc[-1]
-    assert "hole" in long_run.format_table(summary, 1e9, 2, 2, "test")
+
+
+def test_long_run_keeps_each_hole_to_its_convergence_plus_extra(tmp_path):
+    # e_c between the curve's values: converged at a later epoch, the rows end
+    # extra epochs after it, and the count follows the one rule
+    df, *_ = long_run.run([*QUICK, "learner.e_c=1e9"], [0], 3, tmp_path)
+    e_c = float(np.mean(df["e_p"].iloc[1:3]))  # met at epoch 2 or 3, not at 1
+    df, summary, csv, _ = long_run.run([*QUICK, f"learner.e_c={e_c}"], [0], 1, tmp_path)
+    back = pd.read_csv(csv)
+    conv = int(epochs_to_threshold(back["e_p"].to_numpy(), e_c)[0])
+    assert conv in (2, 3) and (back["converged_at"] == conv).all()
+    assert back["epoch"].tolist() == list(range(1, conv + 2))
 
 
 def test_long_run_main_never_converged(tmp_path, capsys):
     # e_c tiny: never converges, stops at max_epochs = 2
     out = tmp_path / "lr"
     assert long_run.main(["--holes", "0", "--extra-epochs", "3", "--out", str(out),
-                          "--overrides", *QUICK, "learner.e_c=1e-9",
+                          "--settings", "defaults", "--overrides", *QUICK, "learner.e_c=1e-9",
                           "learner.max_epochs=2"]) == 0
     back = pd.read_csv(out / "long_run.csv")
     assert len(back) == 2 and (back["converged_at"] == 0).all()
     assert (out / "long_run.png").exists()
+    assert not (out / "README.md").exists()  # only when every setting ran
     assert "never" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_long_run_readme_holds_the_printed_tables(tmp_path, capsys):
+    out = tmp_path / "lr"
+    assert long_run.main(["--holes", "0", "--extra-epochs", "1", "--tail", "2", "--out",
+                          str(out), "--overrides", *QUICK, "learner.max_epochs=2"]) == 0
+    printed = capsys.readouterr().out
+    readme = (out / "README.md").read_text()
+    for suffix in long_run.SETTINGS:
+        name = "long_run" + (f"_{suffix}" if suffix else "")
+        assert (out / f"{name}.csv").exists() and (out / f"{name}.png").exists()
+        final = pd.read_csv(out / f"{name}.csv")["e_p"].iloc[-1]
+        assert f"{final:7.2f}".strip() in readme
+    tables = [line for line in printed.splitlines() if not line.startswith(("wall", "wrote"))]
+    assert "\n".join(tables) in readme
+
+
+def test_bad_override_exits_2_before_writing(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert long_run.main(["--out", str(out), "--overrides", "learner.nope=1"]) == 2
+    assert deviations.main(["--out", str(out), "--overrides", "learner.max_epochs=x"]) == 2
+    assert long_run.main(["--out", str(out), "--holes", "99", "--overrides", *QUICK]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "nope" in err[0] and "max_epochs" in err[1] and "--holes" in err[2]
+    assert not out.exists()
 
 
 def test_deviations_writes_one_row_per_variant(tmp_path, capsys):
@@ -48,22 +92,53 @@ def test_deviations_writes_one_row_per_variant(tmp_path, capsys):
     assert list(summary.columns) == deviations.summary_columns()
     assert summary["variant"].tolist() == ["defaults", "uncapped_b5"]
     assert (summary["epochs_run"] == 2).all() and (summary["holes"] == 1).all()
-    from cmpx.config import default_conf
-
-    assert (summary["e_c"] == default_conf().learner.e_c).all()  # the frozen e_c, not the run's tiny one
+    e_c = compose_conf(QUICK).learner.e_c
+    assert (summary["e_c"] == e_c).all()  # the config's e_c: the run does not stop at it
     curves = pd.read_csv(tmp_path / "curves.csv")
     assert list(curves.columns) == deviations.CURVE_COLUMNS
     assert len(curves) == 2 * 1 * 2
     first = curves[curves["epoch"] == 1].set_index("variant")["e_p"]
     assert summary.set_index("variant")["e_p_mean_1"].to_dict() == first.to_dict()
+    for variant, g in curves.groupby("variant"):
+        count, ok = epochs_to_threshold(g.sort_values("epoch")["e_p"].to_numpy(), e_c)
+        row = summary.set_index("variant").loc[variant]
+        assert row["epochs_mean"] == count and row["converged"] == int(ok)
     assert (tmp_path / "deviations.png").stat().st_size > 0
+    assert not (tmp_path / "README.md").exists()  # only when every variant ran
     assert "uncapped_b5" in capsys.readouterr().out
 
 
-def test_epoch_counts_from_curves():
-    import numpy as np
+@pytest.mark.slow
+def test_deviations_readme_holds_the_printed_table(tmp_path, capsys):
+    assert deviations.main(["--epochs", "1", "--out", str(tmp_path), "--overrides", *QUICK]) == 0
+    readme = (tmp_path / "README.md").read_text()
+    summary = pd.read_csv(tmp_path / "deviations.csv")
+    assert summary["variant"].tolist() == list(deviations.VARIANTS)
+    table = deviations.format_table(summary)
+    assert table in readme and table in capsys.readouterr().out
 
-    wide = np.array([[30.0, 20.0, 10.0], [30.0, 25.0, 24.0], [10.0, np.nan, np.nan]])
-    epochs, converged = deviations.epochs_at(wide, 23.34)
-    assert epochs.tolist() == [2, 3, 1]
-    assert converged.tolist() == [True, False, True]
+
+def _epochs_csv(path, curves):
+    rows = [{"protocol": "learn", "hole": h, "epoch": e + 1, "e_p": v,
+             "mean_error_mm": 1e3 * v / 4001}
+            for h, c in enumerate(curves) for e, v in enumerate(c)]
+    pd.DataFrame(rows).to_csv(path, index=False)
+
+
+def test_calibrate_from_an_epochs_csv(tmp_path, capsys):
+    csv = tmp_path / "epochs.csv"
+    _epochs_csv(csv, np.arange(9.0, 1.0, -1.0)[None, :] + np.array([0, 1, 1, 2])[:, None])
+    assert calibrate_e_c.main(["--epochs-csv", str(csv)]) == 0
+    out = capsys.readouterr().out
+    assert "e_c = 6.5000 (any value in [6.0000, 7.0000)" in out
+    assert "mean epochs at e_c: 5.00 over 4 holes" in out
+    assert "steps" in out and "does NOT lie in [6.0000, 7.0000)" in out  # 23.59 is not
+
+
+def test_calibrate_rejects_a_run_that_stopped(tmp_path, capsys):
+    csv = tmp_path / "epochs.csv"
+    _epochs_csv(csv, [[9.0, 8.0, 7.0], [9.0, 8.0, 7.0]])
+    pd.read_csv(csv).iloc[:-1].to_csv(csv, index=False)  # hole 1 one epoch short
+    assert calibrate_e_c.main(["--epochs-csv", str(csv)]) == 2
+    err = capsys.readouterr().err
+    assert "stopped early" in err and "stop_at_e_c=false" in err and str(csv) in err

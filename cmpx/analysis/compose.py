@@ -1,0 +1,49 @@
+"""A validated config from Hydra overrides, composed as ``cmpx <command>`` composes it."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from cmpx.config import CmpxConf
+
+#: The Python package that holds the Hydra configs (``configs/`` in the source tree).
+CONFIG_MODULE = "cmpx.configs"
+
+
+class OverrideError(ValueError):
+    """An override that does not compose or validate; its message is one line
+    naming the key."""
+
+
+def compose_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:
+    """The config of ``cmpx <command> <overrides>``, as validated dataclasses.
+
+    Parameters
+    ----------
+    overrides : sequence of str
+        Hydra overrides (``key=value``, ``group=option``), as on the command line.
+    command : str
+        The primary config, ``configs/<command>.yaml``.
+
+    Returns
+    -------
+    CmpxConf
+        The composed and validated config (``hydra`` node left out).
+
+    Raises
+    ------
+    OverrideError
+        When an override does not parse, names no key, or gives a value the
+        schema or its range checks reject (one line).
+    """
+    from hydra import compose, initialize_config_module
+
+    from cmpx.cli import _one_line
+    from cmpx.config import register, to_conf
+
+    register()
+    with initialize_config_module(CONFIG_MODULE, version_base="1.3"):
+        try:
+            return to_conf(compose(command, overrides=list(overrides)))
+        except Exception as exc:  # Hydra's and OmegaConf's errors name the override
+            raise OverrideError(_one_line(exc)) from exc
