@@ -1,13 +1,11 @@
-"""A validated config from Hydra overrides, composed as ``cmpx <command>`` composes it."""
+"""A validated config from Hydra overrides, composed as ``cmpx <command>`` composes it
+(:func:`cmpx.config.default_conf`), with one-line errors."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 from cmpx.config import CmpxConf
-
-#: The Python package that holds the Hydra configs (``configs/`` in the source tree).
-CONFIG_MODULE = "cmpx.configs"
 
 
 class OverrideError(ValueError):
@@ -36,14 +34,10 @@ def compose_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxC
         When an override does not parse, names no key, or gives a value the
         schema or its range checks reject (one line).
     """
-    from hydra import compose, initialize_config_module
-
     from cmpx.cli import _one_line
-    from cmpx.config import register, to_conf
+    from cmpx.config import default_conf
 
-    register()
-    with initialize_config_module(CONFIG_MODULE, version_base="1.3"):
-        try:
-            return to_conf(compose(command, overrides=list(overrides)))
-        except Exception as exc:  # Hydra's and OmegaConf's errors name the override
-            raise OverrideError(_one_line(exc)) from exc
+    try:
+        return default_conf(overrides, command)
+    except Exception as exc:  # Hydra's and OmegaConf's errors name the override
+        raise OverrideError(_one_line(exc)) from exc
