@@ -25,6 +25,7 @@ MuJoCo is imported only inside :func:`identify_plant` and
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import json
@@ -65,6 +66,14 @@ _METHOD_MODULES = ("cmpx.stability.lti", "cmpx.stability.fit", "cmpx.stability.i
 _PLANT_MODULES = (*_METHOD_MODULES, "cmpx.control.impedance", "cmpx.sim.batch")
 _REGRESSION_MODULES = (*_METHOD_MODULES, "cmpx.primitives.basis",
                        "cmpx.primitives.regression", "cmpx.primitives.torque_primitive")
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> tuple[tuple[str, str], ...]:
+    """:func:`cmpx.provenance.library_versions`, looked up once per process
+    (reading the installed packages' metadata takes a noticeable fraction of a
+    second, and the learning commands' check computes two keys)."""
+    return tuple(library_versions().items())
 
 
 def _source_digest(modules: tuple[str, ...]) -> str:
@@ -213,7 +222,7 @@ def regression_key(settings: RegressionSettings, bandwidth: float,
         source of the code that computes Q.
     """
     text = json.dumps({**asdict(settings), "bandwidth": float(bandwidth), "seed": int(seed),
-                       **library_versions(), "code": _source_digest(_REGRESSION_MODULES)},
+                       **dict(_versions()), "code": _source_digest(_REGRESSION_MODULES)},
                       sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -319,8 +328,7 @@ def plant_fingerprint(conf: CmpxConf, model=None) -> str:
             "hole": _hole(conf).tolist(), "axis": st.axis, "amplitude": st.amplitude,
             "bandwidth": st.bandwidth,
             "chirp": [st.chirp_duration, st.chirp_f0, st.chirp_f1],
-            **library_versions(),
-            "code": _source_digest(_PLANT_MODULES)}
+            **dict(_versions()), "code": _source_digest(_PLANT_MODULES)}
     h = hashlib.sha256(buf.tobytes())
     h.update(json.dumps(keys, sort_keys=True).encode())
     return h.hexdigest()[:16]
