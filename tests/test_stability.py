@@ -17,8 +17,7 @@ from cmpx.config import (
     default_conf,
     validate,
 )
-from cmpx.stability import criterion
-from cmpx.stability import store
+from cmpx.stability import criterion, store
 
 TF = st.TransferFunction
 CONF = default_conf()
@@ -253,8 +252,8 @@ def test_the_check_round_trips_through_the_disk_cache(cache, monkeypatch):
     first = st.check(CONF)
     assert first.source == "identified"
     files = sorted(p.name for p in (cache / "stability").iterdir())
-    assert files == [f"plant-{st.plant_fingerprint(CONF)}.json",
-                     f"regression-{st.regression_key(st.RegressionSettings.from_conf(CONF), 50.0)}.json"]
+    q_key = st.regression_key(st.RegressionSettings.from_conf(CONF), CONF.stability.bandwidth)
+    assert files == [f"plant-{st.plant_fingerprint(CONF)}.json", f"regression-{q_key}.json"]
     entry = json.loads((cache / "stability" / files[0]).read_text())
     assert entry["kind"] == "plant" and entry["closed_loop"]["num"] == [36.0]
     assert (cache / "stability" / files[0]).stat().st_mode & 0o077 == 0

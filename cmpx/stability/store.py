@@ -26,8 +26,8 @@ from typing import Any
 
 from cmpx.cache import UntrustedCacheError, check_trusted, trusted_cache_dir
 from cmpx.output.atomic import atomic_open
-from cmpx.stability.fit import Fit
 from cmpx.provenance import library_versions
+from cmpx.stability.fit import Fit
 from cmpx.stability.identify import RegressionSettings
 from cmpx.stability.lti import TransferFunction
 
