@@ -12,7 +12,7 @@ gamma of eq 19 for the configured gains (learner.alpha_t, beta_t) with each Q
 * ``plant.png`` -- the identified closed loop T = P/(1 + PC) against the
   measured frequency response, and its held-out validation in time;
 * ``identification.json`` -- every coefficient, fit and gamma, and under
-  ``cache`` the keys and models it cached.
+  ``cache`` the keys of P and of the configuration's own Q with their models.
 
 P and every Q identified are cached in the user cache directory
 (:mod:`cmpx.stability.store`), where ``cmpx learn``, ``loo`` and ``expand``
@@ -184,11 +184,33 @@ def _save(fig, path: Path, dpi: int) -> None:
 
 
 def _roots(r: np.ndarray) -> str:
+    """Roots as short text, conjugate pairs with their imaginary parts."""
     return ", ".join(f"{z.real:.3g}" if abs(z.imag) < 1e-9 else f"{z.real:.3g}{z.imag:+.3g}j"
                      for z in r)
 
 
 def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
+    """The paper's Fig. 1: |E_i/E_{i-1}| of eq 18 in dB over omega, one curve per Q.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The PNG to write.
+    w : ndarray, shape (m,)
+        Frequencies [rad/s].
+    ratios : dict of str to ndarray, shape (m,)
+        The ratio's magnitude per Q.
+    margins : dict of str to Margin
+        gamma of eq 19 per Q.
+    qs : dict
+        name -> (label, Fit or None, Q), as in :func:`run`.
+    band : (float, float)
+        The band Omega [rad/s], shaded.
+    lc : LearnerConf
+        For alpha_t and beta_t in the title.
+    measured : (ndarray, dict of str to ndarray)
+        Frequencies [rad/s] and the ratio's magnitude with T measured (no model).
+    """
     fig, ax = plt.subplots(figsize=(8, 5.6))
     styles = {"paper_eq20": ("k", "-"), "ours_capped": ("C0", "-"),
               "ours_uncapped": ("C3", "--"), "ours_paper_settings": ("C2", ":")}
@@ -219,6 +241,15 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
 
 
 def _q_bode(out_dir: Path, qs) -> None:
+    """``q_bode.png`` and ``q_bode.csv``: |Q| and its phase [deg] over 0.1-1000 rad/s.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+        The run directory.
+    qs : dict
+        name -> (label, Fit or None, Q), as in :func:`run`.
+    """
     w = np.logspace(-1, 3, 600)
     cols = {"omega": w}
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -242,6 +273,15 @@ def _q_bode(out_dir: Path, qs) -> None:
 
 
 def _plant_figure(path, plant: st.PlantIdentification) -> None:
+    """``plant.png``: the fitted T against its measured frequency response (Welch),
+    and the model against the simulated robot on the held-out random force.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The PNG to write.
+    plant : PlantIdentification
+    """
     dt = plant.t[1] - plant.t[0]
     T = plant.closed_loop.tf
     fig, axes = plt.subplots(3, 1, figsize=(7, 8))
