@@ -115,7 +115,7 @@ REFUSED = {
 }
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def scene():
     import numpy as np
 
@@ -162,6 +162,7 @@ def test_a_cache_others_could_write_is_refused(setup, tmp_path, monkeypatch, fre
     assert sorted(p.name for p in path.parent.iterdir()) == before
 
 
+@pytest.mark.slow  # a fresh interpreter
 def test_engine_native_exits_2_from_the_command_line(cmpx, tmp_path):
     cache_path = tmp_path / "shared-cache"
     cache_path.mkdir()
@@ -174,6 +175,7 @@ def test_engine_native_exits_2_from_the_command_line(cmpx, tmp_path):
     assert not (cmpx.cwd / "run").exists()
 
 
+@pytest.mark.slow  # a build from scratch
 @pytest.mark.skipif(native._compiler() is None, reason="no C compiler")
 def test_the_users_own_cache_builds_and_loads(tmp_path, monkeypatch, fresh):
     d = tmp_path / "home" / ".cache" / "cmpx"

@@ -270,6 +270,7 @@ def test_a_mirror_that_differs_from_the_library_is_refused(change):
         native.check_layout(native.load(), _mirror(fields))
 
 
+@pytest.mark.slow  # a build from scratch
 def test_a_stale_mirror_of_a_changed_loop_c_is_not_loaded(tmp_path, monkeypatch):
     """loop.c's fields reordered, the Python side not regenerated: the
     library builds (every name exists) and is refused at load."""
