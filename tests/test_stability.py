@@ -350,6 +350,7 @@ REDUCED = ["stability.chirp_duration=2.0", "stability.chirp_f0=0.5", "task.t_app
            "task.t_insert=0.8", "task.t_hold=0.2", "nthread=1"]
 
 
+@pytest.mark.slow
 def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path):
     from conftest import run_cmpx
 
