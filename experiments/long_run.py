@@ -55,13 +55,13 @@ __all__ = ["COLUMNS", "SUMMARY_COLUMNS", "main", "run"]
 
 README = """# Long-run behaviour: {extra} epochs past convergence
 
-Written by `{command}` (this file included), at holes {holes}, e_c = {e_c:g}:
-each hole learned from an empty database and, after its first e_p <= e_c,
-{extra} epochs more (`learner.stop_at_e_c=false`). Each CSV row: one epoch of
-one hole (e_p, max error, final depth, max contact force, the RMS of the 1-10 Hz
-tracking error "osc", its frequency, max |tau_f|, saturated steps); each PNG:
-e_p per hole (star: convergence, cross: peg not inserted) above the
-oscillation. The tables the script printed:
+Written by `{command}` (this file included),
+at holes {holes}, e_c = {e_c:g}: each hole learned from an empty database
+and, after its first e_p <= e_c, {extra} epochs more (`learner.stop_at_e_c=false`).
+Each CSV row: one epoch of one hole (e_p, max error, final depth, max contact
+force, the RMS of the 1-10 Hz tracking error "osc", its frequency, max |tau_f|,
+saturated steps); each PNG: e_p per hole (star: convergence, cross: peg not
+inserted) above the oscillation. The tables the script printed:
 
 ```
 {printed}
