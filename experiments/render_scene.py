@@ -41,6 +41,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cmpx.config import CmpxConf, default_conf  # noqa: E402
+from cmpx.output.atomic import atomic_open  # noqa: E402
 from cmpx.sim import HOLE_BODY, START_KEY, build_scene  # noqa: E402
 from cmpx.sim.scene import block_half_widths, layout_centre, table_z  # noqa: E402
 
@@ -228,7 +229,8 @@ def _save_with_captions(path: Path, image: np.ndarray, inset: bool) -> None:
                  "top view, robot hidden: x right, y up", ha="right", va="bottom",
                  fontsize=8, bbox=box)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format=Path(path).suffix.lstrip(".") or "png", dpi=dpi)
     plt.close(fig)
 
 
@@ -274,7 +276,8 @@ def plot_holes_top(path: Path, holes=None, conf: CmpxConf = CONF,
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format=path.suffix.lstrip(".") or "png")
     plt.close(fig)
     return path
 

@@ -109,3 +109,23 @@ def test_calibrate_brackets_the_target_mean():
     # it (at epoch 8) and the others count E = 8, the learner's convention (not E + 1)
     e_c, mean, lo, hi = calibrate(curves, target=50.0)
     assert lo == 2.0 and mean == 8.0
+
+
+def test_per_hole_learning_gains_equal_separate_runs(setup):
+    # one batch, the same hole at two beta_t (the stability grid's use), against
+    # one run at each gain set in the config: the same numbers bit for bit
+    import dataclasses
+
+    from cmpx.execution import LearningGains
+
+    conf = dataclasses.replace(setup.conf, learner=dataclasses.replace(
+        setup.conf.learner, stop_at_e_c=False, max_epochs=2))
+    both = dataclasses.replace(setup, conf=conf)
+    zeros = np.zeros((2, conf.learner.n_kernels, setup.model.nu))
+    gains = LearningGains(np.array([[20.0], [20.0]]), np.array([[20.0], [5.0]]))
+    together = learn_holes(both, [0, 0], zeros, "zero", learning=gains)
+    for result, beta in zip(together, (20.0, 5.0), strict=True):
+        alone = dataclasses.replace(both, learning=LearningGains(20.0, beta))
+        (ref,) = learn_holes(alone, [0], zeros[:1], "zero")
+        assert result.e_p == ref.e_p and np.array_equal(result.weights, ref.weights)
+    assert together[0].e_p != together[1].e_p  # the gains did reach the simulations
