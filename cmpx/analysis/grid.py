@@ -247,7 +247,9 @@ def threshold_scores(summary: pd.DataFrame) -> list[dict]:
     for variant, s in summary.groupby("variant", sort=False):
         conv = s["outcome"] == "converging"
         hit = float(((s["gamma"] < 1) == conv).mean())
-        rho = stats.spearmanr(s["gamma"], s["rebound_max"].replace(np.inf, 1e6)).statistic
+        rebound = s["rebound_max"].replace(np.inf, 1e6)
+        rho = (stats.spearmanr(s["gamma"], rebound).statistic  # undefined when constant
+               if s["gamma"].nunique() > 1 and rebound.nunique() > 1 else np.nan)
         best = max(((float(np.mean((s["gamma"] < g) == conv)), g)
                     for g in np.unique(s["gamma"]) + 1e-9), key=lambda x: x[0])
         out.append({"variant": variant, "points": len(s), "below_one": int((s["gamma"] < 1).sum()),
