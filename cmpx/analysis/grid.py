@@ -40,24 +40,60 @@ EPOCH_COLUMNS = ["variant", "alpha_t", "beta_t", "hole", "epoch", "e_p", "satura
 
 
 def classify(e_p: np.ndarray, failed: bool) -> str:
-    """A hole's outcome from its e_p curve (E,): see the module's docstring."""
+    """A hole's outcome (see the module's docstring).
+
+    Parameters
+    ----------
+    e_p : ndarray, shape (E,)
+        e_p of eq 21 per epoch [m summed over steps]; NaN after a failure.
+    failed : bool
+        A simulation of the hole failed.
+
+    Returns
+    -------
+    str
+        ``converging``, ``growing`` or ``diverged``.
+    """
     if failed or not np.all(np.isfinite(e_p)) or e_p[-1] >= e_p[0]:
         return "diverged"
     return "growing" if e_p[-1] > GROWING * e_p.min() else "converging"
 
 
 def growth_factor(e_p: np.ndarray, tail: int = TAIL) -> float:
-    """exp of the least-squares slope of log e_p over the last ``tail`` epochs.
+    """The late growth factor of e_p per epoch.
 
-    A mode that grows by gamma per epoch and dominates the error gives about
-    gamma; NaN with fewer than 2 epochs.
+    Parameters
+    ----------
+    e_p : ndarray, shape (E,)
+    tail : int
+        The last epochs fitted.
+
+    Returns
+    -------
+    float
+        exp of the least-squares slope of log e_p over the last ``tail``
+        epochs: a mode that grows by gamma per epoch and dominates the error
+        gives about gamma; NaN with fewer than 2 epochs.
     """
     y = np.log(np.maximum(e_p[-tail:], 1e-12))
     return float(np.exp(np.polyfit(np.arange(len(y)), y, 1)[0])) if len(y) > 1 else np.nan
 
 
 def decay_early(e_p: np.ndarray, epochs: int = EARLY) -> float:
-    """Geometric-mean factor per epoch by which e_p falls over the first ``epochs``."""
+    """The early decay factor of e_p per epoch.
+
+    Parameters
+    ----------
+    e_p : ndarray, shape (E,)
+    epochs : int
+        The first epochs taken.
+
+    Returns
+    -------
+    float
+        The geometric-mean factor per epoch by which e_p falls over the first
+        ``epochs`` (compared with |E_i / E_{i-1}| of eq 18); NaN with fewer than 2.
+    """
     n = min(epochs, len(e_p))
     return float((e_p[n - 1] / e_p[0]) ** (1.0 / (n - 1))) if n > 1 else np.nan
 
