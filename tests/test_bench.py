@@ -6,6 +6,7 @@ import csv
 import dataclasses
 
 import numpy as np
+import pytest
 
 from cmpx.config import default_conf
 from cmpx.execution import LearningGains, execute
@@ -19,6 +20,7 @@ CONF = default_conf()
 HOLES = np.asarray(CONF.task.holes)
 
 
+@pytest.mark.slow
 def test_bench_runs_and_writes_the_csv(cmpx):
     out = cmpx("bench", "bench.sizes=[2,4]", "bench.steps=40", "bench.naive_steps=5",
                "bench.repeats=1", "nthread=1", "task.only=[0,6]")

@@ -24,6 +24,7 @@ def test_unknown_command_exits_2_with_one_line(cmpx):
     assert "learn" in out.stderr  # names the valid ones
 
 
+@pytest.mark.slow
 def test_cfg_job_prints_the_composed_config(cmpx):
     out = cmpx("learn", "--cfg", "job")
     assert out.returncode == 0, out.stderr
@@ -36,6 +37,7 @@ def test_cfg_job_prints_the_composed_config(cmpx):
     assert not (cmpx.cwd / "results").exists()
 
 
+@pytest.mark.slow
 def test_group_option_and_experiment_compose(cmpx):
     out = cmpx("loo", "controller=stiff", "experiment=quick", "seed=3", "--cfg", "job")
     assert out.returncode == 0, out.stderr
@@ -85,6 +87,7 @@ BAD_COLLIDE = [(["collide.hole=13"], "out of range for 13 holes"),
                (["collide.hole=-1"], "must be >= 0")]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("overrides", "key"), BAD, ids=[b[1] + ":" + b[0][-1] for b in BAD])
 def test_bad_input_exits_2_with_one_line_naming_the_key(overrides, key, capsys, tmp_path,
                                                         monkeypatch):
@@ -108,6 +111,7 @@ def test_collide_hole_is_checked_before_any_output(overrides, reason, capsys, tm
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_typo_in_a_group_file_is_caught(cmpx, tmp_path):
     user = tmp_path / "myconf" / "learner"
     user.mkdir(parents=True)
@@ -130,6 +134,7 @@ def test_typo_in_a_group_file_is_caught(cmpx, tmp_path):
     assert learner["n_kernels"] == 30 and learner["forgetting"] == 0.995
 
 
+@pytest.mark.slow
 def test_traceback_only_when_asked(cmpx):
     out = cmpx("learn", "learner.forgetting=2", env={"HYDRA_FULL_ERROR": "1"})
     assert out.returncode != 0
@@ -194,6 +199,7 @@ def test_writable_run_dir_passes_and_is_left_untouched(tmp_path):
     assert list(existing.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_cfg_job_writes_nothing_so_any_run_dir_will_do(cmpx):
     out = cmpx("learn", "hydra.run.dir=/proc/x", "--cfg", "job")
     assert out.returncode == 0, out.stderr

@@ -93,6 +93,7 @@ def test_a_short_run_hits_the_obstacle(model, reference):
     assert ex.log["p"][0, -1, 0] + CONF.task.peg_size / 2 < face[0] + 0.002
 
 
+@pytest.mark.slow
 def test_a_softer_controller_pushes_less_on_the_same_obstacle(model, reference):
     _, soft = _hit(model, reference, COMPLIANT)
     _, stiff = _hit(model, reference, STIFF_GAINS)
@@ -140,6 +141,7 @@ REDUCED = ["task.t_approach=1.0", "task.t_insert=0.8", "task.t_hold=0.2",
            "collide.max_epochs=2", "collide.stiff_kp_pos=[2500.0,5000.0]", "nthread=1"]
 
 
+@pytest.mark.slow
 def test_collide_command_writes_its_table_and_figure(tmp_path):
     from conftest import run_cmpx
 

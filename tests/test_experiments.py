@@ -18,6 +18,7 @@ deviations = load_experiment("deviations")
 calibrate_e_c = load_experiment("calibrate_e_c")
 
 
+@pytest.mark.slow
 def test_long_run_writes_curves_past_convergence(tmp_path):
     # e_c huge: converged at epoch 1, then 2 epochs more
     df, summary, csv, png = long_run.run([*QUICK, "learner.e_c=1e9"], [0], 2, tmp_path,
@@ -34,6 +35,7 @@ def test_long_run_writes_curves_past_convergence(tmp_path):
     assert row["final"] == back["e_p"].iloc[-1]
 
 
+@pytest.mark.slow
 def test_long_run_keeps_each_hole_to_its_convergence_plus_extra(tmp_path):
     # e_c between the curve's values: converged at a later epoch, the rows end
     # extra epochs after it, and the count follows the one rule
@@ -46,6 +48,7 @@ def test_long_run_keeps_each_hole_to_its_convergence_plus_extra(tmp_path):
     assert back["epoch"].tolist() == list(range(1, conv + 2))
 
 
+@pytest.mark.slow
 def test_long_run_main_never_converged(tmp_path, capsys):
     # e_c tiny: never converges, stops at max_epochs = 2
     out = tmp_path / "lr"
@@ -85,6 +88,7 @@ def test_bad_override_exits_2_before_writing(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_deviations_writes_one_row_per_variant(tmp_path, capsys):
     assert deviations.main(["--variants", "defaults", "uncapped_b5", "--epochs", "2",
                             "--out", str(tmp_path), "--overrides", *QUICK]) == 0

@@ -124,7 +124,35 @@ def saved(monkeypatch) -> list[Figure]:
     return figures
 
 
-def test_fig5_table_summary_and_png(runs, tmp_path, capsys):
+def _assert_fig5_draws_the_table(saved: list[Figure], table: pd.DataFrame) -> None:
+    """One bar per table row at its mean with mean -/+ SE error bars, and the paper's
+    value beside each."""
+    (figure,) = saved
+    (ax,) = figure.axes
+    (bars,) = [c for c in ax.containers if isinstance(c, BarContainer)]
+    assert len(bars) == len(table) == 4
+    heights = [bar.get_height() for bar in bars]
+    assert heights == pytest.approx(table["mean_epochs"].tolist(), rel=1e-12)
+    assert [bar.get_x() + bar.get_width() / 2 for bar in bars] == pytest.approx(range(4))
+    # the error bars: one vertical segment per bar, mean -/+ SE
+    errors = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+    ours = errors[0]
+    segments = ours.lines[2][0].get_segments()
+    assert len(segments) == len(table)
+    for seg, mean, se in zip(segments, table["mean_epochs"], table["se_epochs"], strict=True):
+        assert seg[:, 1] == pytest.approx([mean - se, mean + se], rel=1e-12)
+    # the paper's values: one diamond per bar, at the middle of its range
+    diamonds = [line for line in ax.lines if line.get_marker() == "D"]
+    assert len(diamonds) == len(errors) - 1 == 4
+    expected = {"learn": 5.0, "loo": 2.0, "expand": 2.5}
+    for line, x, protocol in zip(diamonds, range(4), table["protocol"], strict=True):
+        assert line.get_xdata().tolist() == pytest.approx([x + 0.2])
+        assert line.get_ydata().tolist() == pytest.approx([expected[protocol]])
+    assert [t.get_text().split("\n")[0] for t in ax.get_xticklabels()] == [
+        "(a) without", "(b) leave-one-out,", "(b) leave-one-out,", "(c) gradually building"]
+
+
+def test_fig5_table_summary_and_png(runs, tmp_path, capsys, saved):
     out = tmp_path / "figs"
     assert fig5.main([*runs, "--out", str(out)]) == 0
     printed = capsys.readouterr().out
@@ -159,10 +187,12 @@ def test_fig5_table_summary_and_png(runs, tmp_path, capsys):
     assert len(summary) == 32  # 4 groups x 2 seeds x 4 holes
     pd.testing.assert_frame_equal(summary, given)  # all rows, cells as written
     _assert_png(out / "fig5.png")
+    _assert_fig5_draws_the_table(saved, table)
 
 
-def test_fig5_single_seed_pooled_se(tmp_path):
-    """One seed: SE over the holes only; a single-row group has no SE (NaN)."""
+def test_fig5_single_seed_pooled_se(tmp_path, saved):
+    """One seed: SE over the holes only; a single-row group has no SE (NaN), and no
+    error bar. Two groups in, two bars out."""
     rows = _rows("learn", "zero", 0) + _rows("loo", "gpr", 0)[:1]
     path = _write(tmp_path / "one.csv", rows)
     out = tmp_path / "out"
@@ -173,55 +203,21 @@ def test_fig5_single_seed_pooled_se(tmp_path):
     assert learn["se_epochs"] == pytest.approx(statistics.stdev([5, 6, 4, 5]) / 2)
     assert np.isnan(table[table["protocol"] == "loo"].iloc[0]["se_epochs"])
     _assert_png(out / "fig5.png")
-
-
-def test_fig5_draws_one_bar_per_table_row_and_the_paper_markers(runs, tmp_path, saved):
-    out = tmp_path / "figs"
-    assert fig5.main([*runs, "--out", str(out)]) == 0
-    (figure,) = saved
-    (ax,) = figure.axes
-    table = pd.read_csv(out / "table.csv", keep_default_na=False)
+    (ax,) = saved[0].axes
     (bars,) = [c for c in ax.containers if isinstance(c, BarContainer)]
-    assert len(bars) == len(table) == 4
-    heights = [bar.get_height() for bar in bars]
-    assert heights == pytest.approx(table["mean_epochs"].tolist(), rel=1e-12)
-    assert [bar.get_x() + bar.get_width() / 2 for bar in bars] == pytest.approx(range(4))
-    # the error bars: one vertical segment per bar, mean -/+ SE
-    errors = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
-    ours = errors[0]
+    assert [bar.get_height() for bar in bars] == pytest.approx([5.0, 2.0])
+    ours = next(c for c in ax.containers if isinstance(c, ErrorbarContainer))
     segments = ours.lines[2][0].get_segments()
-    assert len(segments) == len(table)
-    for seg, mean, se in zip(segments, table["mean_epochs"], table["se_epochs"], strict=True):
-        assert seg[:, 1] == pytest.approx([mean - se, mean + se], rel=1e-12)
-    # the paper's values: one diamond per bar, at the middle of its range
-    diamonds = [line for line in ax.lines if line.get_marker() == "D"]
-    assert len(diamonds) == len(errors) - 1 == 4
-    expected = {"learn": 5.0, "loo": 2.0, "expand": 2.5}
-    for line, x, protocol in zip(diamonds, range(4), table["protocol"], strict=True):
-        assert line.get_xdata().tolist() == pytest.approx([x + 0.2])
-        assert line.get_ydata().tolist() == pytest.approx([expected[protocol]])
-    assert [t.get_text().split("\n")[0] for t in ax.get_xticklabels()] == [
-        "(a) without", "(b) leave-one-out,", "(b) leave-one-out,", "(c) gradually building"]
+    assert [seg[1, 1] - seg[0, 1] for seg in segments] == pytest.approx(
+        [2 * learn["se_epochs"], 0.0])
 
 
-def test_fig5_bars_follow_the_csv_given(tmp_path, saved):
-    """Two groups in, two bars out (the figure is not a fixed drawing)."""
-    path = _write(tmp_path / "two.csv", _rows("learn", "zero", 0) + _rows("loo", "mean", 0))
-    assert fig5.main([str(path), "--out", str(tmp_path / "out")]) == 0
-    (bars,) = [c for c in saved[0].axes[0].containers if isinstance(c, BarContainer)]
-    assert [bar.get_height() for bar in bars] == pytest.approx([5.0, 3.0])  # 20/4, 12/4
-
-
-def test_fig4_png(runs, tmp_path, capsys):
+def test_fig4_png_draws_each_hole_of_each_panel_with_its_epochs(runs, tmp_path, capsys, saved):
     out = tmp_path / "figs"
     assert fig4.main([*runs, "--out", str(out)]) == 0
     assert capsys.readouterr().out.strip().endswith("fig4.png")
     _assert_png(out / "fig4.png")
     assert sorted(p.name for p in out.iterdir()) == ["fig4.png"]
-
-
-def test_fig4_draws_each_hole_of_each_panel_with_its_epochs(runs, tmp_path, saved):
-    assert fig4.main([*runs, "--out", str(tmp_path / "figs")]) == 0
     (figure,) = saved
     panels = figure.axes[:3]  # the fourth is the colour bar
     assert len(figure.axes) == 4

@@ -73,16 +73,19 @@ def test_offset_dominates_spread(data):
     assert np.abs(W.mean(axis=0)).mean() > 10 * _spread(W)  # a large common part
 
 
+@pytest.mark.slow
 def test_gpr_recovers_smooth_map_leave_one_out(loo):
     # Measured 0.064; the tips of the diamond (extrapolation) dominate it.
     assert loo["gpr"] < 0.15
 
 
+@pytest.mark.slow
 def test_lwr_recovers_smooth_map_leave_one_out(loo):
     # Measured 0.23: an affine local fit misses the curvature the GP captures.
     assert loo["lwr"] < 0.4
 
 
+@pytest.mark.slow
 def test_mean_baseline_is_worse_than_gpr(loo):
     # The mean ignores c: its LOO error is the spread itself (~1.08 with L = 12).
     assert loo["mean"] > 0.9
@@ -98,6 +101,7 @@ def test_gpr_interpolates_between_holes(data):
     assert err < 0.05 * _spread(W)
 
 
+@pytest.mark.slow
 def test_gpr_std_small_at_data_and_grows_away(data):
     C, W, _ = data
     gen = GPRGeneralizer().fit(C, W)
@@ -112,6 +116,7 @@ def test_gpr_std_small_at_data_and_grows_away(data):
     assert far[-1] > s  # far from H the GP is back to its prior: no better than the mean
 
 
+@pytest.mark.slow
 def test_gpr_latent_std_excludes_noise(data):
     C, W, _ = data
     noisy = GPRGeneralizer().fit(C, W).predict(C, return_std=True)[1]
@@ -119,6 +124,7 @@ def test_gpr_latent_std_excludes_noise(data):
     assert np.all(latent <= noisy + 1e-12) and latent.mean() < noisy.mean()
 
 
+@pytest.mark.slow
 def test_gpr_same_seed_same_prediction(data):
     C, W, _ = data
     q = C0 + np.array([[0.03, -0.02], [0.12, 0.0]])
@@ -130,6 +136,7 @@ def test_gpr_same_seed_same_prediction(data):
     np.testing.assert_array_equal(a_s, b_s)
 
 
+@pytest.mark.slow
 def test_gpr_bound_notice_is_silenced_locally_and_recorded():
     C = DIAMOND
     W = SmoothMap(k=4)(C)  # noise-free: the WhiteKernel ends on its lower bound
@@ -209,6 +216,7 @@ def _tp_database(with_dmp=True):
     return db
 
 
+@pytest.mark.slow
 def test_estimate_initial_leave_one_out_on_a_database():
     db = _tp_database()
     errs = []
@@ -238,6 +246,7 @@ def test_estimate_initial_empty_database_is_zero():
     assert all(np.all(a == 0) for a in est)
 
 
+@pytest.mark.slow
 def test_gpr_warns_when_the_selected_optimum_is_not_stationary(data, monkeypatch):
     from cmpx.database import generalize as gen_mod
 
@@ -256,6 +265,7 @@ def test_gpr_warns_when_the_selected_optimum_is_not_stationary(data, monkeypatch
     assert not any(run["stationary"] for run in gen.optimizer_runs_)
 
 
+@pytest.mark.slow
 def test_gpr_abnormal_stop_at_a_stationary_point_does_not_warn():
     # Noise-free DMP-like weights: sklearn's own optimiser reports "ABNORMAL" line
     # searches here although the optimum is reached (see GPRGeneralizer._optimize).

@@ -179,6 +179,7 @@ def test_without_a_compiler_auto_falls_back_to_numpy(scene, tmp_path, monkeypatc
     assert not list(tmp_path.glob("*.so"))
 
 
+@pytest.mark.slow
 def test_the_library_is_built_once_into_the_cache(tmp_path, monkeypatch):
     monkeypatch.setattr(native, "_state", {})
     monkeypatch.setenv("CMPX_CACHE_DIR", str(tmp_path))
@@ -191,6 +192,7 @@ def test_the_library_is_built_once_into_the_cache(tmp_path, monkeypatch):
     assert built[0].stat().st_mtime_ns == stamp and len(list(tmp_path.iterdir())) == 1
 
 
+@pytest.mark.slow
 def test_engine_is_checked_at_start(cmpx):
     out = cmpx("learn", "engine=fortran")
     assert out.returncode == 2

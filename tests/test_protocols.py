@@ -26,6 +26,7 @@ def learn_run(tmp_path_factory):
     return out, done
 
 
+@pytest.mark.slow
 def test_learn_writes_its_output_files(learn_run):
     out, done = learn_run
     for name in ("epochs.csv", "summary.csv", "database.npz", "run.mcap", ".hydra/config.yaml"):
@@ -36,6 +37,7 @@ def test_learn_writes_its_output_files(learn_run):
     assert "stability (eq 19): " in (out / "learn.log").read_text()
 
 
+@pytest.mark.slow
 def test_epoch_counts_follow_the_epochs_table(learn_run):
     out, _ = learn_run
     epochs = pd.read_csv(out / "epochs.csv")
@@ -59,6 +61,7 @@ def test_epoch_counts_follow_the_epochs_table(learn_run):
     assert np.all(last < 0.8 * first)
 
 
+@pytest.mark.slow
 def test_mcap_messages_match_the_epochs_table(learn_run):
     out, _ = learn_run
     epochs = pd.read_csv(out / "epochs.csv")
@@ -82,6 +85,7 @@ def test_mcap_messages_match_the_epochs_table(learn_run):
     assert np.allclose(js["t"][: 2 * LOGGED : 2], np.arange(LOGGED) * 0.02)
 
 
+@pytest.mark.slow
 def test_database_holds_the_converged_tps(learn_run):
     out, _ = learn_run
     summary = pd.read_csv(out / "summary.csv")
@@ -93,6 +97,7 @@ def test_database_holds_the_converged_tps(learn_run):
     assert db.w_q.shape[1:] == (3, 25)  # the holes' position DMPs
 
 
+@pytest.mark.slow
 def test_loo_from_a_database_file(learn_run, cmpx):
     out, _ = learn_run
     run = cmpx.cwd / "loo"
@@ -104,6 +109,7 @@ def test_loo_from_a_database_file(learn_run, cmpx):
     assert (summary["initial"] != "zero").all() or len(Database.load(out / "database.npz")) < 2
 
 
+@pytest.mark.slow
 def test_loo_learns_its_database_first_without_one(cmpx):
     run = cmpx.cwd / "loo"
     done = cmpx("loo", *TINY, "log.mcap=false", f"hydra.run.dir={run}")
@@ -113,6 +119,7 @@ def test_loo_learns_its_database_first_without_one(cmpx):
     assert not (run / "run.mcap").exists()
 
 
+@pytest.mark.slow
 def test_expand_follows_task_order_and_grows_the_database(cmpx):
     run = cmpx.cwd / "expand"
     done = cmpx("expand", *TINY, "task.order=[12,0]", "database.generalizer=mean",
@@ -128,6 +135,7 @@ def test_expand_follows_task_order_and_grows_the_database(cmpx):
     assert len(db) == int(summary["converged"].sum())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("content", [None, b"not a database", b""])
 def test_a_bad_database_file_exits_2_before_any_output(cmpx, content):
     path = cmpx.cwd / "db.npz"
@@ -141,6 +149,7 @@ def test_a_bad_database_file_exits_2_before_any_output(cmpx, content):
     assert not run.exists()
 
 
+@pytest.mark.slow
 def test_joblib_multirun_runs_two_jobs(cmpx):
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     sweep = cmpx.cwd / "sweep"
@@ -152,6 +161,7 @@ def test_joblib_multirun_runs_two_jobs(cmpx):
     assert [int(t["seed"].iloc[0]) for t in tables] == [0, 1]
 
 
+@pytest.mark.slow
 def test_a_sweep_aggregates_into_one_table(cmpx):
     from conftest import load_experiment
 

@@ -69,6 +69,7 @@ def uninterrupted_long(tmp_path_factory):
     return _expand_run(tmp_path_factory, "expand_long", STOPPABLE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterrupted_long,
                                                                        tmp_path, sig):
@@ -100,6 +101,7 @@ def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterru
     assert (run / "epochs.before-resume-1.csv").exists()  # nothing thrown away
 
 
+@pytest.mark.slow
 def test_after_sigkill_the_rows_are_intact_and_the_mcap_recovers(tmp_path):
     run = tmp_path / "run"
     proc = start(["learn", *TINY, "learner.max_epochs=20", "learner.e_c=1e-6",
@@ -126,6 +128,7 @@ def test_after_sigkill_the_rows_are_intact_and_the_mcap_recovers(tmp_path):
         assert len(fixed[group.topic]) == len(log[group.topic])
 
 
+@pytest.mark.slow
 def test_a_new_run_into_an_old_run_directory_sets_the_old_files_aside(cmpx):
     """Not resumed: the earlier run's tables, log and database move to previous-1/
     whole, and the new epochs.csv holds the new run's rows only (not appended)."""
@@ -142,12 +145,14 @@ def test_a_new_run_into_an_old_run_directory_sets_the_old_files_aside(cmpx):
     assert len(read_log(run / "run.mcap")["/epoch_summary"]) == 6
 
 
+@pytest.mark.slow
 def test_resume_without_a_run_is_bad_input(cmpx):
     done = cmpx("learn", *TINY, "resume=true", f"hydra.run.dir={cmpx.cwd / 'nothing'}")
     assert done.returncode == 2
     assert "resume" in done.stderr and done.stderr.strip().count("\n") == 0
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_at_any_thread_count(cmpx, uninterrupted):
     run = cmpx.cwd / "again"
     args = [a for a in TINY if not a.startswith("nthread")]
@@ -197,6 +202,7 @@ malformed = st.one_of(
 @settings(max_examples=300, deadline=5000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(override=malformed, command=st.sampled_from(["learn", "loo", "expand"]))
+@pytest.mark.slow
 def test_fuzzed_malformed_overrides_exit_2_with_one_line(override, command, capsys, tmp_path,
                                                          monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -209,6 +215,7 @@ def test_fuzzed_malformed_overrides_exit_2_with_one_line(override, command, caps
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_another_seed_draws_other_noise_and_friction(cmpx):
     runs = {}
     for seed in (0, 1):
@@ -222,6 +229,7 @@ def test_another_seed_draws_other_noise_and_friction(cmpx):
     assert abs(a - b).max() < 0.1 * a.max()  # small perturbations, the same task
 
 
+@pytest.mark.slow
 def test_a_diverging_hole_is_marked_failed_and_the_others_finish(tmp_path, monkeypatch):
     """A simulation that goes bad (here: NaN torques injected at one hole) is
     marked failed in both tables with its reason; the other holes learn on, and

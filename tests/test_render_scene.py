@@ -59,6 +59,7 @@ def test_holes_top_png(tmp_path):
     assert (saturation > 0.4).mean() > 0.005
 
 
+@pytest.mark.slow
 def test_main_writes_both_pictures(tmp_path, capsys, gl):
     assert rs.main(["--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out.split()
@@ -71,6 +72,7 @@ def test_main_writes_both_pictures(tmp_path, capsys, gl):
     assert _rgb(top).std() > 0.1
 
 
+@pytest.mark.slow
 def test_robot_is_in_the_render(gl):
     kw = dict(width=320, height=240, inset=False)
     with_robot = rs.render_scene(**kw)
@@ -87,6 +89,7 @@ def test_robot_is_in_the_render(gl):
     assert orange(without) < 0.001
 
 
+@pytest.mark.slow
 def test_all_13_holes_in_the_inset(gl):
     """Each hole's marker shows in the top-down inset where the hole's (x, y) projects."""
     w, h = 480, 360

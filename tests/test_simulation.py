@@ -40,12 +40,14 @@ def runs(model, reference):
             for name, gains in (("stiff", STIFF), ("compliant", COMPLIANT))}
 
 
+@pytest.mark.slow
 def test_stiff_control_inserts_the_peg_into_every_hole(runs):
     stiff = runs["stiff"]
     assert not stiff.failed.any(), stiff.reason
     assert np.all(stiff.final_depth > MIN_STIFF_DEPTH), stiff.final_depth
 
 
+@pytest.mark.slow
 def test_compliant_control_sags_by_many_times_the_stiff_error(runs):
     ratio = runs["compliant"].e_p / runs["stiff"].e_p
     assert np.all(ratio >= 3.0), ratio
@@ -53,6 +55,7 @@ def test_compliant_control_sags_by_many_times_the_stiff_error(runs):
     assert np.all(runs["compliant"].mean_error > 0.01)
 
 
+@pytest.mark.slow
 def test_contact_force_zero_in_free_motion_and_nonzero_in_the_hole(runs, reference):
     log = runs["stiff"].log
     free = log["t"][0] < 1.0  # the first half of the approach, far above the holes
@@ -72,6 +75,7 @@ def test_contact_force_zero_in_free_motion_and_nonzero_in_the_hole(runs, referen
     assert np.all(ex.peak_contact_force >= force.mean(axis=1))
 
 
+@pytest.mark.slow
 def test_no_torque_saturation_at_the_default_gains(runs):
     for run in runs.values():
         assert run.saturated_steps.sum() == 0

@@ -116,6 +116,7 @@ def test_plant_from_closed_loop_inverts_closing_the_loop():
                                rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_identification_recovers_a_known_third_order_system():
     true = TF((2.0, 30.0, 400.0), (1.0, 10.0, 100.0, 300.0))
     dt = 1e-3
@@ -157,6 +158,7 @@ def test_frequency_response_estimate_of_a_first_order_lag():
     np.testing.assert_allclose(np.angle(h[sel]), np.angle(expected), atol=0.03)
 
 
+@pytest.mark.slow
 def test_our_regression_is_identified_as_a_low_pass_like_eq_20():
     settings = st.RegressionSettings(duration=2.0)
     fit = st.identify_regression(settings, realisations=2)

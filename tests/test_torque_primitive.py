@@ -187,6 +187,7 @@ def test_learns_known_profile_by_eqs_13_14():
     assert (np.sqrt(((learned - tau) ** 2).mean(axis=1)) / span).max() < 0.02
 
 
+@pytest.mark.slow
 def test_max_covariance_guard_keeps_learning_stable():
     """Literal eqs 13-14 creep after a few epochs (covariance windup); the opt-in cap does not."""
     kernels = PhaseKernels()

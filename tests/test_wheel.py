@@ -8,10 +8,13 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
+import pytest
 import yaml
 from conftest import ROOT
 
 from cmpx import native
+
+pytestmark = pytest.mark.slow  # builds and installs a wheel
 
 
 def _sh(*cmd, cwd, **kw):
