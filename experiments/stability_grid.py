@@ -494,7 +494,7 @@ def _results(summary: pd.DataFrame, epochs: int, conf, scores: list[dict]) -> li
 
     named = " and ".join(f"{r['converging']} of {r['points']} ({r['variant']})" for r in scores)
     out = []
-    if all(r["below_one"] == 0 for r in scores):
+    if all(r["below_one"] == 0 for r in scores) and any(r["converging"] for r in scores):
         out.append(
             "- **As a yes/no test, γ < 1 predicts nothing here.** It holds at no grid point, "
             f"yet {named} grid points converge for {epochs} epochs. Eq 19 is a sufficient "
@@ -507,9 +507,11 @@ def _results(summary: pd.DataFrame, epochs: int, conf, scores: list[dict]) -> li
                    + "; ".join(f"{r['variant']}: γ < 1 at {r['below_one']} of {r['points']}, "
                                f"converging {r['converging']}, the rule right at "
                                f"{100 * r['hit']:.0f} %" for r in scores) + ".")
-    rhos = " and ".join(f"{r['spearman']:.2f} ({r['variant']})" for r in scores)
+    rhos = " and ".join((f"{r['spearman']:.2f}" if np.isfinite(r["spearman"])
+                         else "undefined (a constant)") + f" ({r['variant']})" for r in scores)
     good = all(r["spearman"] >= 0.8 for r in scores)
-    text = [f"- **As a graded measure, γ ranks the gains{' well' if good else ''}.** The Spearman "
+    head = "As a graded measure, γ ranks the gains well." if good else "As a graded measure:"
+    text = [f"- **{head}** The Spearman "
             "correlation (`scipy.stats.spearmanr`) between γ and the worst hole's rebound "
             f"e_p({epochs})/min e_p (`rebound_max`) is {rhos}. The threshold t of the rule "
             "\"converging when γ ≤ t\" that is right most often (t over the grid's γ, the "
@@ -517,12 +519,18 @@ def _results(summary: pd.DataFrame, epochs: int, conf, scores: list[dict]) -> li
     for r in scores:
         s = summary[summary["variant"] == r["variant"]]
         t = r["best_threshold"]
-        text.append(f"{r['variant']}, converging points have γ = {_range(*r['gamma_converging'])}"
-                    f" and the others γ = {_range(*r['gamma_other'])}; γ ≤ {t:.4g} classifies "
-                    f"{100 * r['best_hit']:.0f} % correctly (misses: {_misses(s, t)}).")
-    thresholds = [r["best_threshold"] for r in scores]
-    text.append(f"Roughly, γ ≲ {_range(min(thresholds), max(thresholds), '.2g')} keeps "
-                f"converging for {epochs} epochs.")
+        ranges = [f"{name}: " + (f"γ = {_range(*g)}" if np.isfinite(g[0]) else "none")
+                  for name, g in (("converging points", r["gamma_converging"]),
+                                  ("the others", r["gamma_other"]))]
+        rule = (f"γ ≤ {t:.4g} classifies {100 * r['best_hit']:.0f} % correctly (misses: "
+                f"{_misses(s, t)})" if np.isfinite(t) else
+                f"no γ of the grid is a useful threshold: calling every point failing is right "
+                f"at {100 * r['best_hit']:.0f} %")
+        text.append(f"{r['variant']}, {ranges[0]}, {ranges[1]}; {rule}.")
+    thresholds = [r["best_threshold"] for r in scores if np.isfinite(r["best_threshold"])]
+    if thresholds:
+        text.append(f"Roughly, γ ≲ {_range(min(thresholds), max(thresholds), '.2g')} keeps "
+                    f"converging for {epochs} epochs.")
     lc = conf.learner
     variant = "capped" if lc.max_covariance is not None else "uncapped"
     d = summary[(summary["variant"] == variant) & (summary["alpha_t"] == lc.alpha_t)
@@ -631,7 +639,7 @@ def _learning_commands(summary: pd.DataFrame, scores: list[dict], epochs: int) -
                      "capped grid points"
                      + (", the defaults included" if warned == len(c) else "") + ".")
         r = next((r for r in scores if r["variant"] == "capped"), None)
-        if r is not None:
+        if r is not None and np.isfinite(r["best_threshold"]):
             lines.append(f"`warning(threshold=t)` with t just above {r['best_threshold']:.4g} "
                          f"(the threshold above) flags the gains the rule calls failing within "
                          f"{epochs} epochs, right at {100 * r['best_hit']:.0f} % of the grid.")

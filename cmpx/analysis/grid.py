@@ -275,7 +275,7 @@ def threshold_scores(summary: pd.DataFrame) -> list[dict]:
         variant, points, below_one (gamma < 1), converging, hit (fraction right
         of "gamma < 1 <=> converging"), best_threshold (the smallest of the
         grid's gammas t for which "gamma <= t <=> converging" is right most
-        often), best_hit (that fraction), spearman
+        often; -inf when calling every point failing does best), best_hit (that fraction), spearman
         (:func:`scipy.stats.spearmanr` of gamma against rebound_max, inf as
         1e6; NaN when either is constant), and the gamma ranges (min, max) of
         the converging and the other points (NaN when there are none).
@@ -289,10 +289,10 @@ def threshold_scores(summary: pd.DataFrame) -> list[dict]:
         rebound = s["rebound_max"].replace(np.inf, 1e6)
         rho = (stats.spearmanr(s["gamma"], rebound).statistic  # undefined when constant
                if s["gamma"].nunique() > 1 and rebound.nunique() > 1 else np.nan)
-        # The rule "converging when gamma <= t" for t over the grid's gammas; the
-        # first best, so the smallest t of those that do best.
+        # The rule "converging when gamma <= t" for t over the grid's gammas (-inf:
+        # every point failing); the first best, so the smallest t of those that do best.
         best = max(((float(np.mean((s["gamma"] <= g) == conv)), float(g))
-                    for g in np.unique(s["gamma"])), key=lambda x: x[0])
+                    for g in np.r_[-np.inf, np.unique(s["gamma"])]), key=lambda x: x[0])
         out.append({"variant": variant, "points": len(s), "below_one": int((s["gamma"] < 1).sum()),
                     "converging": int(conv.sum()), "hit": hit, "best_threshold": float(best[1]),
                     "best_hit": best[0], "spearman": float(rho),
