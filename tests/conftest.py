@@ -23,17 +23,6 @@ def load_experiment(name: str):
     return module
 
 
-def compose_conf(command: str = "learn", overrides: list[str] | tuple[str, ...] = ()):
-    """A command's config composed by Hydra from configs/ and validated, as the CLI does."""
-    from hydra import compose, initialize_config_module
-
-    from cmpx.config import register, to_conf
-
-    register()
-    with initialize_config_module("cmpx.configs", version_base="1.3"):
-        return to_conf(compose(command, overrides=list(overrides)))
-
-
 def run_cmpx(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
     """Run the console script's entry point in a fresh interpreter, as a user would."""
     full_env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}

@@ -10,8 +10,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import compose_conf
 
+from cmpx.analysis.compose import compose_conf
 from cmpx.learner import Setup, learn_holes
 
 TASK = ["task.only=[0,12]", "task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1",
@@ -22,8 +22,8 @@ HOLES = [0, 12]
 
 
 def conf_for(*overrides: str):
-    return compose_conf("learn", [*TASK, f"learner.e_c={E_C}",
-                                  f"learner.max_epochs={MAX_EPOCHS}", *overrides])
+    return compose_conf([*TASK, f"learner.e_c={E_C}", f"learner.max_epochs={MAX_EPOCHS}",
+                         *overrides])
 
 
 def with_learner(setup: Setup, **changes) -> Setup:

@@ -205,11 +205,10 @@ class Recorder:
 
 @pytest.fixture(scope="module")
 def three():
-    from conftest import compose_conf
-
+    from cmpx.analysis.compose import compose_conf
     from cmpx.learner import Setup
 
-    return Setup.from_conf(compose_conf("learn", THREE))
+    return Setup.from_conf(compose_conf(THREE))
 
 
 @pytest.fixture(scope="module")
