@@ -95,7 +95,7 @@ def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path, capsys):
     # no identification: the command that makes it is named, no model number is
     assert f"cmpx stability hydra.run.dir={out / 'cmpx_stability'}" in text
     assert "## The identified models" not in text
-    for word in ("stability.CACHE", "cmpx/stability.py")  # names of removed code:
+    for word in ("stability.CACHE", "cmpx/stability.py"):  # names of removed code
         assert word not in text
     assert "wrote" in capsys.readouterr().out
 
