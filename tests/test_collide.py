@@ -75,6 +75,7 @@ def test_the_obstacle_is_in_the_scene_across_the_path(model, obstacle):
     assert obstacle.top == pytest.approx(point[2] + CONF.collide.above_path)
 
 
+@pytest.mark.slow
 def test_a_short_run_hits_the_obstacle(model, reference):
     # 1.4 s of the 2 s approach: the peg reaches the obstacle at ~1.2 s.
     ex, forces = _hit(model, reference, STIFF_GAINS, n_steps=1400)

@@ -31,10 +31,11 @@ def rms(e):
     "kwargs",
     [
         {"method": "lwr"},
-        {"method": "lstsq"},
+        pytest.param({"method": "lstsq"}, marks=pytest.mark.slow),
         # eqs 8-10; lambda per sample, 0.999 = ~1 s memory at 1 kHz (see the next test for 0.99)
         {"method": "recursive", "forgetting": 0.999},
-        {"method": "recursive", "forgetting": 0.999, "n_passes": 3},
+        pytest.param({"method": "recursive", "forgetting": 0.999, "n_passes": 3},
+                     marks=pytest.mark.slow),
     ],
 )
 def test_reproduces_minimum_jerk(demo, kwargs):

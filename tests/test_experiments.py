@@ -78,6 +78,7 @@ def test_long_run_readme_holds_the_printed_tables(tmp_path, capsys):
     assert "\n".join(tables) in readme
 
 
+@pytest.mark.slow
 def test_bad_override_exits_2_before_writing(tmp_path, capsys):
     out = tmp_path / "never"
     assert long_run.main(["--out", str(out), "--overrides", "learner.nope=1"]) == 2

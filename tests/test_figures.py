@@ -190,6 +190,7 @@ def test_fig5_table_summary_and_png(runs, tmp_path, capsys, saved):
     _assert_fig5_draws_the_table(saved, table)
 
 
+@pytest.mark.slow
 def test_fig5_single_seed_pooled_se(tmp_path, saved):
     """One seed: SE over the holes only; a single-row group has no SE (NaN), and no
     error bar. Two groups in, two bars out."""

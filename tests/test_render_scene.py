@@ -15,6 +15,9 @@ import matplotlib.image as mpimg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+# the pictures are rendered at full size (MuJoCo offscreen and matplotlib)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -59,7 +62,6 @@ def test_holes_top_png(tmp_path):
     assert (saturation > 0.4).mean() > 0.005
 
 
-@pytest.mark.slow
 def test_main_writes_both_pictures(tmp_path, capsys, gl):
     assert rs.main(["--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out.split()
@@ -72,7 +74,6 @@ def test_main_writes_both_pictures(tmp_path, capsys, gl):
     assert _rgb(top).std() > 0.1
 
 
-@pytest.mark.slow
 def test_robot_is_in_the_render(gl):
     kw = dict(width=320, height=240, inset=False)
     with_robot = rs.render_scene(**kw)
@@ -89,7 +90,6 @@ def test_robot_is_in_the_render(gl):
     assert orange(without) < 0.001
 
 
-@pytest.mark.slow
 def test_all_13_holes_in_the_inset(gl):
     """Each hole's marker shows in the top-down inset where the hole's (x, y) projects."""
     w, h = 480, 360
