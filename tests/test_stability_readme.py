@@ -61,6 +61,7 @@ def test_committed_readme_is_the_one_the_script_writes():
     assert (RESULTS / "README.md").read_text() == text
 
 
+@pytest.mark.slow
 def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path, capsys):
     out = _copy(tmp_path)
     summary = pd.read_csv(out / "grid.csv")
@@ -100,6 +101,7 @@ def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_from_csv_takes_the_models_from_identification_json(tmp_path):
     out = _copy(tmp_path, identification=True)
     path = out / grid.IDENTIFICATION
