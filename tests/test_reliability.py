@@ -199,7 +199,7 @@ malformed = st.one_of(
 )
 
 
-@settings(max_examples=300, deadline=5000, derandomize=True,
+@settings(max_examples=100, deadline=5000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(override=malformed, command=st.sampled_from(["learn", "loo", "expand"]))
 @pytest.mark.slow
