@@ -34,14 +34,15 @@ $(STAMP): pyproject.toml $(LOCKFILE)
 	@rm -f $(VENV)/.installed $(VENV)/.installed-*
 	@touch $@
 
-# -n auto: one pytest-xdist worker per core (the tests are independent; each
-# makes its own run directories under pytest's tmp_path).
+# -n auto: one pytest-xdist worker per core; worksteal: an idle worker takes
+# queued tests from a busy one (a few tests run 10-40 s). The tests are
+# independent: each makes its own run directories under pytest's tmp_path.
 test: install
-	$(BIN)/python -m pytest -q -n auto
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 # Everything but the tests marked slow (@pytest.mark.slow).
 test-fast: install
-	$(BIN)/python -m pytest -q -n auto -m "not slow"
+	$(BIN)/python -m pytest -q -n auto --dist worksteal -m "not slow"
 
 # requirements.lock from the newest versions pyproject.toml's ranges allow,
 # installed into a throw-away venv (not .venv). Commit it with results made
