@@ -176,7 +176,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     plot(figure, runs[0], chosen, setup.reference.t, dt, obstacle, conf)
     wall = time.perf_counter() - start
     print(format_table(rows, conf, obstacle, learned))
-    print(f"figure: {figure}  (the README embeds it as results/collide.png)")
+    print(f"figure: {figure}  (docs/collide.md shows the committed copy, results/collide.png)")
     print(f"wall time {wall:.1f} s; outputs in {out_dir}")
     failed = [r for r in runs if r.failed]
     if failed:
