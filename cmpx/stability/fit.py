@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import optimize
 
 from cmpx.stability.lti import TransferFunction
 
@@ -236,6 +235,7 @@ def fit_transfer_function(u: np.ndarray, y: np.ndarray, dt: float, n_zeros: int 
         k = min(len(start.num), n_zeros + 1)
         num0[n_zeros + 1 - k:] = start.num[-k:]
         x0 = np.concatenate([num0, _stable_params(start.den)])
+        from scipy import optimize  # imported when needed: a learning command's check may not
         sol = optimize.least_squares(residual, x0, x_scale="jac", max_nfev=100)
         tf = TransferFunction(tuple(sol.x[:n_zeros + 1]),
                               tuple(_stable_den(sol.x[n_zeros + 1:], n_poles)))

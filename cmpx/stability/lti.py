@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import optimize
 
 
 @dataclass(frozen=True)
@@ -399,6 +398,7 @@ def gamma(P: TransferFunction, C: TransferFunction, K: TransferFunction, Q: Tran
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, n - 1)]
     stable = epoch_loop_stable(P, C, K, Q)
     if hi > lo:
+        from scipy import optimize  # imported when needed: a learning command's check may not
         res = optimize.minimize_scalar(
             lambda x: -abs(convergence_ratio(np.array([x]), P, C, K, Q)[0]),
             bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * hi})
