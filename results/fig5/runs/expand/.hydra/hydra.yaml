@@ -129,7 +129,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/fresh8
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -140,7 +140,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /tmp/fresh8/results/fig5/runs/expand
+    output_dir: /work/main/results/fig5/runs/expand
     choices:
       experiment: null
       task: peg_in_hole

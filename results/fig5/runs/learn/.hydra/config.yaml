@@ -24,6 +24,7 @@ learner:
   kernel_width: null
   e_c: 23.59
   max_epochs: 20
+  stop_at_e_c: true
   reset_covariance: true
   max_covariance: 1.0
 database:

@@ -131,7 +131,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /tmp/fresh8
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,7 +142,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /tmp/fresh8/results/fig5/runs/loo_mean
+    output_dir: /work/main/results/fig5/runs/loo_mean
     choices:
       experiment: null
       task: peg_in_hole
