@@ -115,23 +115,45 @@ def execute(
 ) -> Execution:
     """Run the reference once on every simulation of ``sim`` from the start pose.
 
-    Args:
-        sim: the batch (B simulations); reset here.
-        ref: the desired motion, (B, T, 3) per signal.
-        gains: the impedance gains of eq 11.
-        tp: the torque primitive over the batch (its batch size B), or None for
-            tau_f = 0.
-        learning: gains of eq 15 to update ``tp`` online (eqs 13-14); None to
-            execute without learning.
-        log_stride: record every this many steps (1: the full 1 kHz).
-        noise: sensor noise (position (T, B, 3) [m], velocity (T, B, 3) [m/s])
-            added to the measured tip position and velocity: the controller, the
-            learner and e_p all see the measured values, as on the real robot; the
-            logged ``p`` is the true position, the logged ``e`` the measured error.
-        engine: ``"native"``: the loop in C inside MuJoCo's step
-            (:mod:`cmpx.native`); ``"numpy"``: :func:`_numpy_loop`;
-            ``"auto"`` (default): native when it is available and ``sim``
-            steps plainly (:meth:`SceneBatch.steps_plainly`), else numpy.
+    Parameters
+    ----------
+    sim : SceneBatch
+        The batch of B simulations; reset here.
+    ref : Reference
+        The desired motion, each signal (B, T, 3).
+    gains : ImpedanceGains
+        The impedance gains of eq 11.
+    tp : TorquePrimitive, optional
+        The torque primitive over the batch (batch size B), whose output is
+        tau_f of eq 11; None for tau_f = 0.
+    learning : LearningGains, optional
+        alpha_t, beta_t of eq 15, to update ``tp`` online by eqs 13-14; None
+        to execute without learning.
+    log_stride : int
+        Record every this many steps (1: the full 1 kHz).
+    noise : tuple of ndarray, optional
+        Sensor noise, position (T, B, 3) [m] and velocity (T, B, 3) [m/s],
+        added to the measured tip position and velocity. The controller, the
+        learner and e_p all see the measured values, as on the real robot;
+        the logged ``p`` is the true position, the logged ``e`` the measured
+        error.
+    engine : {"auto", "native", "numpy"}
+        ``"native"``: the loop in C inside MuJoCo's step (:mod:`cmpx.native`);
+        ``"numpy"``: :func:`_numpy_loop`; ``"auto"``: native when it is
+        available and ``sim`` steps plainly (:meth:`SceneBatch.steps_plainly`),
+        else numpy.
+
+    Returns
+    -------
+    Execution
+        e_p (eq 21) per simulation (B,), the failure flags and reasons, and
+        the per-step log at ``log_stride``.
+
+    Raises
+    ------
+    ValueError
+        The reference and the batch differ in size, or ``learning`` is given
+        without ``tp``.
     """
     native_run = _use_native(sim, engine)
     B, T = sim.nsim, ref.n_steps

@@ -24,6 +24,8 @@ from cmpx.learner import EpochReport, HoleResult, Setup, learn_holes
 
 
 class Recorder(Protocol):
+    """What a protocol reports to as it runs (cmpx.output.recorder.RunRecorder)."""
+
     def epoch(self, protocol: str, report: EpochReport) -> None: ...
 
     def hole_done(self, protocol: str, result: HoleResult, order: int | None = None) -> None:
@@ -33,13 +35,27 @@ class Recorder(Protocol):
 
 
 def selected_holes(setup: Setup) -> list[int]:
+    """The holes to run: ``task.only``, or every hole of ``task.holes``.
+
+    Returns
+    -------
+    list of int
+        Indices into ``task.holes``.
+    """
     only = setup.conf.task.only
     return list(range(len(setup.holes))) if only is None else list(only)
 
 
 def expansion_order(setup: Setup) -> list[int]:
-    """task.order (default: spanning_order of the holes) restricted to task.only;
-    selected holes missing from an explicit order go last, by index."""
+    """Protocol (c)'s learning order.
+
+    Returns
+    -------
+    list of int
+        ``task.order`` (default: :func:`cmpx.config.spanning_order` of the
+        selected holes) restricted to ``task.only``; selected holes missing
+        from an explicit order go last, by index.
+    """
     chosen = selected_holes(setup)
     order = setup.conf.task.order
     if order is None:
@@ -50,6 +66,7 @@ def expansion_order(setup: Setup) -> list[int]:
 
 
 def new_database(setup: Setup) -> Database:
+    """An empty database H (eq 22) for this run's TPs, its settings in the metadata."""
     c = setup.conf
     return Database(
         n_kernels=c.learner.n_kernels, n_dofs=setup.model.nu, query_dim=2,
@@ -59,7 +76,17 @@ def new_database(setup: Setup) -> Database:
 
 
 def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol: str) -> None:
-    """Add the converged holes' TPs (with their DMP weights) to the database."""
+    """Add the converged holes' TPs (eq 22: query, w_tau, w_q) to ``db``.
+
+    Parameters
+    ----------
+    db : Database
+        Changed in place.
+    results : list of HoleResult
+        Holes that did not converge, or failed, are left out.
+    protocol : str
+        Recorded with each entry.
+    """
     for r in results:
         if r.converged and not r.failed:
             db.add(setup.holes[r.hole], r.weights, setup.dmp_weights[r.hole], hole=r.hole,
@@ -67,6 +94,7 @@ def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol:
 
 
 def generalizer(setup: Setup):
+    """The generalizer F of eq 23 that ``database.generalizer`` names, unfitted."""
     from cmpx.database.generalize import make_generalizer  # scikit-learn, on first use
 
     d = setup.conf.database
@@ -76,14 +104,32 @@ def generalizer(setup: Setup):
 
 
 def zeros(setup: Setup, n: int) -> np.ndarray:
+    """n zero TPs, (n, N, M) [Nm]: the initial TP without a database."""
     return np.zeros((n, setup.conf.learner.n_kernels, setup.model.nu))
 
 
 def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None = None,
           db: Database | None = None) -> tuple[list[HoleResult], Database]:
-    """Protocol (a). Each TP enters the database (saved at once) in the epoch
-    its hole converges, so a stopped run keeps every TP it learned. ``done``:
-    holes already finished (resuming) and ``db`` the database holding their TPs."""
+    """Protocol (a): every selected hole from a zero TP, in one batch.
+
+    Each TP enters the database (saved at once) in the epoch its hole
+    converges, so a stopped run keeps every TP it learned.
+
+    Parameters
+    ----------
+    recorder : Recorder
+    done : dict of int to HoleResult, optional
+        Holes already finished (when resuming).
+    db : Database, optional
+        The database holding their TPs.
+
+    Returns
+    -------
+    results : list of HoleResult
+        One per selected hole, in index order.
+    db : Database
+        The learned database H (eq 22).
+    """
     done = dict(done or {})
     holes = [k for k in selected_holes(setup) if k not in done]
     db = db if db is not None else new_database(setup)
@@ -105,7 +151,22 @@ def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None =
 
 def loo(setup: Setup, recorder: Recorder, db: Database,
         done: dict[int, HoleResult] | None = None) -> list[HoleResult]:
-    """Protocol (b) on the database ``db`` of protocol (a)'s TPs."""
+    """Protocol (b): each hole from the estimate (eq 23) of the other holes' TPs.
+
+    Parameters
+    ----------
+    recorder : Recorder
+    db : Database
+        Protocol (a)'s TPs; an entry at the hole's own position is left out
+        of that hole's estimate.
+    done : dict of int to HoleResult, optional
+        Holes already finished (when resuming).
+
+    Returns
+    -------
+    list of HoleResult
+        One per selected hole, in index order.
+    """
     from cmpx.database.generalize import estimate_initial
 
     done = dict(done or {})
@@ -126,8 +187,26 @@ def loo(setup: Setup, recorder: Recorder, db: Database,
 
 def expand(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None = None,
            db: Database | None = None) -> tuple[list[HoleResult], Database]:
-    """Protocol (c): sequential over ``expansion_order``; the database grows.
-    ``done``/``db``: the holes already finished and the database they built."""
+    """Protocol (c): one hole after the other in :func:`expansion_order`.
+
+    Each starts from the estimate (eq 23) of the database so far (zero while
+    it is empty), and its converged TP is added (the paper's Fig. 2).
+
+    Parameters
+    ----------
+    recorder : Recorder
+    done : dict of int to HoleResult, optional
+        Holes already finished (when resuming).
+    db : Database, optional
+        The database they built.
+
+    Returns
+    -------
+    results : list of HoleResult
+        In learning order.
+    db : Database
+        The grown database.
+    """
     from cmpx.database.generalize import estimate_initial
 
     done = done or {}
