@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from cmpx.analysis.epochs import epochs_to_threshold
 from cmpx.config import CmpxConf
 from cmpx.control import ImpedanceGains
+from cmpx.convergence import epochs_to_threshold
 from cmpx.execution import Execution, LearningGains, execute
 from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
@@ -44,7 +44,7 @@ class HoleResult:
     hole : int
         Index into ``task.holes``.
     epochs : int
-        The required epochs (:func:`~cmpx.analysis.epochs.epochs_to_threshold`):
+        The required epochs (:func:`~cmpx.convergence.epochs_to_threshold`):
         up to and including the first execution with e_p <= e_c, or the number
         run if none met it.
     converged : bool
@@ -172,7 +172,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     recorded. With ``learner.stop_at_e_c`` true a hole stops at its first
     e_p <= e_c; with it false every hole learns on to ``learner.max_epochs``
     (the long-run experiments) and all its epochs are recorded. Either way the
-    result counts the epochs by :func:`cmpx.analysis.epochs.epochs_to_threshold`
+    result counts the epochs by :func:`cmpx.convergence.epochs_to_threshold`
     (the first e_p <= e_c; the epochs run if none), and the TP it returns is
     the one at that first e_p <= e_c. A hole whose simulation failed stops there.
 

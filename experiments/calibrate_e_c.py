@@ -26,7 +26,7 @@ from pathlib import Path
 
 from cmpx.analysis.calibration import CurvesError, calibrate, curves_from
 from cmpx.analysis.compose import OverrideError, compose_conf
-from cmpx.analysis.epochs import epochs_to_threshold
+from cmpx.convergence import epochs_to_threshold
 
 
 def main(argv=None) -> int:

@@ -7,7 +7,7 @@ import pytest
 
 from cmpx.analysis.calibration import calibrate
 from cmpx.analysis.compose import OverrideError, compose_conf
-from cmpx.analysis.epochs import epochs_to_threshold
+from cmpx.convergence import epochs_to_threshold
 from cmpx.learner import Setup, learn_holes
 
 # Hole 0 alone, a 1 s movement, at most 4 epochs: with e_c = 8 it meets e_c at

@@ -8,7 +8,7 @@ import pytest
 from conftest import load_experiment
 
 from cmpx.analysis.compose import compose_conf
-from cmpx.analysis.epochs import epochs_to_threshold
+from cmpx.convergence import epochs_to_threshold
 
 QUICK = ["experiment=quick", "task.only=[0]", "log.mcap=false", "nthread=1"]
 

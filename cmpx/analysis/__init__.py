@@ -1,9 +1,10 @@
 """What the experiment scripts share, so that each ``experiments/*.py`` is thin.
 
+Every epoch count here follows :func:`cmpx.convergence.epochs_to_threshold`,
+the rule the learner itself stops by.
+
 :mod:`~cmpx.analysis.compose`
     a validated config from Hydra overrides, as ``cmpx <command>`` composes it;
-:mod:`~cmpx.analysis.epochs`
-    the one rule for the required epochs (the first e_p <= e_c);
 :mod:`~cmpx.analysis.curves`
     learning past e_c (``learner.stop_at_e_c=false``) and one row per
     (hole, epoch) of what each execution did;

@@ -5,7 +5,7 @@ epochs on average over the 13 holes. Learning does not depend on e_c (it only
 decides when to stop), so one run of protocol (a) that never stops early
 (``learner.stop_at_e_c=false``) gives every hole's e_p curve, and from the
 curves follows exactly the e_c at which the mean required epochs
-(:func:`cmpx.analysis.epochs.epochs_to_threshold`) come closest to the target.
+(:func:`cmpx.convergence.epochs_to_threshold`) come closest to the target.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cmpx.analysis.epochs import epochs_to_threshold
+from cmpx.convergence import epochs_to_threshold
 
 #: The paper's mean required epochs of protocol (a) (Section V, Fig. 5).
 TARGET = 5.0

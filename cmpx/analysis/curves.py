@@ -3,7 +3,7 @@
 With ``learner.stop_at_e_c=false`` every hole learns on to ``learner.max_epochs``
 (learning does not depend on e_c, which only decides when to stop), so one run
 gives each hole's whole e_p curve (eq 21), and the required epochs at any e_c
-follow from the curve (:func:`cmpx.analysis.epochs.epochs_to_threshold`).
+follow from the curve (:func:`cmpx.convergence.epochs_to_threshold`).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Protocol (a) (every selected hole from an empty database, in one batch) runs
 under a few variants of the learner, each for all its epochs
 (``learner.stop_at_e_c=false``); the required epochs then follow from the e_p
 curves against the calibrated e_c of the config
-(:func:`cmpx.analysis.epochs.epochs_to_threshold`).
+(:func:`cmpx.convergence.epochs_to_threshold`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import pandas as pd
 
 from cmpx.analysis.compose import compose_conf
 from cmpx.analysis.curves import learn_curves
-from cmpx.analysis.epochs import epochs_to_threshold
+from cmpx.convergence import epochs_to_threshold
 
 #: name -> (what it is, Hydra overrides).
 VARIANTS: dict[str, tuple[str, list[str]]] = {

@@ -15,8 +15,8 @@ import pandas as pd
 
 from cmpx.analysis.compose import compose_conf
 from cmpx.analysis.curves import learn_curves
-from cmpx.analysis.epochs import epochs_to_threshold
 from cmpx.config import CmpxConf
+from cmpx.convergence import epochs_to_threshold
 
 #: One row per (hole, epoch) of ``long_run*.csv``.
 COLUMNS = ["hole", "epoch", "e_p", "e_c", "converged_at", "max_error_mm", "final_depth_mm",
