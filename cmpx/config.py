@@ -146,9 +146,16 @@ class LearnerConf:
     stop_at_e_c: bool = MISSING
     reset_covariance: bool = MISSING
     max_covariance: float | None = MISSING
+    q_filter_cutoff: float | None = MISSING
+    q_filter_order: int = MISSING
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range."""
+        if self.q_filter_cutoff is not None:
+            _positive(prefix, self, "q_filter_cutoff")
+        if self.q_filter_order < 1:
+            raise ConfigError(f"{prefix}q_filter_order",
+                              f"must be >= 1, got {self.q_filter_order}")
         if self.n_kernels < 2:
             raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
         if not (0.0 < self.forgetting <= 1.0):
@@ -162,6 +169,15 @@ class LearnerConf:
             raise ConfigError(f"{prefix}max_epochs", f"must be >= 1, got {self.max_epochs}")
         if self.max_covariance is not None:
             _positive(prefix, self, "max_covariance")
+
+    def check_sampling(self, prefix: str, timestep: float) -> None:
+        """Raise :class:`ConfigError` for a Q-filter cutoff at or above the
+        Nyquist frequency pi / timestep [rad/s] of the 1 kHz loop."""
+        nyquist = math.pi / timestep
+        if self.q_filter_cutoff is not None and self.q_filter_cutoff >= nyquist:
+            raise ConfigError(f"{prefix}q_filter_cutoff",
+                              f"must be below the Nyquist frequency {nyquist:.6g} rad/s "
+                              f"(robot.timestep {timestep:g} s), got {self.q_filter_cutoff}")
 
 
 @dataclass
@@ -552,6 +568,7 @@ def validate(conf: CmpxConf) -> None:
     for name in SECTIONS:
         section = getattr(conf, name)
         section.check(f"{name}.")
+    conf.learner.check_sampling("learner.", conf.robot.timestep)
 
 
 def register() -> None:

@@ -8,6 +8,10 @@ that execution is the learned one), else another epoch, up to max_epochs.
 With ``learner.stop_at_e_c`` false a converged hole learns on to max_epochs
 (its epochs still counted to the first e_p <= e_c).
 
+The robust law (``learner=robust``, ``learner.q_filter_cutoff`` set) low-pass
+filters each TP between epochs (:mod:`cmpx.qfilter`), in numpy after the
+execution; the 1 kHz loop is the same for both laws.
+
 Holes that do not depend on each other run in one lockstep batch; a hole that
 converges leaves the batch, which is rebuilt for the next epoch from the holes
 still learning (a hole's numbers do not depend on its batch-mates: the tests
@@ -27,6 +31,7 @@ from cmpx.control import ImpedanceGains
 from cmpx.convergence import epochs_to_threshold
 from cmpx.execution import Execution, LearningGains, execute
 from cmpx.primitives import TorquePrimitive
+from cmpx.qfilter import QFilter
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import compile_scene
 from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains
@@ -54,7 +59,8 @@ class HoleResult:
         of them, or ``max_epochs`` with ``learner.stop_at_e_c`` false.
     weights : ndarray, shape (N, M)
         The TP [Nm] at the end of the first execution with e_p <= e_c, or of
-        the last one if none met it.
+        the last one if none met it (with the robust law, Q-filtered: the TP
+        the next execution would start from).
     initial : str
         Where the initial TP came from.
     failed, reason
@@ -161,6 +167,16 @@ class Setup:
                                s_eps=float(self.reference.s[-1]),
                                max_covariance=lc.max_covariance)
 
+    def q_filter(self) -> QFilter | None:
+        """The between-epoch Q-filter of the robust law (:mod:`cmpx.qfilter`) on this
+        run's time grid, or None for the paper's law (``learner.q_filter_cutoff`` null)."""
+        lc = self.conf.learner
+        if lc.q_filter_cutoff is None:
+            return None
+        features = self.torque_primitive(1).kernels.normalized(self.reference.s)
+        return QFilter(cutoff=lc.q_filter_cutoff, order=lc.q_filter_order,
+                       dt=self.conf.robot.timestep, features=np.asarray(features))
+
 
 def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,
                 on_epoch: Callable[[EpochReport], None] | None = None,
@@ -215,6 +231,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     results: list[HoleResult | None] = [None] * n
     active = list(range(n))
     limit = lc.max_epochs
+    q_filter = setup.q_filter()
     epoch = 0
     while active:
         epoch += 1
@@ -231,7 +248,8 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
                                                     per_hole, strict=True)))
         ex = execute(sim, ref, setup.gains, tp, gains, setup.log_stride,
                      noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
-        weights[idx] = tp.weights
+        # The robust law: the next epoch starts from the filtered TP, u_{i+1} = F[u_i].
+        weights[idx] = tp.weights if q_filter is None else q_filter.apply(tp.weights)
         covariance[idx] = tp.covariance
         now_converged = np.zeros(len(active), dtype=bool)
         for b, k in enumerate(active):
@@ -242,7 +260,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
                 count, met = epochs_to_threshold(e_p[k], lc.e_c)
                 if met:
                     first_converged[k] = int(count)
-                    learned[k] = tp.weights[b].copy()
+                    learned[k] = weights[k].copy()
                     now_converged[b] = True
         if on_epoch is not None:
             on_epoch(EpochReport(holes=np.array([holes[k] for k in active]),

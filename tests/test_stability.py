@@ -362,7 +362,10 @@ def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path):
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(out / "stability.csv")
     assert list(table.columns) == ["omega", "ratio_paper_eq20", "ratio_ours_capped",
-                                   "ratio_ours_uncapped", "ratio_ours_paper_settings"]
+                                   "ratio_ours_uncapped", "ratio_ours_paper_settings",
+                                   "ratio_configured"]
+    # The defaults select the paper's law with our capped Q: the configured ratio is that one.
+    np.testing.assert_array_equal(table["ratio_configured"], table["ratio_ours_capped"])
     assert (np.diff(table["omega"]) > 0).all() and table["omega"].iloc[0] == pytest.approx(0.1)
     assert np.isfinite(table.to_numpy()).all() and (table.iloc[:, 1:] > 0).all().all()
     image = mpimg.imread(out / "fig1.png")
@@ -371,6 +374,8 @@ def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path):
         assert (out / name).stat().st_size > 0
     assert "gamma = " in done.stdout and "paper, eq 20" in done.stdout
     record = json.loads((out / "identification.json").read_text())
+    assert record["gamma_configured"]["gamma"] == record["gamma"]["ours_capped"]["gamma"]
+    assert record["gamma_configured"]["q_filter_cutoff"] is None
     (fingerprint,) = record["cache"]["plant"]
     (key,) = record["cache"]["regression"]
     cached = tmp_path / "cache" / "stability"

@@ -7,12 +7,18 @@ gamma of eq 19 for the configured gains (learner.alpha_t, beta_t) with each Q
 
 * ``fig1.png`` -- |(1 + PC)/(1 + PC + PKQ)| in dB vs omega, one curve per Q,
   the 0 dB line and the band Omega shaded (the paper's Fig. 1);
-* ``stability.csv`` -- omega [rad/s] and the ratio's magnitude per Q;
+* ``stability.csv`` -- omega [rad/s] and the ratio's magnitude per Q, and
+  ``ratio_configured``: that of the law the config selects (our Q at the
+  configured learner settings; for the robust law times the Q-filter's gain,
+  :func:`cmpx.stability.lti.configured_ratio`);
 * ``q_bode.csv``, ``q_bode.png`` -- |Q| and its phase, eq 20 beside ours;
 * ``plant.png`` -- the identified closed loop T = P/(1 + PC) against the
   measured frequency response, and its held-out validation in time;
-* ``identification.json`` -- every coefficient, fit and gamma, and under
-  ``cache`` the keys of P and of the configuration's own Q with their models.
+* ``identification.json`` -- every coefficient, fit and gamma,
+  ``gamma_configured`` (gamma of ``ratio_configured``), ``q_filter_design``
+  (the cutoff :func:`cmpx.stability.design.design_cutoff` gives for the
+  configured filter order) and under ``cache`` the keys of P and of the
+  configuration's own Q with their models.
 
 P and every Q identified are cached in the user cache directory
 (:mod:`cmpx.stability.store`), where ``cmpx learn``, ``loo`` and ``expand``
@@ -104,11 +110,19 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
             cached.append(st.store_regression(settings, sc.bandwidth, st.SIGNAL_SEED, fit))
             qs[name] = (label, fit, fit.tf)
             own_fit = fit if settings == own else own_fit
+    if own_fit is None:  # the configured learner is none of the variants compared
+        own_fit = st.identify_regression(own, sc.bandwidth)
+        cached.append(st.store_regression(own, sc.bandwidth, st.SIGNAL_SEED, own_fit))
+    Q_own, F = own_fit.tf, st.filter_gain(conf)
+    law = st.law_name(conf) or "the paper's law"
 
     w_plot = np.logspace(np.log10(band[0]), np.log10(max(10 * band[1], 500.0)), 1500)
     margins = {name: st.gamma(P, C, K, Q, band) for name, (_, _, Q) in qs.items()}
     ratios = {name: np.abs(st.convergence_ratio(w_plot, P, C, K, Q))
               for name, (_, _, Q) in qs.items()}
+    configured = st.gamma(P, C, K, Q_own, band, filter_gain=F)
+    ratio_configured = np.abs(st.configured_ratio(w_plot, P, C, K, Q_own, F))
+    design = st.design_cutoff(P, C, K, Q_own, band, lc.q_filter_order, conf.robot.timestep)
 
     print(f"\nQ, the recursive regression (N = {lc.n_kernels}, lambda = {lc.forgetting:g}, "
           f"movement {st.RegressionSettings.from_conf(conf).duration:g} s; ours driven by "
@@ -143,11 +157,22 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
               f"criterion {verdict}{loop}   [measured T: {measured[name][k]:.3f} at "
               f"{w_meas[k]:.1f} rad/s]")
 
+    measured_configured = np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q_own)
+                                 * (1.0 if F is None else F(w_meas)))
+    verdict = "met" if configured.converges else "NOT met"
+    print(f"\nthe configured law ({law}), our Q at the configured settings: gamma = "
+          f"{configured.gamma:.3f} at {configured.omega_peak:.1f} rad/s: criterion {verdict}"
+          f"   [measured T: {measured_configured.max():.3f} at "
+          f"{w_meas[np.argmax(measured_configured)]:.1f} rad/s]")
+    print(f"Q-filter design (cmpx.stability.design, order {design.order}, target "
+          f"{design.target:g}): cutoff {design.cutoff:.4g} rad/s, binding at "
+          f"{design.omega_binding:.3g} rad/s where eq 18's ratio is {design.ratio_at_binding:.3f}")
+
     atomic_write(out_dir / "stability.csv", pd.DataFrame(
-        {"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()}}).to_csv(
-        index=False, float_format="%.6g"))
+        {"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()},
+         "ratio_configured": ratio_configured}).to_csv(index=False, float_format="%.6g"))
     _fig1(out_dir / "fig1.png", w_plot, ratios, margins, qs, band, lc,
-          (w_meas, measured))
+          (w_meas, measured), None if F is None else (ratio_configured, configured, law))
     _q_bode(out_dir, qs)
     _plant_figure(out_dir / "plant.png", plant)
 
@@ -162,6 +187,15 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
                          "gamma_measured_T": float(measured[name].max()),
                          "omega_peak_measured_T": float(w_meas[np.argmax(measured[name])])}
                   for name, m in margins.items()},
+        "gamma_configured": {
+            "gamma": configured.gamma, "omega_peak": configured.omega_peak,
+            "epoch_loop_stable": configured.epoch_loop_stable, "law": law,
+            "q_filter_cutoff": lc.q_filter_cutoff, "q_filter_order": lc.q_filter_order,
+            "gamma_measured_T": float(measured_configured.max()),
+            "omega_peak_measured_T": float(w_meas[np.argmax(measured_configured)])},
+        "q_filter_design": {"cutoff": design.cutoff, "omega_binding": design.omega_binding,
+                            "ratio_at_binding": design.ratio_at_binding,
+                            "target": design.target, "order": design.order, "dt": design.dt},
         "cache": {"plant": {plant.fingerprint: {"closed_loop": T.tf.to_dict(),
                                                 "controller": C.to_dict()}},
                   "regression": ({st.regression_key(own, sc.bandwidth): own_fit.tf.to_dict()}
@@ -189,7 +223,7 @@ def _roots(r: np.ndarray) -> str:
                      for z in r)
 
 
-def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
+def _fig1(path, w, ratios, margins, qs, band, lc, measured, configured=None) -> None:
     """The paper's Fig. 1: |E_i/E_{i-1}| of eq 18 in dB over omega, one curve per Q.
 
     Parameters
@@ -210,6 +244,9 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
         For alpha_t and beta_t in the title.
     measured : (ndarray, dict of str to ndarray)
         Frequencies [rad/s] and the ratio's magnitude with T measured (no model).
+    configured : (ndarray, Margin, str) or None
+        The configured law's ratio, its gamma and its name, drawn when it is
+        not the paper's law.
     """
     fig, ax = plt.subplots(figsize=(8, 5.6))
     styles = {"paper_eq20": ("k", "-"), "ours_capped": ("C0", "-"),
@@ -222,6 +259,10 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured) -> None:
                  else f" (Q fit {fit.fit_validation:.0f} %)")
         ax.semilogx(w, 20 * np.log10(r), color=color, ls=ls, lw=1.6,
                     label=f"{qs[name][0]}{q_fit}: $\\gamma$ = {m.gamma:.3f}")
+    if configured is not None:
+        r, m, law = configured
+        ax.semilogx(w, 20 * np.log10(r), color="C1", lw=2.2,
+                    label=f"configured: {law}: $\\gamma$ = {m.gamma:.3f}")
     w_meas, mags = measured
     for name in ("paper_eq20", "ours_capped"):
         if name in mags:

@@ -59,8 +59,15 @@ Modules
   only there, when called);
 * :mod:`~cmpx.stability.store` -- identified models cached on disk, in the
   user cache directory;
-* :mod:`~cmpx.stability.criterion` -- gamma for a configuration's gains, and the
-  learning commands' check from the cache only.
+* :mod:`~cmpx.stability.criterion` -- gamma for a configuration's gains and
+  law, and the learning commands' check from the cache only;
+* :mod:`~cmpx.stability.design` -- the robust law's Q-filter cutoff designed
+  from the identified P and Q.
+
+The robust law (``learner=robust``) filters the learned TP between epochs with
+a zero-phase low-pass F (:mod:`cmpx.qfilter`); its ratio is F times eq 18's
+(:func:`~cmpx.stability.lti.configured_ratio`), and gamma of the configured
+law is the peak of that over the band.
 """
 
 from cmpx.stability.criterion import (
@@ -70,6 +77,8 @@ from cmpx.stability.criterion import (
     cached_plant,
     cached_regression,
     check,
+    filter_gain,
+    law_name,
     log_cached_check,
     plant_for,
     regression_for,
@@ -77,6 +86,7 @@ from cmpx.stability.criterion import (
     store_plant,
     store_regression,
 )
+from cmpx.stability.design import DESIGN_TARGET, CutoffDesign, design_cutoff
 from cmpx.stability.fit import (
     Fit,
     band_limited_noise,
@@ -102,6 +112,7 @@ from cmpx.stability.lti import (
     TransferFunction,
     band_grid,
     closed_loop,
+    configured_ratio,
     convergence_ratio,
     epoch_loop_poles,
     epoch_loop_stable,
@@ -115,10 +126,12 @@ from cmpx.stability.lti import (
 
 __all__ = [
     "AXES",
+    "DESIGN_TARGET",
     "NOT_CACHED",
     "PAPER_Q",
     "SIGNAL_SEED",
     "Check",
+    "CutoffDesign",
     "Fit",
     "Margin",
     "PlantIdentification",
@@ -131,15 +144,19 @@ __all__ = [
     "cached_regression",
     "check",
     "closed_loop",
+    "configured_ratio",
     "convergence_ratio",
     "epoch_loop_poles",
+    "design_cutoff",
     "epoch_loop_stable",
+    "filter_gain",
     "fit_percent",
     "fit_transfer_function",
     "frequency_response_estimate",
     "gamma",
     "identify_plant",
     "identify_regression",
+    "law_name",
     "learning_gain",
     "log_cached_check",
     "pd_controller",

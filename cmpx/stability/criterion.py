@@ -13,11 +13,16 @@ Two ways to obtain P and Q:
 
 from __future__ import annotations
 
+import functools
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
+from cmpx import qfilter
 from cmpx.stability import store
 from cmpx.stability.fit import Fit
 from cmpx.stability.identify import (
@@ -176,6 +181,9 @@ class Check:
         The band Omega [rad/s].
     source : str
         Where P and Q came from: "cache", "identified", or both named.
+    law : str
+        The learning law checked when it is not the paper's (:func:`law_name`;
+        empty for the paper's): the robust law's Q-filtered form.
     """
 
     margin: Margin
@@ -183,6 +191,10 @@ class Check:
     beta_t: float
     band: tuple[float, float]
     source: str
+    law: str = ""
+
+    def _law(self) -> str:
+        return f", {self.law}" if self.law else ""
 
     def warning(self, threshold: float = 1.0) -> str | None:
         """A one-line warning when the criterion is not met, else None.
@@ -196,17 +208,40 @@ class Check:
         if self.margin.gamma < threshold and self.margin.epoch_loop_stable:
             return None
         loop = "" if self.margin.epoch_loop_stable else "; the loop within an epoch is unstable"
-        return (f"stability (eq 19): gamma = {self.margin.gamma:.3f} >= {threshold:g} at "
-                f"{self.margin.omega_peak:.1f} rad/s for alpha_t = {self.alpha_t:g}, "
-                f"beta_t = {self.beta_t:g} (band {self.band[0]:g}-{self.band[1]:g} rad/s"
-                f"{loop}): the error is not guaranteed to decrease epoch to epoch")
+        return (f"stability (eq 19{self._law()}): gamma = {self.margin.gamma:.3f} >= "
+                f"{threshold:g} at {self.margin.omega_peak:.1f} rad/s for alpha_t = "
+                f"{self.alpha_t:g}, beta_t = {self.beta_t:g} (band {self.band[0]:g}-"
+                f"{self.band[1]:g} rad/s{loop}): the error is not guaranteed to decrease "
+                "epoch to epoch")
 
     def summary(self) -> str:
         """One line: gamma, where, for which gains, and that the criterion is met."""
-        return (f"stability (eq 19): gamma = {self.margin.gamma:.3f} < 1 at "
+        return (f"stability (eq 19{self._law()}): gamma = {self.margin.gamma:.3f} < 1 at "
                 f"{self.margin.omega_peak:.1f} rad/s for alpha_t = {self.alpha_t:g}, "
                 f"beta_t = {self.beta_t:g} (band {self.band[0]:g}-{self.band[1]:g} rad/s): "
                 "the criterion is met")
+
+
+def filter_gain(conf: CmpxConf) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The configured law's between-epoch filter gain ``omega -> F`` [rad/s -> 1].
+
+    None for the paper's law (``learner.q_filter_cutoff`` null); for the
+    robust law the zero-phase Butterworth's :func:`cmpx.qfilter.magnitude`.
+    """
+    lc = conf.learner
+    if lc.q_filter_cutoff is None:
+        return None
+    cutoff, order, dt = lc.q_filter_cutoff, lc.q_filter_order, conf.robot.timestep
+    return functools.partial(qfilter.magnitude, cutoff=cutoff, order=order, dt=dt)
+
+
+def law_name(conf: CmpxConf) -> str:
+    """The configured learning law in words, for the check's lines ("" for the paper's)."""
+    lc = conf.learner
+    if lc.q_filter_cutoff is None:
+        return ""
+    return (f"Q-filtered, cutoff {lc.q_filter_cutoff:g} rad/s, order {lc.q_filter_order} "
+            "forwards and backwards")
 
 
 def _check(conf: CmpxConf, P: TransferFunction, C: TransferFunction, Q: TransferFunction,
@@ -214,14 +249,15 @@ def _check(conf: CmpxConf, P: TransferFunction, C: TransferFunction, Q: Transfer
     st = conf.stability
     K = learning_gain(conf.learner.alpha_t, conf.learner.beta_t)
     band = (st.band_low, st.band_high)
-    return Check(gamma(P, C, K, Q, band), conf.learner.alpha_t, conf.learner.beta_t, band,
-                 source)
+    return Check(gamma(P, C, K, Q, band, filter_gain=filter_gain(conf)),
+                 conf.learner.alpha_t, conf.learner.beta_t, band, source, law_name(conf))
 
 
 def check(conf: CmpxConf) -> Check:
-    """gamma of eq 19 for the configuration's gains, identifying on a cache miss.
+    """gamma of eq 19 for the configuration's gains and law, identifying on a cache miss.
 
-    Q is identified from our regression at the configuration's learner
+    For the robust law gamma is that of the Q-filtered ratio
+    (:func:`cmpx.stability.lti.configured_ratio`). Q is identified from our regression at the configuration's learner
     settings (covariance cap included), P by :func:`plant_for`.
 
     Parameters

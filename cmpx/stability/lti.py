@@ -14,6 +14,7 @@ Only numpy and scipy; nothing here imports MuJoCo.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -374,8 +375,40 @@ class Margin:
         return self.gamma < 1.0 and self.epoch_loop_stable
 
 
+def configured_ratio(omega, P: TransferFunction, C: TransferFunction, K: TransferFunction,
+                     Q: TransferFunction, filter_gain: Callable | None = None) -> np.ndarray:
+    """The epoch-to-epoch ratio of the law a configuration selects.
+
+    With a between-epoch filter F on the learned TP (the robust law,
+    :mod:`cmpx.qfilter`) epoch i starts from ``F U'_{i-1}`` and eq 17
+    becomes ``U'_i = F U'_{i-1} + K Q E_i``. Eliminating ``U'`` as for eq 18::
+
+        E_i = F (1 + PC)/(1 + PC + PKQ) E_{i-1} + (1 - F) R/(1 + PC + PKQ)
+
+    so the ratio is F times that of eq 18 (Bristow et al.'s ``Q (1 - L P)``)
+    and the second term, zero for F = 1, is the error the filter leaves.
+
+    Parameters
+    ----------
+    omega : array_like
+        Frequencies [rad/s].
+    P, C, K, Q : TransferFunction
+        The blocks of the loop (module docstring).
+    filter_gain : callable or None
+        ``omega -> F(j omega)`` (complex or real, shape of ``omega``); None:
+        F = 1, the paper's law, and the result is :func:`convergence_ratio`.
+
+    Returns
+    -------
+    ndarray, complex, shape of ``omega``
+    """
+    ratio = convergence_ratio(omega, P, C, K, Q)
+    return ratio if filter_gain is None else filter_gain(np.asarray(omega, dtype=float)) * ratio
+
+
 def gamma(P: TransferFunction, C: TransferFunction, K: TransferFunction, Q: TransferFunction,
-          band: tuple[float, float], n: int = 4000) -> Margin:
+          band: tuple[float, float], n: int = 4000,
+          filter_gain: Callable | None = None) -> Margin:
     """gamma of eq 19: ``sup |(1 + PC) / (1 + PC + PKQ)|`` over the band.
 
     Parameters
@@ -387,21 +420,26 @@ def gamma(P: TransferFunction, C: TransferFunction, K: TransferFunction, Q: Tran
     n : int
         The size of the log grid; the maximum found on it is refined by a
         bounded scalar search between its neighbours.
+    filter_gain : callable or None
+        A between-epoch filter (:func:`configured_ratio`); None: eq 18 itself.
 
     Returns
     -------
     Margin
     """
+    def ratio(x):
+        return np.abs(configured_ratio(x, P, C, K, Q, filter_gain))
+
     w = band_grid(band, n)
-    mag = np.abs(convergence_ratio(w, P, C, K, Q))
+    mag = ratio(w)
     k = int(np.argmax(mag))
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, n - 1)]
     stable = epoch_loop_stable(P, C, K, Q)
     if hi > lo:
         from scipy import optimize  # imported when needed: a learning command's check may not
-        res = optimize.minimize_scalar(
-            lambda x: -abs(convergence_ratio(np.array([x]), P, C, K, Q)[0]),
-            bounds=(lo, hi), method="bounded", options={"xatol": 1e-6 * hi})
+        res = optimize.minimize_scalar(lambda x: -ratio(np.array([x]))[0],
+                                       bounds=(lo, hi), method="bounded",
+                                       options={"xatol": 1e-6 * hi})
         if -res.fun > mag[k]:
             return Margin(float(-res.fun), float(res.x), stable)
     return Margin(float(mag[k]), float(w[k]), stable)

@@ -21,3 +21,7 @@ reset_covariance: true # P = 1 at the start of every epoch
 # 1/lambda per step and then takes a near-unit gain; the cap keeps the
 # paper's gains stable.
 max_covariance: 1.0
+# The between-epoch Q-filter of the robust law (configs/learner/robust.yaml,
+# cmpx/qfilter.py): null is the paper's law, no filter.
+q_filter_cutoff: null  # rad/s, of one pass of the zero-phase Butterworth
+q_filter_order: 2      # Butterworth order of one pass (the two passes: |H|^2)

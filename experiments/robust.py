@@ -1,0 +1,253 @@
+"""The robust law (``learner=robust``) beside the paper's: stability, 50 epochs, Fig. 5.
+
+    python experiments/robust.py             # everything (~10 min here), into results/robust/
+    python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs
+
+Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
+``configs/learner/default.yaml``, no recalibration):
+
+1. ``cmpx stability learner=robust`` into ``<out>/stability/``: the ratio of
+   the configured (Q-filtered) law over omega (``stability.csv``, column
+   ``ratio_configured``), its peak (``identification.json``,
+   ``gamma_configured``) and the cutoff the design rule gives
+   (``q_filter_design``).
+2. ``cmpx learn learner.stop_at_e_c=false learner.max_epochs=50`` at all 13
+   holes, once with ``learner=robust`` and once with the paper's law; their
+   epochs (e_p and the contact columns) go to ``long_run_robust.csv`` and
+   ``long_run_default.csv``, the per-hole checks to ``long_run_checks.csv``.
+3. ``experiments/reproduce_fig5.py --out <out>/fig5 learner=robust``: the
+   protocols (a), (b) GPR, (b) mean and (c) with the robust law;
+   ``protocols.csv`` puts their epochs beside the paper's law's
+   (``results/fig5/table.csv``).
+
+The checks, fixed before the runs: after a hole's first e_p <= e_c, does any
+later epoch exceed e_c (``relapsed``)? Is e_p at epoch 50 <= 1.1 times the
+hole's minimum (``within_1_1``)? The floor of a law is the median e_p of its
+last 10 epochs (41-50).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+EPOCHS = 50
+TAIL = 10
+LAWS = {"robust": ["learner=robust"], "default": []}
+LONG_COLUMNS = ["hole", "epoch", "e_p", "e_c", "mean_error_mm", "max_error_mm",
+                "max_contact_force_n", "final_depth_mm", "failed"]
+CHECK_COLUMNS = ["law", "hole", "converged_at", "relapsed", "first_above", "min_e_p",
+                 "epoch_of_min", "e_p_50", "e_p_50_over_min", "within_1_1", "floor_median",
+                 "max_after_convergence"]
+
+
+def cmpx(*args: str) -> None:
+    """Run a cmpx command (the installed entry point of this interpreter)."""
+    subprocess.run([sys.executable, "-m", "cmpx.cli", *args], check=True, cwd=ROOT)
+
+
+def checks(long: pd.DataFrame, law: str) -> pd.DataFrame:
+    """The per-hole checks of the module docstring, one row per hole."""
+    rows = []
+    for hole, g in long.groupby("hole"):
+        e = g.sort_values("epoch")["e_p"].to_numpy()
+        e_c = float(g["e_c"].iloc[0])
+        met = np.flatnonzero(e <= e_c)
+        conv = int(met[0]) + 1 if met.size else 0
+        after = e[conv:] if conv else np.array([])
+        above = np.flatnonzero(after > e_c)
+        k = int(np.argmin(e))
+        rows.append({
+            "law": law, "hole": int(hole), "converged_at": conv,
+            "relapsed": bool(above.size) if conv else True,
+            "first_above": int(conv + above[0] + 1) if above.size else 0,
+            "min_e_p": float(e[k]), "epoch_of_min": k + 1, "e_p_50": float(e[-1]),
+            "e_p_50_over_min": float(e[-1] / e[k]), "within_1_1": bool(e[-1] <= 1.1 * e[k]),
+            "floor_median": float(np.median(e[-TAIL:])),
+            "max_after_convergence": float(after.max()) if after.size else float("nan")})
+    return pd.DataFrame(rows, columns=CHECK_COLUMNS)
+
+
+def protocols_table(robust: Path, paper: Path) -> pd.DataFrame:
+    """The Fig. 5 table of both laws side by side."""
+    r, p = pd.read_csv(robust), pd.read_csv(paper)
+    keys = ["protocol", "generalizer", "label"]
+    m = p[keys + ["mean_epochs", "se_epochs", "converged", "paper_approx"]].merge(
+        r[keys + ["mean_epochs", "se_epochs", "converged"]], on=keys,
+        suffixes=("_paper_law", "_robust"))
+    return m[keys + ["mean_epochs_paper_law", "se_epochs_paper_law", "mean_epochs_robust",
+                     "se_epochs_robust", "converged_paper_law", "converged_robust",
+                     "paper_approx"]]
+
+
+def figure(out: Path, longs: dict[str, pd.DataFrame]) -> None:
+    """``long_run.png``: e_p per epoch and hole, both laws, log scale, e_c drawn."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    for ax, (law, long) in zip(axes, longs.items(), strict=True):
+        for hole, g in long.groupby("hole"):
+            ax.semilogy(g["epoch"], g["e_p"], lw=1, color=plt.cm.viridis(hole / 12))
+        ax.axhline(float(long["e_c"].iloc[0]), color="k", ls="--", lw=1, label="e_c")
+        ax.set_title({"robust": "learner=robust (Q-filtered)",
+                      "default": "the paper's law (defaults)"}[law])
+        ax.set_xlabel("epoch")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("e_p (eq 21) [m, summed over 4001 steps]")
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(out / "long_run.png", dpi=110)
+    plt.close(fig)
+
+
+def _fmt(v, nd=2) -> str:
+    return f"{v:.{nd}f}"
+
+
+def readme(out: Path) -> str:
+    """The README of ``out`` from its CSVs and JSON (and the defaults' stability run)."""
+    robust = json.loads((out / "stability" / "identification.json").read_text())
+    default = json.loads((ROOT / "results/stability/cmpx_stability/identification.json")
+                         .read_text())
+    ratio = pd.read_csv(out / "stability" / "stability.csv")
+    band = robust["band"]
+    inb = ratio[(ratio.omega >= band[0]) & (ratio.omega <= band[1])]
+    chk = pd.read_csv(out / "long_run_checks.csv")
+    proto = pd.read_csv(out / "protocols.csv")
+    g, d = robust["gamma_configured"], robust["q_filter_design"]
+    gd = default["gamma_configured"]
+    lines = [
+        "# The robust law (`learner=robust`) beside the paper's law",
+        "",
+        "Written by `python experiments/robust.py` (this file included; `--from-csv` rewrites it",
+        "and `long_run.png` from the CSVs). Seed 0, e_c = 23.59 as frozen in",
+        "`configs/learner/default.yaml` (not recalibrated). The law and its design:",
+        "[docs/learner.md](../../docs/learner.md), [docs/stability.md](../../docs/stability.md).",
+        "",
+        "## The criterion of the configured law (`stability/`, `cmpx stability learner=robust`)",
+        "",
+        "| law | max of `ratio_configured` over "
+        f"{band[0]:g}–{band[1]:g} rad/s | at ω | same with T measured (Welch) |",
+        "| --- | --- | --- | --- |",
+        f"| paper's law (defaults; `results/stability/cmpx_stability/`) | {gd['gamma']:.3f} | "
+        f"{gd['omega_peak']:.1f} rad/s | {gd['gamma_measured_T']:.3f} |",
+        f"| robust: {g['law']} | **{g['gamma']:.3f}** | {g['omega_peak']:.1f} rad/s | "
+        f"{g['gamma_measured_T']:.3f} |",
+        "",
+        f"On the CSV's grid the band's maximum of `ratio_configured` is "
+        f"{inb.ratio_configured.max():.3f} at {inb.omega[inb.ratio_configured.idxmax()]:.1f} "
+        "rad/s (`stability/stability.csv`).",
+        f"The design rule (`cmpx/stability/design.py`, order {d['order']}, target "
+        f"{d['target']:g}) gives a cutoff of {d['cutoff']:.3f} rad/s, binding at "
+        f"{d['omega_binding']:.2f} rad/s where eq 18's ratio is {d['ratio_at_binding']:.3f}; "
+        f"`configs/learner/robust.yaml` uses it rounded down, {g['q_filter_cutoff']:g} rad/s.",
+        "",
+        f"## {EPOCHS} epochs at all 13 holes, learning on past e_c",
+        "",
+        f"`cmpx learn [learner=robust] learner.stop_at_e_c=false learner.max_epochs={EPOCHS}`",
+        "(`long_run_robust.csv`, `long_run_default.csv`; checks in `long_run_checks.csv`;",
+        "`long_run.png`). *relapsed*: a later epoch above e_c after the first e_p <= e_c;",
+        f"*≤ 1.1 min*: e_p at epoch {EPOCHS} ≤ 1.1 × the hole's minimum; *floor*: the median",
+        f"e_p of epochs {EPOCHS - TAIL + 1}–{EPOCHS}.",
+        "",
+    ]
+    for law, title in (("robust", "learner=robust"), ("default", "the paper's law")):
+        c = chk[chk.law == law]
+        lines += [f"{title}: relapsed at {int(c.relapsed.sum())} of {len(c)} holes; "
+                  f"e_p({EPOCHS}) ≤ 1.1 × min at {int(c.within_1_1.sum())} of {len(c)}.", "",
+                  "| hole | conv. at | relapsed (first above) | min e_p (epoch) | "
+                  f"e_p({EPOCHS}) | ratio | ≤ 1.1 min | max after conv. | floor |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in c.itertuples():
+            rel = f"yes ({r.first_above})" if r.relapsed else "no"
+            lines.append(f"| {r.hole} | {r.converged_at} | {rel} | {_fmt(r.min_e_p)} "
+                         f"({r.epoch_of_min}) | {_fmt(r.e_p_50)} | {_fmt(r.e_p_50_over_min)} | "
+                         f"{'yes' if r.within_1_1 else 'no'} | "
+                         f"{_fmt(r.max_after_convergence)} | {_fmt(r.floor_median)} |")
+        lines.append("")
+    rb, df = chk[chk.law == "robust"], chk[chk.law == "default"]
+    lines += [
+        "The residual error the filter leaves (the price of F < 1): the robust law's floor is "
+        f"{rb.floor_median.min():.2f}–{rb.floor_median.max():.2f} (median over holes "
+        f"{rb.floor_median.median():.2f}); the paper's law's best epoch reaches "
+        f"{df.min_e_p.min():.2f}–{df.min_e_p.max():.2f} (median {df.min_e_p.median():.2f}) "
+        f"before it grows again, and its last {TAIL} epochs' median is "
+        f"{df.floor_median.min():.2f}–{df.floor_median.max():.2f}.",
+        "",
+        "## Fig. 5's protocols with the robust law (`fig5/`, `protocols.csv`)",
+        "",
+        "| protocol | paper's law: epochs, mean ± SE | robust | converged (paper's law / robust) "
+        "| paper |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for r in proto.itertuples():
+        lines.append(f"| {r.label} | {r.mean_epochs_paper_law:.2f} ± {r.se_epochs_paper_law:.2f} "
+                     f"| {r.mean_epochs_robust:.2f} ± {r.se_epochs_robust:.2f} | "
+                     f"{r.converged_paper_law} / {r.converged_robust} | ≈ {r.paper_approx} |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(out: Path) -> None:
+    """long_run_checks.csv, protocols.csv, long_run.png and README.md from the runs' CSVs."""
+    longs = {law: pd.read_csv(out / f"long_run_{law}.csv") for law in LAWS}
+    pd.concat([checks(long, law) for law, long in longs.items()]).to_csv(
+        out / "long_run_checks.csv", index=False, float_format="%.6g")
+    protocols_table(out / "fig5" / "table.csv", ROOT / "results/fig5/table.csv").to_csv(
+        out / "protocols.csv", index=False, float_format="%.6g")
+    figure(out, longs)
+    (out / "README.md").write_text(readme(out))
+
+
+def run(out: Path, jobs: int) -> None:
+    """Every step of the module docstring, then :func:`write_outputs`."""
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    cmpx("stability", "learner=robust", f"hydra.run.dir={out / 'stability'}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for law, overrides in LAWS.items():
+            run_dir = Path(tmp) / law
+            cmpx("learn", *overrides, "learner.stop_at_e_c=false",
+                 f"learner.max_epochs={EPOCHS}", "log.mcap=false", f"hydra.run.dir={run_dir}")
+            epochs = pd.read_csv(run_dir / "epochs.csv")
+            epochs[LONG_COLUMNS].to_csv(out / f"long_run_{law}.csv", index=False)
+    fig5 = out / "fig5"
+    if fig5.exists():
+        shutil.rmtree(fig5)
+    subprocess.run([sys.executable, str(HERE / "reproduce_fig5.py"), "--out", str(fig5),
+                    "--jobs", str(jobs), "learner=robust"], check=True, cwd=ROOT)
+    write_outputs(out)
+    print(f"robust.py: {time.perf_counter() - start:.0f} s; outputs in {out}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "robust")
+    parser.add_argument("--jobs", type=int, default=1, help="reproduce_fig5.py's --jobs")
+    parser.add_argument("--from-csv", action="store_true",
+                        help="only rewrite README.md, the checks and the figure")
+    args = parser.parse_args(argv)
+    if args.from_csv:
+        write_outputs(args.out)
+    else:
+        run(args.out, args.jobs)
+    print((args.out / "README.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
