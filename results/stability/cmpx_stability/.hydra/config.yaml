@@ -27,6 +27,8 @@ learner:
   stop_at_e_c: true
   reset_covariance: true
   max_covariance: 1.0
+  q_filter_cutoff: null
+  q_filter_order: 2
 database:
   path: null
   generalizer: gpr

@@ -128,7 +128,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/wt/robust
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -139,7 +139,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/results/stability/cmpx_stability
+    output_dir: /work/wt/robust/results/stability/cmpx_stability
     choices:
       experiment: null
       task: peg_in_hole
