@@ -96,6 +96,38 @@ def protocols_table(robust: Path, paper: Path) -> pd.DataFrame:
                      "paper_approx"]]
 
 
+#: Frequencies [rad/s] at which the model's residual is tabulated: the movement's
+#: fundamental (2 pi / 4 s), mid band, and the ratio's peak region.
+FLOOR_OMEGA = (2 * np.pi / 4.0, 3.0, 5.0, 8.0, 10.0, 12.0)
+
+
+def floor_model(identification: dict, timestep: float = 0.001) -> pd.DataFrame:
+    """What the filter leaves of the first epoch's error, in the model of eq 18.
+
+    The fixed point of ``E_i = F r E_{i-1} + (1 - F) R/(1 + PC + PKQ)``
+    (:func:`cmpx.stability.lti.configured_ratio`) relative to the first
+    epoch's error ``E_1 = R/(1 + PC)`` (TP zero) is
+    ``(1 - F)(1 + PC) / ((1 - F)(1 + PC) + PKQ)``; 0 for the paper's law.
+    """
+    from cmpx import stability as st
+    from cmpx.qfilter import magnitude
+
+    TF = st.TransferFunction
+    P, C = (TF.from_dict(identification["plant"][k]) for k in ("plant", "controller"))
+    Q = TF.from_dict(identification["q"]["ours_capped"])
+    K = st.learning_gain(identification["alpha_t"], identification["beta_t"])
+    g = identification["gamma_configured"]
+    w = np.asarray(FLOOR_OMEGA)
+    s = 1j * w
+    F = magnitude(w, g["q_filter_cutoff"], g["q_filter_order"], timestep)
+    one_pc = 1 + P(s) * C(s)
+    floor = np.abs((1 - F) * one_pc / ((1 - F) * one_pc + P(s) * K(s) * Q(s)))
+    return pd.DataFrame({"omega": w, "filter_gain": F,
+                         "ratio_eq18": np.abs(st.convergence_ratio(w, P, C, K, Q)),
+                         "ratio_configured": F * np.abs(st.convergence_ratio(w, P, C, K, Q)),
+                         "floor_over_first_epoch": floor})
+
+
 def figure(out: Path, longs: dict[str, pd.DataFrame]) -> None:
     """``long_run.png``: e_p per epoch and hole, both laws, log scale, e_c drawn."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
@@ -188,6 +220,16 @@ def readme(out: Path) -> str:
         f"before it grows again, and its last {TAIL} epochs' median is "
         f"{df.floor_median.min():.2f}–{df.floor_median.max():.2f}.",
         "",
+        "In the model the fixed point of the filtered iteration leaves this fraction of the "
+        "first epoch's error (`floor_model.csv`, "
+        "(1 − F)(1 + PC)/((1 − F)(1 + PC) + PKQ); 0 for the paper's law):",
+        "",
+        "| ω [rad/s] | F | eq 18's ratio | configured ratio | residual / first epoch's error |",
+        "| --- | --- | --- | --- | --- |",
+        *[f"| {r.omega:.3g} | {r.filter_gain:.4f} | {r.ratio_eq18:.3f} | "
+          f"{r.ratio_configured:.3f} | {r.floor_over_first_epoch:.2g} |"
+          for r in pd.read_csv(out / "floor_model.csv").itertuples()],
+        "",
         "## Fig. 5's protocols with the robust law (`fig5/`, `protocols.csv`)",
         "",
         "| protocol | paper's law: epochs, mean ± SE | robust | converged (paper's law / robust) "
@@ -209,6 +251,8 @@ def write_outputs(out: Path) -> None:
         out / "long_run_checks.csv", index=False, float_format="%.6g")
     protocols_table(out / "fig5" / "table.csv", ROOT / "results/fig5/table.csv").to_csv(
         out / "protocols.csv", index=False, float_format="%.6g")
+    floor_model(json.loads((out / "stability" / "identification.json").read_text())).to_csv(
+        out / "floor_model.csv", index=False, float_format="%.6g")
     figure(out, longs)
     (out / "README.md").write_text(readme(out))
 

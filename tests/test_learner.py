@@ -155,3 +155,19 @@ def test_a_learned_tp_as_initial_lowers_the_first_error(setup, batched):
     assert warm.initial == "given"
     assert warm.e_p[0] < 0.8 * near.e_p[0]
     assert warm.converged and warm.epochs == 1
+
+
+def test_the_robust_law_starts_each_epoch_from_the_filtered_tp(setup, unstopped):
+    # The paper's law has no filter; the robust one filters the TP after every epoch
+    # and nothing else: its first epoch is the paper's, its TP that epoch's filtered.
+    assert setup.q_filter() is None
+    robust = with_learner(setup, q_filter_cutoff=14.6, q_filter_order=2)
+    q_filter = robust.q_filter()
+    assert q_filter.features.shape == (robust.reference.n_steps, 25)
+    one = with_learner(setup, e_c=1e-9, max_epochs=1)
+    (paper,) = learn_holes(one, [0], zeros(setup, 1), "zero")
+    (filtered,) = learn_holes(with_learner(robust, e_c=1e-9, max_epochs=1), [0],
+                              zeros(setup, 1), "zero")
+    assert filtered.e_p == paper.e_p == unstopped.e_p[:1]
+    np.testing.assert_array_equal(filtered.weights, q_filter.apply(paper.weights[None])[0])
+    assert np.abs(filtered.weights - paper.weights).max() > 1e-6  # the filter did something

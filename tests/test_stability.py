@@ -393,3 +393,26 @@ def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path):
     gamma = record["gamma"]["ours_capped"]["gamma"]
     assert f"stability (eq 19): gamma = {gamma:.3f}" in (learn / "learn.log").read_text()
     assert math.isfinite(gamma)
+
+
+def test_the_check_is_of_the_configured_law_and_the_robust_one_does_not_warn(cache, monkeypatch,
+                                                                            caplog):
+    robust = default_conf(["learner=robust"])
+    _identify_as_known(monkeypatch)
+    st.check(CONF)  # as `cmpx stability` leaves the cache; P and Q serve both laws
+    _forget_the_process(monkeypatch)
+    paper, filtered = st.cached_check(CONF), st.cached_check(robust)
+    assert paper.margin.gamma > 1 > filtered.margin.gamma
+    P, C = st.plant_from_closed_loop(T_KNOWN, C_KNOWN), C_KNOWN
+    K = st.learning_gain(robust.learner.alpha_t, robust.learner.beta_t)
+    assert filtered.margin == st.gamma(P, C, K, Q_KNOWN, (0.1, 50.0),
+                                       filter_gain=st.filter_gain(robust))
+    log = logging.getLogger("cmpx")
+    with caplog.at_level(logging.INFO, logger="cmpx"):
+        st.log_cached_check(robust, log)
+        st.log_cached_check(CONF, log)
+    (met, warned) = caplog.records
+    assert met.levelno == logging.INFO and "Q-filtered, cutoff 14.6 rad/s" in met.getMessage()
+    assert met.getMessage().endswith("the criterion is met")
+    assert warned.levelno == logging.WARNING
+    assert warned.getMessage().startswith("stability (eq 19): gamma = ")
