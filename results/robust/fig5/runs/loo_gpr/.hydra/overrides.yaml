@@ -1,0 +1,3 @@
+- seed=0
+- learner=robust
+- database.path=/work/wt/robust/results/robust/fig5/runs/learn/database.npz

@@ -1,0 +1,4 @@
+- seed=0
+- learner=robust
+- database.path=/work/wt/robust/results/robust/fig5/runs/learn/database.npz
+- database.generalizer=mean
