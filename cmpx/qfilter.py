@@ -4,9 +4,9 @@ With the paper's law the TP learned in epoch i is the next epoch's starting
 TP. The robust law (``configs/learner/robust.yaml``) low-pass filters it in
 between, ``u_{i+1} = F[u_i]`` (Bristow, Tharayil & Alleyne, "A survey of
 iterative learning control", IEEE Control Systems Magazine 26(3), 2006: the
-update ``u_{k+1} = Q(u_k + L e_k)`` converges monotonically when
-``|Q(j omega)(1 - L P)(j omega)| < 1``; here ``F`` plays their Q, a name the
-paper uses for the regression).
+update ``u_{k+1} = Q(u_k + L e_k)`` converges monotonically if
+``|Q(j omega)(1 - L P)(j omega)| < 1`` at every frequency). Here ``F`` plays
+the role of their Q: in this project Q names the paper's regression (eq 17).
 
 F is a Butterworth low-pass of order ``n`` run forwards and backwards over the
 epoch's time grid (:func:`scipy.signal.sosfiltfilt`): zero phase, magnitude

@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 from scipy import signal
@@ -193,3 +194,17 @@ def test_a_reduced_long_run_stays_below_e_c_once_converged():
         after = curve[r.epochs - 1:]
         assert (after <= conf.learner.e_c).all(), (r.hole, curve.round(2))
         assert curve[-1] <= 1.1 * curve.min() + 1.0  # no growth at the end
+
+
+def test_the_committed_robust_readme_and_checks_are_what_the_script_writes():
+    from conftest import load_experiment
+
+    robust = load_experiment("robust")
+    out = ROOT / "results" / "robust"
+    for law in robust.LAWS:
+        long = pd.read_csv(out / f"long_run_{law}.csv")
+        committed = pd.read_csv(out / "long_run_checks.csv")
+        pd.testing.assert_frame_equal(
+            robust.checks(long, law).reset_index(drop=True),
+            committed[committed.law == law].reset_index(drop=True), rtol=1e-5)
+    assert (out / "README.md").read_text() == robust.readme(out)
