@@ -166,10 +166,10 @@ def test_a_bad_filter_value_is_named(override, key):
     assert err.value.key == key
 
 
-@pytest.mark.parametrize("override", ["learner.q_filter_cutoff=0",
-                                      "learner.q_filter_cutoff=1e4"])
-def test_a_bad_filter_value_exits_2_with_one_line_before_any_output(cmpx, override):
-    done = cmpx("learn", "learner=robust", override, "hydra.run.dir=out")
+def test_a_bad_filter_value_exits_2_with_one_line_before_any_output(cmpx):
+    # One run of the command line (each costs an interpreter); the other bad values
+    # go through the same validate() above.
+    done = cmpx("learn", "learner=robust", "learner.q_filter_cutoff=1e4", "hydra.run.dir=out")
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "learner.q_filter_cutoff" in lines[0]
