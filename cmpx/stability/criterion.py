@@ -257,8 +257,9 @@ def check(conf: CmpxConf) -> Check:
     """gamma of eq 19 for the configuration's gains and law, identifying on a cache miss.
 
     For the robust law gamma is that of the Q-filtered ratio
-    (:func:`cmpx.stability.lti.configured_ratio`). Q is identified from our regression at the configuration's learner
-    settings (covariance cap included), P by :func:`plant_for`.
+    (:func:`cmpx.stability.lti.configured_ratio`). Q is identified from our
+    regression at the configuration's learner settings (covariance cap
+    included), P by :func:`plant_for`.
 
     Parameters
     ----------
