@@ -305,7 +305,8 @@ def check_inputs(command: str, conf) -> None:
     BadInput
         ``collide.hole`` out of range, or a selected hole the arm cannot reach.
     cmpx.commands.InputError
-        The database ``loo`` would read cannot be read.
+        The database ``loo`` or ``expand`` would read cannot be read, or its
+        queries do not cover the task's.
     """
     if command == "collide":
         n = len(conf.task.holes)
@@ -327,7 +328,7 @@ def check_inputs(command: str, conf) -> None:
         k, reason = bad[0]
         more = f" (and {len(bad) - 1} more: {[b[0] for b in bad[1:]]})" if len(bad) > 1 else ""
         raise BadInput(f"task.holes[{k}] {reason}{more}")
-    if command == "loo" and conf.database.path is not None:
+    if command in ("loo", "expand") and conf.database.path is not None:
         from cmpx.commands.protocols import load_database
 
         load_database(conf)

@@ -237,10 +237,18 @@ class TaskConf:
     chamfer: float = MISSING
     peg_size: float = MISSING
     tool_mass: float = MISSING
+    tool_masses: list[float] | None = MISSING
     t_approach: float = MISSING
     t_insert: float = MISSING
     t_hold: float = MISSING
     dmp: DmpConf = MISSING
+
+    @property
+    def masses(self) -> list[float]:
+        """The tool masses of the task's instances [kg]: ``tool_masses``, or
+        ``[tool_mass]`` when it is null."""
+        return [float(m) for m in self.tool_masses] if self.tool_masses is not None \
+            else [float(self.tool_mass)]
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range (the dmp too)."""
@@ -263,6 +271,16 @@ class TaskConf:
             _positive(prefix, self, name)
         for name in ("approach_height", "clearance", "chamfer", "tool_mass", "t_hold"):
             _non_negative(prefix, self, name)
+        if self.tool_masses is not None:
+            if not self.tool_masses:
+                raise ConfigError(f"{prefix}tool_masses", "is empty: give at least one mass "
+                                  "[kg], or null for [tool_mass]")
+            for k, m in enumerate(self.tool_masses):
+                if not (math.isfinite(m) and m > 0):
+                    raise ConfigError(f"{prefix}tool_masses[{k}]", f"must be > 0 kg, got {m}")
+            if len(set(self.tool_masses)) != len(self.tool_masses):
+                raise ConfigError(f"{prefix}tool_masses",
+                                  f"lists a mass twice: {self.tool_masses}")
         if self.insertion_depth > self.hole_depth:
             raise ConfigError(
                 f"{prefix}insertion_depth",

@@ -21,7 +21,7 @@ check batched == alone bit for bit).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -116,32 +116,79 @@ class Setup:
 
     conf: CmpxConf
     model: mujoco.MjModel
-    holes: np.ndarray  # (H, 2) [m], all of task.holes
-    reference: Reference  # (H, T, 3)
+    holes: np.ndarray  # (I, 2) [m], the hole position of every task instance
+    reference: Reference  # (I, T, 3)
     gains: ImpedanceGains
     learning: LearningGains
     log_stride: int
-    dmp_weights: np.ndarray  # (H, 3, N_dmp), each hole's position DMP (w_q of eq 22)
+    dmp_weights: np.ndarray  # (I, 3, N_dmp), each instance's position DMP (w_q of eq 22)
     friction: np.ndarray  # (n,) [Nm], this seed's joint friction loss
     nthread: int = 0
     engine: str = "auto"  # the loop implementation, see cmpx.execution.execute
+    # The task instances, holes x tool masses: instance i = m * H + h is hole h of
+    # task.holes with the m-th of task.masses; with one mass, instance i is hole i.
+    hole_of: np.ndarray | None = None  # (I,) int, index into task.holes
+    tool_mass: np.ndarray | None = None  # (I,) [kg]
+    query_names: tuple[str, ...] = ("x", "y")  # the database query c of each instance
+    _inertia: dict = field(default_factory=dict, repr=False)  # tool inertia by mass
+
+    def __post_init__(self) -> None:
+        n = len(self.holes)
+        if self.hole_of is None:
+            self.hole_of = np.arange(n)
+        if self.tool_mass is None:
+            self.tool_mass = np.full(n, float(self.conf.task.tool_mass))
+
+    def instance_of(self, hole: int, tool_mass: float | None = None) -> int:
+        """The instance of hole ``hole`` (index into task.holes) at ``tool_mass`` [kg]
+        (None: the first mass), e.g. to read back a run's tables."""
+        match = (self.hole_of == hole) & (self.tool_mass == (
+            self.tool_mass[0] if tool_mass is None else tool_mass))
+        if not match.any():
+            raise KeyError(f"no instance of hole {hole} at tool mass {tool_mass} kg")
+        return int(np.flatnonzero(match)[0])
+
+    @property
+    def queries(self) -> np.ndarray:
+        """The database query c (eq 23) of every instance, (I, Dc): (x, y) [m],
+        then ``tool_mass`` [kg] when :attr:`query_names` has it."""
+        columns = {"x": self.holes[:, 0], "y": self.holes[:, 1], "tool_mass": self.tool_mass}
+        return np.column_stack([columns[name] for name in self.query_names])
 
     @classmethod
-    def from_conf(cls, conf: CmpxConf) -> Setup:
+    def from_conf(cls, conf: CmpxConf, query_names: tuple[str, ...] | None = None) -> Setup:
+        """The run's setup.
+
+        Parameters
+        ----------
+        conf : CmpxConf
+        query_names : tuple of str, optional
+            The database query's names (:func:`query_names`); default the
+            task's own.
+        """
         holes = np.asarray(conf.task.holes, dtype=float)
+        masses = conf.task.masses
         dt = conf.robot.timestep
         reference, dmp = hole_reference(conf.task, holes, dt)
+        hole_of = np.tile(np.arange(len(holes)), len(masses))
+        tool_mass = np.repeat(np.asarray(masses, dtype=float), len(holes))
         stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
-        model = compile_scene(conf.robot, conf.task)
+        # The scene is compiled at the first mass; each simulation of a batch
+        # gets its own instance's mass (cmpx.sim.batch.SceneBatch).
+        task = conf.task if masses == [conf.task.tool_mass] else replace(
+            conf.task, tool_mass=masses[0])
+        model = compile_scene(conf.robot, task)
         # One robot per seed: its joints' friction drawn once (not per hole).
         spread = conf.noise.friction_spread
         draw = np.random.default_rng([conf.seed, _FRICTION_STREAM]).standard_normal(model.nv)
         friction = model.dof_frictionloss * np.maximum(0.0, 1.0 + spread * draw)
-        return cls(conf=conf, model=model, holes=holes,
-                   reference=reference, gains=impedance_gains(conf.controller),
-                   dmp_weights=np.array(dmp.weights_), friction=friction,
+        return cls(conf=conf, model=model, holes=holes[hole_of],
+                   reference=reference.take(hole_of), gains=impedance_gains(conf.controller),
+                   dmp_weights=np.array(dmp.weights_)[hole_of], friction=friction,
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t),
-                   log_stride=stride, nthread=conf.nthread, engine=conf.engine)
+                   log_stride=stride, nthread=conf.nthread, engine=conf.engine,
+                   hole_of=hole_of, tool_mass=tool_mass,
+                   query_names=tuple(query_names or task_query_names(conf)))
 
     def sensor_noise(self, holes: list[int], epoch: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Position and velocity noise (T, B, 3) for these holes in this epoch, each
@@ -150,14 +197,37 @@ class Setup:
         if nc.position_std == 0 and nc.velocity_std == 0:
             return None
         T = self.reference.n_steps
-        draws = [np.random.default_rng([self.conf.seed, int(h), epoch]).standard_normal((2, T, 3))
-                 for h in holes]
+        # Seeded by the hole, not the instance: a hole's noise is the same at every mass.
+        draws = [np.random.default_rng([self.conf.seed, int(self.hole_of[h]), epoch])
+                 .standard_normal((2, T, 3)) for h in holes]
         d = np.stack(draws, axis=2)  # (2, T, B, 3)
         return nc.position_std * d[0], nc.velocity_std * d[1]
 
     def scene_batch(self, holes: list[int]) -> SceneBatch:
+        """The simulations of these instances (indices into :attr:`holes`), in one batch."""
+        masses = self.tool_mass[holes]
+        same = np.all(masses == self.compiled_mass)
         return SceneBatch(self.model, self.holes[holes], nthread=self.nthread,
-                          frictionloss=np.broadcast_to(self.friction, (len(holes), self.model.nv)))
+                          frictionloss=np.broadcast_to(self.friction, (len(holes), self.model.nv)),
+                          tool_mass=None if same else masses,
+                          tool_inertia=None if same else np.array(
+                              [self.tool_inertia(m) for m in masses]))
+
+    def tool_inertia(self, mass: float) -> np.ndarray:
+        """The tool's principal inertia (3,) [kg m^2] at ``mass`` [kg], as the scene
+        compiled at that mass has it (so a batch simulation matches that scene)."""
+        from cmpx.sim.scene import TOOL_BODY
+
+        if mass not in self._inertia:
+            task = replace(self.conf.task, tool_mass=float(mass))
+            model = compile_scene(self.conf.robot, task)
+            self._inertia[mass] = np.array(model.body_inertia[model.body(TOOL_BODY).id])
+        return self._inertia[mass]
+
+    @property
+    def compiled_mass(self) -> float:
+        """The tool mass [kg] :attr:`model` was compiled with (the first of task.masses)."""
+        return self.conf.task.masses[0]
 
     def torque_primitive(self, batch_size: int) -> TorquePrimitive:
         lc = self.conf.learner
@@ -176,6 +246,21 @@ class Setup:
         features = self.torque_primitive(1).kernels.normalized(self.reference.s)
         return QFilter(cutoff=lc.q_filter_cutoff, order=lc.q_filter_order,
                        dt=self.conf.robot.timestep, features=np.asarray(features))
+
+
+def task_query_names(conf: CmpxConf) -> tuple[str, ...]:
+    """The database query of the task alone: (x, y), plus ``tool_mass`` when
+    ``task.masses`` has more than one value.
+
+    Returns
+    -------
+    tuple of str
+    """
+    return ("x", "y") + (("tool_mass",) if len(conf.task.masses) > 1 else ())
+
+
+#: Units of the query's components, stored in the database header.
+QUERY_UNITS = {"x": "m", "y": "m", "tool_mass": "kg"}
 
 
 def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,

@@ -1,5 +1,8 @@
 """The paper's three protocols (Figs 4 and 5) on top of the learner.
 
+A task instance is a hole of ``task.holes`` with one of ``task.masses`` (the
+tool masses); with one mass, instance k is hole k. "Hole" below means instance.
+
 (a) ``learn``: every selected hole from an empty database (initial TP zero),
     all in one batch.
 (b) ``loo``: every selected hole from the generalizer's estimate (eq 23) of
@@ -35,15 +38,19 @@ class Recorder(Protocol):
 
 
 def selected_holes(setup: Setup) -> list[int]:
-    """The holes to run: ``task.only``, or every hole of ``task.holes``.
+    """The instances to run: those of the holes ``task.only`` (default every hole
+    of ``task.holes``), at every tool mass.
 
     Returns
     -------
     list of int
-        Indices into ``task.holes``.
+        Instance indices (into ``setup.holes``): hole by hole in ``task.only``'s
+        order, mass after mass; with one mass, indices into ``task.holes``.
     """
     only = setup.conf.task.only
-    return list(range(len(setup.holes))) if only is None else list(only)
+    n = len(setup.conf.task.holes)
+    holes = list(range(n)) if only is None else list(only)
+    return [m * n + h for m in range(len(setup.holes) // n) for h in holes]
 
 
 def expansion_order(setup: Setup) -> list[int]:
@@ -52,24 +59,34 @@ def expansion_order(setup: Setup) -> list[int]:
     Returns
     -------
     list of int
-        ``task.order`` (default: :func:`cmpx.config.spanning_order` of the
-        selected holes) restricted to ``task.only``; selected holes missing
-        from an explicit order go last, by index.
+        Instance indices: ``task.order`` (default:
+        :func:`cmpx.config.spanning_order` of the selected holes) restricted
+        to ``task.only``, selected holes missing from an explicit order last,
+        by index; the whole order once per tool mass, in ``task.masses``' order.
     """
-    chosen = selected_holes(setup)
+    n = len(setup.conf.task.holes)
+    only = setup.conf.task.only
+    chosen = list(range(n)) if only is None else list(only)
     order = setup.conf.task.order
     if order is None:
-        order = spanning_order(setup.holes[chosen].tolist())
-        return [chosen[i] for i in order]
-    head = [k for k in order if k in chosen]
-    return head + [k for k in chosen if k not in head]
+        holes = [chosen[i] for i in spanning_order(np.asarray(setup.conf.task.holes)[chosen]
+                                                   .tolist())]
+    else:
+        head = [k for k in order if k in chosen]
+        holes = head + [k for k in chosen if k not in head]
+    # Mass after mass, each in the holes' order.
+    return [m * n + h for m in range(len(setup.holes) // n) for h in holes]
 
 
 def new_database(setup: Setup) -> Database:
     """An empty database H (eq 22) for this run's TPs, its settings in the metadata."""
+    from cmpx.learner import QUERY_UNITS
+
     c = setup.conf
     return Database(
-        n_kernels=c.learner.n_kernels, n_dofs=setup.model.nu, query_dim=2,
+        n_kernels=c.learner.n_kernels, n_dofs=setup.model.nu, query_dim=len(setup.query_names),
+        query_names=setup.query_names,
+        query_units=[QUERY_UNITS[name] for name in setup.query_names],
         metadata={"task": c.task.name, "kernel_width": c.learner.kernel_width,
                   "alpha_s": c.task.dmp.alpha_s, "controller": c.controller.name,
                   "e_c": c.learner.e_c, "seed": c.seed})
@@ -89,17 +106,54 @@ def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol:
     """
     for r in results:
         if r.converged and not r.failed:
-            db.add(setup.holes[r.hole], r.weights, setup.dmp_weights[r.hole], hole=r.hole,
-                   epochs=r.epochs, protocol=protocol)
+            add_entry(setup, db, r.hole, r.weights, r.epochs, protocol)
 
 
-def generalizer(setup: Setup):
-    """The generalizer F of eq 23 that ``database.generalizer`` names, unfitted."""
+def add_entry(setup: Setup, db: Database, instance: int, weights: np.ndarray, epochs: int,
+              protocol: str) -> None:
+    """Add one instance's learned TP (N, M) [Nm] to ``db`` at its query (eq 22)."""
+    db.add(setup.queries[instance], weights, setup.dmp_weights[instance],
+           hole=int(setup.hole_of[instance]), tool_mass=float(setup.tool_mass[instance]),
+           epochs=int(epochs), protocol=protocol)
+
+
+def query_scale(setup: Setup, db: Database) -> np.ndarray | None:
+    """How the generalizers scale each query component, (Dc,), or None for (x, y).
+
+    The positions stay in metres; every other component (``tool_mass``) is
+    divided by the ratio of its spread over the database to the positions'
+    mean spread, so that it spans the layout's extent in metres and the GP's
+    length-scale bounds and the LWR bandwidth, set for metres, fit it too.
+    A component that does not vary (or positions that do not) is left
+    unscaled. For (x, y) alone nothing is scaled: the Fig. 5 numbers stay.
+    """
+    names = setup.query_names
+    if names == ("x", "y"):
+        return None
+    C = np.asarray(db.queries)
+    spread = C.std(axis=0) if len(C) > 1 else np.zeros(len(names))
+    position = [i for i, name in enumerate(names) if name in ("x", "y")]
+    metres = float(np.mean(spread[position])) if position else 0.0
+    scale = np.ones(len(names))
+    for i, name in enumerate(names):
+        if name not in ("x", "y") and spread[i] > 0 and metres > 0:
+            scale[i] = spread[i] / metres
+    return scale
+
+
+def generalizer(setup: Setup, db: Database | None = None):
+    """The generalizer F of eq 23 that ``database.generalizer`` names, unfitted,
+    its query scaling (:func:`query_scale`) from ``db`` (the database it will fit)."""
     from cmpx.database.generalize import make_generalizer  # scikit-learn, on first use
 
     d = setup.conf.database
+    scale = None if db is None else query_scale(setup, db)
     params = {"gpr": {"n_restarts_optimizer": d.gpr_restarts, "random_state": setup.conf.seed},
               "lwr": {"bandwidth": d.lwr_bandwidth}, "mean": {}}[d.generalizer]
+    if scale is not None and d.generalizer == "gpr":
+        params["query_scale"] = scale.tolist()
+    if scale is not None and d.generalizer == "lwr":
+        params["bandwidth"] = (d.lwr_bandwidth * scale).tolist()
     return make_generalizer(d.generalizer, **params)
 
 
@@ -137,8 +191,7 @@ def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None =
     def on_epoch(report: EpochReport) -> None:
         recorder.epoch("learn", report)
         for hole, weights in report.learned.items():
-            db.add(setup.holes[hole], weights, setup.dmp_weights[hole], hole=int(hole),
-                   epochs=int(report.epochs[0]), protocol="learn")
+            add_entry(setup, db, int(hole), weights, int(report.epochs[0]), "learn")
         if report.learned:
             recorder.database(db)
 
@@ -157,8 +210,9 @@ def loo(setup: Setup, recorder: Recorder, db: Database,
     ----------
     recorder : Recorder
     db : Database
-        Protocol (a)'s TPs; an entry at the hole's own position is left out
-        of that hole's estimate.
+        Protocol (a)'s TPs, or any database whose queries are the setup's; an
+        entry at the instance's own query (same hole and same tool mass) is
+        left out of that instance's estimate.
     done : dict of int to HoleResult, optional
         Holes already finished (when resuming).
 
@@ -175,9 +229,10 @@ def loo(setup: Setup, recorder: Recorder, db: Database,
     initial = zeros(setup, len(holes))
     for i, k in enumerate(holes):
         others = db.subset([j for j in range(len(db))
-                            if not np.allclose(db.queries[j], setup.holes[k])])
+                            if not np.allclose(db.queries[j], setup.queries[k])])
         if len(others):
-            initial[i] = estimate_initial(others, setup.holes[k], generalizer(setup)).w_tau
+            initial[i] = estimate_initial(others, setup.queries[k],
+                                          generalizer(setup, others)).w_tau
     new = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
                       on_epoch=lambda r: recorder.epoch("loo", r),
                       on_done=lambda r: recorder.hole_done("loo", r))
@@ -217,7 +272,7 @@ def expand(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None 
             results.append(done[k])
             continue
         if len(db):
-            initial = estimate_initial(db, setup.holes[k], generalizer(setup)).w_tau[None]
+            initial = estimate_initial(db, setup.queries[k], generalizer(setup, db)).w_tau[None]
             source = setup.conf.database.generalizer
         else:
             initial, source = zeros(setup, 1), "zero"

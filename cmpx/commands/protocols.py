@@ -13,7 +13,7 @@ from cmpx import protocols, stability
 from cmpx.commands import InputError
 from cmpx.config import CmpxConf
 from cmpx.database import Database, DatabaseError
-from cmpx.learner import HoleResult, Setup
+from cmpx.learner import HoleResult, Setup, task_query_names
 from cmpx.output.previous import Previous
 from cmpx.output.recorder import RunRecorder
 
@@ -21,12 +21,38 @@ log = logging.getLogger("cmpx")
 
 
 def load_database(conf: CmpxConf, n_dofs: int = 7) -> Database:
-    """The database at ``database.path``, checked against this run's TP shape."""
+    """The database at ``database.path``, checked against this run's TP shape and
+    task parameters (:func:`run_query_names`)."""
     try:
-        return Database.load(conf.database.path, n_kernels=conf.learner.n_kernels,
-                             n_dofs=n_dofs, query_dim=2)
+        db = Database.load(conf.database.path, n_kernels=conf.learner.n_kernels,
+                           n_dofs=n_dofs)
     except DatabaseError as exc:
         raise InputError(f"database.path: {exc}") from None
+    run_query_names(conf, db)
+    return db
+
+
+def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ...]:
+    """The run's database query: the task's (:func:`cmpx.learner.task_query_names`),
+    widened to the given database's when that has more components (a database
+    learned at several masses, asked about one).
+
+    Raises
+    ------
+    InputError
+        The database's query does not cover the task's, e.g. a database of
+        (x, y) learned at one mass asked about several.
+    """
+    task = task_query_names(conf)
+    if db is None or (len(db) == 0 and db.query_names is None):
+        return task
+    have = db.query_names
+    if have is None or not set(task) <= set(have) or not set(have) <= {"x", "y", "tool_mass"}:
+        shown = "unnamed" if have is None else f"({', '.join(have)})"
+        raise InputError(f"database.path: {conf.database.path}: its queries are {shown}, "
+                         f"the task's are ({', '.join(task)}); learn a database over the "
+                         "task's parameters")
+    return tuple(have)
 
 
 def learn(conf: CmpxConf, out_dir: Path) -> None:
@@ -42,23 +68,28 @@ def expand(conf: CmpxConf, out_dir: Path) -> None:
 
 
 def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
-    given = load_database(conf) if protocol == "loo" and conf.database.path else None
+    # loo takes the given database as its (a); expand grows a copy of it (the file
+    # itself is never written: the run's database goes into the run directory).
+    given = (load_database(conf) if protocol in ("loo", "expand") and conf.database.path
+             else None)
     start = time.perf_counter()
     # The criterion of eq 19 for these gains as `cmpx stability` cached it: one line
     # on the console and in the run's log file, never an identification.
     stability.log_cached_check(conf, log)
-    setup = Setup.from_conf(conf)
+    setup = Setup.from_conf(conf, query_names=run_query_names(conf, given))
     previous = _previous(out_dir, setup) if conf.resume else None
 
     def done(name: str) -> dict[int, HoleResult]:
         if previous is None:
             return {}
-        return previous.results(name, conf.learner.n_kernels, setup.model.nu)
+        return previous.results(name, conf.learner.n_kernels, setup.model.nu,
+                                instance_of=setup.instance_of)
 
     # The database of the interrupted run holds exactly its finished holes' TPs.
     db = previous.database if previous is not None else None
     tables: dict[str, list[HoleResult]] = {}
-    with RunRecorder(out_dir, conf, setup.holes, previous) as recorder:
+    with RunRecorder(out_dir, conf, setup.holes, previous, hole_of=setup.hole_of,
+                     tool_mass=setup.tool_mass) as recorder:
         if protocol == "learn":
             tables["learn"], _ = protocols.learn(setup, recorder, done("learn"), db)
         elif protocol == "loo":
@@ -66,10 +97,11 @@ def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
                 tables["learn"], given = protocols.learn(setup, recorder, done("learn"), db)
             tables["loo"] = protocols.loo(setup, recorder, given, done("loo"))
         else:
-            tables["expand"], _ = protocols.expand(setup, recorder, done("expand"), db)
+            seed = db if db is not None else (given.copy() if given is not None else None)
+            tables["expand"], _ = protocols.expand(setup, recorder, done("expand"), seed)
     wall = time.perf_counter() - start
     for name, results in tables.items():
-        print(format_table(name, results, conf))
+        print(format_table(name, results, conf, setup))
     share = recorder.logging_seconds / wall if wall > 0 else 0.0
     print(f"wall time {wall:.1f} s (MCAP logging {recorder.logging_seconds:.1f} s, "
           f"{100 * share:.0f}%); outputs in {out_dir}")
@@ -90,18 +122,24 @@ def _previous(out_dir: Path, setup: Setup) -> Previous:
         raise InputError(f"resume: cannot read the run in {out_dir}: {exc}") from None
 
 
-def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf) -> str:
-    """Epochs per hole and their mean +- standard error, as the paper's Fig. 5 reports."""
+def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf,
+                 setup: Setup | None = None) -> str:
+    """Epochs per hole and their mean +- standard error, as the paper's Fig. 5 reports
+    (with each instance's tool mass when the task has several)."""
+    several = setup is not None and len(set(setup.tool_mass.tolist())) > 1
     epochs = np.array([r.epochs for r in results], dtype=float)
     n = len(epochs)
     sem = epochs.std(ddof=1) / np.sqrt(n) if n > 1 else 0.0
     lines = [f"protocol {protocol} (seed {conf.seed}, e_c {conf.learner.e_c:g}): "
              f"{epochs.mean():.2f} +- {sem:.2f} epochs over {n} holes, "
              f"{sum(r.converged for r in results)}/{n} converged",
-             "  hole       x       y  epochs  converged  initial   e_p first -> last"]
-    holes = conf.task.holes
+             "  hole       x       y" + ("  mass kg" if several else "")
+             + "  epochs  converged  initial   e_p first -> last"]
     for r in results:
-        lines.append(f"  {r.hole:4d}  {holes[r.hole][0]:6.3f}  {holes[r.hole][1]:6.3f}  "
+        h = r.hole if setup is None else int(setup.hole_of[r.hole])
+        x, y = conf.task.holes[h]
+        mass = f"  {setup.tool_mass[r.hole]:7.2f}" if several else ""
+        lines.append(f"  {h:4d}  {x:6.3f}  {y:6.3f}{mass}  "
                      f"{r.epochs:6d}  {'yes' if r.converged else 'NO':>9}  {r.initial:<7}  "
                      f"{r.e_p[0]:8.2f} -> {r.e_p[-1]:.2f}")
     return "\n".join(lines)

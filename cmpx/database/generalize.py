@@ -199,10 +199,13 @@ class GPRGeneralizer(_Generalizer):
     (``n_restarts_optimizer`` extra starts drawn with ``random_state``, so a seed
     gives identical predictions).
 
-    Inputs are not rescaled: the RBF kernel is stationary, so centring the queries
-    changes nothing, and the anisotropic length scales (optimised in log space)
-    absorb each dimension's scale.  Length scales and their bounds are therefore in
-    metres; the defaults suit holes about 5 cm apart spanning some 20 cm.
+    Inputs are not rescaled unless ``query_scale`` is given: the RBF kernel is
+    stationary, so centring the queries changes nothing, and the anisotropic length
+    scales (optimised in log space) absorb each dimension's scale.  Length scales
+    and their bounds are therefore in metres; the defaults suit holes about 5 cm
+    apart spanning some 20 cm.  A query component in other units (a tool mass in
+    kg) is divided by its ``query_scale`` entry first, so that it spans a similar
+    extent and the same bounds and initial length scale fit it.
 
     Parameters
     ----------
@@ -231,6 +234,9 @@ class GPRGeneralizer(_Generalizer):
         function).
     alpha : float
         Jitter added to the kernel diagonal.
+    query_scale : sequence of float, shape (Dc,), or None
+        Each query component is divided by it before the kernel sees it (in
+        its unit per metre); None: no scaling (the queries are metres).
 
     Attributes
     ----------
@@ -260,6 +266,7 @@ class GPRGeneralizer(_Generalizer):
         random_state: int | None = 0,
         std_includes_noise: bool = True,
         alpha: float = 1e-10,
+        query_scale: Sequence[float] | None = None,
     ) -> None:
         self.length_scale = length_scale
         self.length_scale_bounds = length_scale_bounds
@@ -271,6 +278,16 @@ class GPRGeneralizer(_Generalizer):
         self.random_state = random_state
         self.std_includes_noise = std_includes_noise
         self.alpha = alpha
+        self.query_scale = query_scale
+
+    def _scaled(self, C: np.ndarray) -> np.ndarray:
+        if self.query_scale is None:
+            return C
+        scale = np.asarray(self.query_scale, dtype=np.float64)
+        if scale.shape != (C.shape[1],) or not np.all(scale > 0):
+            raise ValueError(f"query_scale must be {C.shape[1]} positive values, "
+                             f"got {self.query_scale!r}")
+        return C / scale
 
     def _make_kernel(self, dc: int):
         ls = np.broadcast_to(np.asarray(self.length_scale, dtype=np.float64), (dc,)).copy()
@@ -297,7 +314,7 @@ class GPRGeneralizer(_Generalizer):
                 "ignore", message=r".*close to the specified (upper|lower) bound.*",
                 category=ConvergenceWarning,
             )
-            gpr.fit(C, W)
+            gpr.fit(self._scaled(C), W)
         self.gpr_ = gpr
         self.kernel_ = gpr.kernel_
         self.log_marginal_likelihood_ = float(gpr.log_marginal_likelihood_value_)
@@ -350,7 +367,7 @@ class GPRGeneralizer(_Generalizer):
         return hits
 
     def _predict(self, C_new):
-        mean, std = self.gpr_.predict(C_new, return_std=True)
+        mean, std = self.gpr_.predict(self._scaled(C_new), return_std=True)
         q = C_new.shape[0]
         mean = np.reshape(mean, (q, self.n_outputs_))
         std = np.reshape(std, (q, self.n_outputs_))

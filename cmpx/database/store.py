@@ -2,8 +2,9 @@
 
 ``H = {c_k, w_q,k, w_tau,k}, k = 1..L``: every entry is one learned CMP,
 
-* ``c_k``      the task parameter (the query point of eq 23), here a hole's (x, y)
-  in metres, shape ``(Dc,)``;
+* ``c_k``      the task parameter (the query point of eq 23), shape ``(Dc,)``: a
+  hole's (x, y) in metres, and, when the task has several tool masses, the
+  ``tool_mass`` in kg (the header names each component and its unit);
 * ``w_tau,k``  the torque-primitive weights of eq 12, shape ``(N, M)`` (N kernels,
   M joints, in Nm), typically 25 x 7;
 * ``w_q,k``    the DMP weights of eq 5, shape ``(D, Nq)``, or nothing (the DMP of
@@ -23,7 +24,10 @@ File format (a single ``.npz``, read with ``allow_pickle=False``)::
 The JSON header holds ``format`` ("cmpx-database"), ``format_version`` (1),
 ``n_kernels`` (N), ``n_dofs`` (M), ``query_dim`` (Dc or null for an empty
 database that never saw a query), ``dmp_shape`` ([D, Nq] or null), ``n_entries``
-(L), ``metadata`` (database-level dict: kernel width, alpha_s, the config that
+(L), ``query_names`` and ``query_units`` (one string per query component, e.g.
+["x", "y", "tool_mass"] and ["m", "m", "kg"]; absent in older files, which
+load as ["x", "y"] and ["m", "m"] when Dc = 2 and as null otherwise),
+``metadata`` (database-level dict: kernel width, alpha_s, the config that
 produced it, ...), ``entry_meta`` (one dict per entry, from ``add(**meta)``),
 ``library_versions`` (:func:`cmpx.provenance.library_versions` of the process
 that saved the file; absent in files of older versions, which load as ``{}``) and
@@ -118,6 +122,23 @@ def _as_int(value: Any, name: str, minimum: int) -> int:
     return int(value)
 
 
+def _query_labels(dim: int | None, names, units) -> tuple[tuple | None, tuple | None]:
+    """The query's (names, units), checked; (x, y) in metres by default for Dc = 2."""
+    if names is None and units is None:
+        return (("x", "y"), ("m", "m")) if dim == 2 else (None, None)
+    if names is None or units is None:
+        raise ValueError("query_names and query_units go together")
+    names, units = tuple(names), tuple(units)
+    if not all(isinstance(v, str) for v in names + units):
+        raise ValueError(f"query_names and query_units must be strings, got {names}, {units}")
+    if len(names) != len(units) or (dim is not None and len(names) != dim):
+        raise ValueError(f"query_names {list(names)} and query_units {list(units)} must have "
+                         f"query_dim={dim} entries")
+    if len(set(names)) != len(names):
+        raise ValueError(f"query_names repeat a name: {list(names)}")
+    return names, units
+
+
 class Database:
     """The database H of eq 22: L learned CMPs with their task parameters.
 
@@ -135,6 +156,9 @@ class Database:
     metadata : dict or None
         Database-level JSON-serialisable information (kernel width, alpha_s, the
         producing config, ...), saved in the file header.
+    query_names, query_units : sequence of str or None
+        The name and unit of each query component (Dc each); None: (x, y) in
+        metres when Dc = 2, else unnamed.
 
     Attributes
     ----------
@@ -156,6 +180,8 @@ class Database:
         query_dim: int | None = None,
         dmp_shape: Sequence[int] | None = None,
         metadata: Mapping[str, Any] | None = None,
+        query_names: Sequence[str] | None = None,
+        query_units: Sequence[str] | None = None,
     ) -> None:
         self.n_kernels = _as_int(n_kernels, "n_kernels", 1)
         self.n_dofs = _as_int(n_dofs, "n_dofs", 1)
@@ -170,6 +196,8 @@ class Database:
                 raise ValueError(f"dmp_shape must be (D, Nq) with both or neither 0, got {(d, nq)}")
             self.dmp_shape = (d, nq)
         self.metadata: dict = _normalise_json(dict(metadata or {}), "metadata")
+        self.query_names, self.query_units = _query_labels(self.query_dim, query_names,
+                                                           query_units)
         self._queries = np.zeros((0, self.query_dim or 0))
         self._w_tau = np.zeros((0, self.n_kernels, self.n_dofs))
         self._w_q = np.zeros((0, *(self.dmp_shape or (0, 0))))
@@ -241,8 +269,10 @@ class Database:
         if not isinstance(other, Database):
             return NotImplemented
         return (
-            (self.n_kernels, self.n_dofs, self.query_dim, self.dmp_shape)
-            == (other.n_kernels, other.n_dofs, other.query_dim, other.dmp_shape)
+            (self.n_kernels, self.n_dofs, self.query_dim, self.dmp_shape, self.query_names,
+             self.query_units)
+            == (other.n_kernels, other.n_dofs, other.query_dim, other.dmp_shape,
+                other.query_names, other.query_units)
             and self.metadata == other.metadata
             and self._meta == other._meta
             and all(
@@ -303,8 +333,14 @@ class Database:
         meta = _normalise_json(meta, "entry metadata")
 
         if self.query_dim is None:
+            if self.query_names is not None and len(self.query_names) != c.shape[0]:
+                raise ValueError(f"query c has dimension {c.shape[0]}, the database's "
+                                 f"query_names {list(self.query_names)} name "
+                                 f"{len(self.query_names)}")
             self.query_dim = c.shape[0]
             self._queries = np.zeros((0, self.query_dim))
+            if self.query_names is None:
+                self.query_names, self.query_units = _query_labels(self.query_dim, None, None)
         if self.dmp_shape is None:
             self.dmp_shape = (int(w_q.shape[0]), int(w_q.shape[1]))
             self._w_q = np.zeros((0, *self.dmp_shape))
@@ -331,7 +367,8 @@ class Database:
     def subset(self, indices) -> Database:
         """A copy holding only the entries ``indices`` (in that order)."""
         idx = [self._index(k) for k in indices]
-        out = Database(self.n_kernels, self.n_dofs, self.query_dim, self.dmp_shape, self.metadata)
+        out = Database(self.n_kernels, self.n_dofs, self.query_dim, self.dmp_shape, self.metadata,
+                       self.query_names, self.query_units)
         out._queries = self._queries[idx].copy()
         out._w_tau = self._w_tau[idx].copy()
         out._w_q = self._w_q[idx].copy()
@@ -373,6 +410,8 @@ class Database:
             "n_kernels": self.n_kernels,
             "n_dofs": self.n_dofs,
             "query_dim": self.query_dim,
+            "query_names": None if self.query_names is None else list(self.query_names),
+            "query_units": None if self.query_units is None else list(self.query_units),
             "dmp_shape": None if self.dmp_shape is None else list(self.dmp_shape),
             "n_entries": len(self),
             "metadata": self.metadata,
@@ -503,7 +542,8 @@ class Database:
 
         try:
             db = cls(header["n_kernels"], header["n_dofs"], header["query_dim"],
-                     header["dmp_shape"], header["metadata"])
+                     header["dmp_shape"], header["metadata"], header.get("query_names"),
+                     header.get("query_units"))
         except (TypeError, ValueError) as exc:
             raise fail(f"invalid header ({exc})") from exc
         n = header["n_entries"]

@@ -24,6 +24,12 @@ def _bool(text: str) -> bool:
     return text == "True"
 
 
+def _mass(row: dict[str, str]) -> float | None:
+    """A row's tool mass [kg]; None in the tables of an older cmpx, which had none."""
+    text = row.get("tool_mass") or ""
+    return float(text) if text else None
+
+
 @dataclass
 class Previous:
     summary: list[dict[str, str]] = field(default_factory=list)
@@ -46,30 +52,47 @@ class Previous:
     def finished(self, protocol: str) -> set[int]:
         return {int(r["hole"]) for r in self.summary if r["protocol"] == protocol}
 
-    def results(self, protocol: str, n_kernels: int, n_dofs: int) -> dict[int, HoleResult]:
-        """The finished holes of a protocol, rebuilt from the tables and the database."""
+    def results(self, protocol: str, n_kernels: int, n_dofs: int,
+                instance_of=None) -> dict[int, HoleResult]:
+        """The finished holes of a protocol, rebuilt from the tables and the database.
+
+        Parameters
+        ----------
+        instance_of : callable (hole, tool_mass or None) -> int, optional
+            The run's instance index of a hole of ``task.holes`` at a tool mass
+            [kg] (:meth:`cmpx.learner.Setup.instance_of`); default the hole.
+
+        Returns
+        -------
+        dict of int to HoleResult
+            By instance.
+        """
         out = {}
         for row in self.summary:
             if row["protocol"] != protocol:
                 continue
-            hole = int(row["hole"])
+            hole, mass = int(row["hole"]), _mass(row)
             e_p = [float(r["e_p"]) for r in sorted(
-                (r for r in self.epochs if r["protocol"] == protocol and int(r["hole"]) == hole),
+                (r for r in self.epochs if r["protocol"] == protocol and int(r["hole"]) == hole
+                 and _mass(r) == mass),
                 key=lambda r: int(r["epoch"]))]
             converged = _bool(row["converged"])
             weights = np.zeros((n_kernels, n_dofs))
             if converged and self.database is not None:
                 for k, meta in enumerate(self.database.entry_meta):
-                    if meta.get("hole") == hole and meta.get("protocol") == protocol:
+                    if (meta.get("hole") == hole and meta.get("protocol") == protocol
+                            and (mass is None or meta.get("tool_mass") in (None, mass))):
                         weights = self.database.w_tau[k].copy()
-            out[hole] = HoleResult(hole=hole, epochs=int(row["epochs"]), converged=converged,
+            instance = hole if instance_of is None else instance_of(hole, mass)
+            out[instance] = HoleResult(hole=instance, epochs=int(row["epochs"]), converged=converged,
                                    e_p=e_p, weights=weights, initial=row["initial"],
                                    failed=_bool(row["failed"]), reason=row["reason"])
         return out
 
     def kept_epoch_rows(self) -> list[dict[str, str]]:
         """The epochs.csv rows of finished holes (the rest will be redone)."""
-        done = {(r["protocol"], r["hole"]) for r in self.summary}
+        done = {(r["protocol"], r["hole"], _mass(r)) for r in self.summary}
         # a column an older cmpx did not write stays empty
         blank = dict.fromkeys(EPOCH_COLUMNS, "")
-        return [{**blank, **r} for r in self.epochs if (r["protocol"], r["hole"]) in done]
+        return [{**blank, **r} for r in self.epochs
+                if (r["protocol"], r["hole"], _mass(r)) in done]

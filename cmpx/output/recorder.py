@@ -83,11 +83,34 @@ def _set_aside_earlier_run(out_dir: Path) -> None:
 class RunRecorder:
     """Writes a protocol run's outputs into ``out_dir`` (see the module doc)."""
 
-    def __init__(self, out_dir: Path, conf: CmpxConf, holes, previous: Previous | None = None):
+    def __init__(self, out_dir: Path, conf: CmpxConf, holes, previous: Previous | None = None,
+                 hole_of=None, tool_mass=None):
+        """
+        Parameters
+        ----------
+        out_dir : pathlib.Path
+        conf : CmpxConf
+        holes : array_like, shape (I, 2)
+            The hole position [m] of each task instance (the indices that
+            reports and results carry).
+        previous : Previous, optional
+            The interrupted run to resume.
+        hole_of : array_like of int, shape (I,), optional
+            Each instance's index into ``task.holes``; default the identity.
+        tool_mass : array_like, shape (I,), optional
+            Each instance's tool mass [kg]; default ``task.tool_mass``.
+        """
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.conf = conf
         self.holes = holes
+        n = len(holes)
+        self.hole_of = list(range(n)) if hole_of is None else [int(h) for h in hole_of]
+        self.tool_mass = ([float(conf.task.tool_mass)] * n if tool_mass is None
+                          else [float(m) for m in tool_mass])
+        t = conf.task
+        # The movement's nominal total [s]: approach, insertion and hold.
+        self.duration = float(t.t_approach + t.t_insert + t.t_hold)
         self.summary: list[dict[str, Any]] = []
         mcap_name = "run.mcap"
         if previous is None:
@@ -114,8 +137,9 @@ class RunRecorder:
         rows = []
         for b, hole in enumerate(report.holes):
             rows.append({
-                "protocol": protocol, "seed": self.conf.seed, "hole": int(hole),
+                "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[hole],
                 "x": float(self.holes[hole][0]), "y": float(self.holes[hole][1]),
+                "tool_mass": self.tool_mass[hole], "duration": self.duration,
                 "epoch": int(report.epochs[b]), "e_p": float(ex.e_p[b]), "e_c": e_c,
                 "converged": bool(ex.e_p[b] <= e_c and not ex.failed[b]),
                 "mean_error_mm": float(ex.mean_error[b] * 1e3),
@@ -146,14 +170,16 @@ class RunRecorder:
 
     def hole_done(self, protocol: str, r: HoleResult, order: int | None = None) -> None:
         self.summary.append({
-            "protocol": protocol, "seed": self.conf.seed, "hole": r.hole,
+            "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[r.hole],
             "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
+            "tool_mass": self.tool_mass[r.hole], "duration": self.duration,
             "order": "" if order is None else order, "epochs": r.epochs,
             "converged": r.converged, "initial": r.initial, "e_p_first": r.e_p[0],
             "e_p_last": r.e_p[-1], "failed": r.failed, "reason": r.reason,
         })
         write_csv_atomic(self.out_dir / "summary.csv", self.summary, SUMMARY_COLUMNS)
-        log.info("%s: hole %d %s after %d epoch(s) (initial TP: %s)", protocol, r.hole,
+        log.info("%s: hole %d (%g kg) %s after %d epoch(s) (initial TP: %s)", protocol,
+                 self.hole_of[r.hole], self.tool_mass[r.hole],
                  "converged" if r.converged else "NOT converged", r.epochs, r.initial)
 
     def database(self, db: Database) -> None:

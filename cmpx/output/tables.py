@@ -4,13 +4,17 @@
 Both read straight into pandas (``pd.read_csv``). Columns (those of the
 command-line contract in ``docs/``, and what helps to read a run):
 
-epochs.csv   protocol, seed, hole, x, y, epoch, e_p, e_c, converged,
+epochs.csv   protocol, seed, hole, x, y, tool_mass, duration, epoch, e_p, e_c, converged,
              mean_error_mm, max_error_mm, max_contact_force_n,
              peak_contact_force_10ms_n, final_depth_mm,
              saturated_steps, failed, reason
-summary.csv  protocol, seed, hole, x, y, order, epochs, converged, initial,
+summary.csv  protocol, seed, hole, x, y, tool_mass, duration, order, epochs, converged,
+             initial,
              e_p_first, e_p_last, failed, reason
 
+``hole`` indexes ``task.holes``; ``tool_mass`` [kg] and ``duration`` (the
+movement's total, approach + insertion + hold, s) are the task instance's
+other parameters (with several tool masses a hole has a row per mass).
 ``e_p`` is eq 21 (summed over the execution's steps, m); ``epochs`` counts the
 executions up to and including the first with e_p <= e_c (``max_epochs`` and
 converged = False when none did); ``initial`` names where the hole's initial
@@ -28,13 +32,13 @@ from typing import Any
 from cmpx.output.atomic import atomic_open, fsync_dir
 
 EPOCH_COLUMNS = (
-    "protocol", "seed", "hole", "x", "y", "epoch", "e_p", "e_c", "converged",
+    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "epoch", "e_p", "e_c", "converged",
     "mean_error_mm", "max_error_mm", "max_contact_force_n", "peak_contact_force_10ms_n",
     "final_depth_mm",
     "saturated_steps", "failed", "reason",
 )
 SUMMARY_COLUMNS = (
-    "protocol", "seed", "hole", "x", "y", "order", "epochs", "converged", "initial",
+    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "order", "epochs", "converged", "initial",
     "e_p_first", "e_p_last", "failed", "reason",
 )
 

@@ -100,6 +100,15 @@ class SceneBatch:
         MuJoCo worker threads (0: all CPUs). Results do not depend on it.
     frictionloss : ndarray, shape (B, n) or broadcastable, optional
         Per-simulation joint friction [Nm].
+    tool_mass : ndarray, shape (B,), optional
+        Per-simulation tool mass [kg]; MuJoCo's derived constants (subtree
+        masses, the inverse weights that set contact softness) are recomputed
+        per simulation, so each behaves as a scene compiled at its mass.
+        Default: the model's.
+    tool_inertia : ndarray, shape (B, 3), optional
+        With ``tool_mass``: the tool's principal inertia [kg m^2] per
+        simulation (as ``model.body_inertia``); default the model's scaled
+        by the mass ratio (the same solid).
 
     Attributes
     ----------
@@ -130,7 +139,8 @@ class SceneBatch:
     """
 
     def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0,
-                 frictionloss: np.ndarray | None = None):
+                 frictionloss: np.ndarray | None = None, tool_mass: np.ndarray | None = None,
+                 tool_inertia: np.ndarray | None = None):
         if model.nv != model.nu or model.nv != len(TORQUE_LIMITS):
             raise ValueError(f"expected a 7-dof arm with 7 motors, got nv={model.nv}, "
                              f"nu={model.nu}")
@@ -143,6 +153,9 @@ class SceneBatch:
         if frictionloss is not None:
             self.batch.expand("dof_frictionloss")[:] = np.broadcast_to(
                 frictionloss, (self.nsim, model.nv))
+        if tool_mass is not None:
+            self._set_tool_mass(np.broadcast_to(np.asarray(tool_mass, dtype=float), (self.nsim,)),
+                                tool_inertia)
         self.tau_limit = np.asarray(model.actuator_ctrlrange[:, 1], dtype=float).copy()
 
         self._tip = model.site(PEG_TIP_SITE).id
@@ -204,6 +217,19 @@ class SceneBatch:
         self.failed = np.zeros(self.nsim, dtype=bool)
         self.reason = [""] * self.nsim
         self._steps = 0
+
+    def _set_tool_mass(self, mass: np.ndarray, inertia: np.ndarray | None) -> None:
+        """Give each simulation its tool mass (B,) [kg] and inertia (B, 3) [kg m^2]."""
+        tool = self.model.body(TOOL_BODY).id
+        compiled = float(self.model.body_mass[tool])
+        if not np.all(mass > 0) or compiled <= 0:
+            raise ValueError(f"tool masses must be > 0 kg and the model's too, got {mass} "
+                             f"(model {compiled})")
+        self.batch.expand("body_mass")[:, tool] = mass
+        if inertia is None:
+            inertia = np.outer(mass / compiled, self.model.body_inertia[tool])
+        self.batch.expand("body_inertia")[:, tool] = inertia
+        self.batch.set_const()
 
     @property
     def native_ids(self) -> tuple[int, int, int, int]:

@@ -32,6 +32,10 @@ clearance: 0.0005      # m per side between peg and hole
 chamfer: 0.002         # m, width (= height) of the 45 deg chamfer on the hole's edges
 peg_size: 0.02         # m, side of the square peg
 tool_mass: 1.5         # kg, not gravity-compensated: its weight is what the TPs learn
+# The tool masses of the task's instances, in kg (each > 0): every hole is
+# learned once per mass, all in one batch, and the database's query becomes
+# (x, y, tool_mass). null: the one mass tool_mass, the query (x, y).
+tool_masses: null
 t_approach: 2.0        # s, minimum-jerk approach to above the hole
 t_insert: 1.5          # s, straight vertical insertion
 t_hold: 0.5            # s, hold at depth

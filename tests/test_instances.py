@@ -1,0 +1,205 @@
+"""Task instances, holes x tool masses: per-simulation masses in one batch, their
+columns in the tables, the database query (x, y, tool_mass) and its checks."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cmpx.database import Database
+
+# One hole, a 1 s movement, two epochs at most: what the instances add, cheaply.
+ONE = ["task.only=[0]", "task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1",
+       "learner.max_epochs=2", "learner.e_c=14.0", "nthread=1", "log.mcap=false"]
+
+
+@pytest.fixture(scope="module")
+def two_masses():
+    from cmpx.analysis.compose import compose_conf
+    from cmpx.learner import Setup
+
+    return Setup.from_conf(compose_conf([*ONE, "task.tool_masses=[1.5,2.5]"]))
+
+
+def test_instances_are_holes_times_masses(two_masses):
+    s = two_masses
+    n = len(s.conf.task.holes)
+    assert len(s.holes) == 2 * n
+    assert s.query_names == ("x", "y", "tool_mass")
+    np.testing.assert_array_equal(s.hole_of, np.tile(np.arange(n), 2))
+    np.testing.assert_array_equal(s.tool_mass, [1.5] * n + [2.5] * n)
+    np.testing.assert_array_equal(s.queries[n + 3], [*s.conf.task.holes[3], 2.5])
+    assert s.instance_of(3, 2.5) == n + 3
+    from cmpx.protocols import expansion_order, selected_holes
+
+    assert selected_holes(s) == [0, n]
+    assert expansion_order(s) == [0, n]
+
+
+def test_a_simulation_in_a_mixed_batch_is_the_scene_compiled_at_its_mass(two_masses):
+    """Mass and inertia per simulation, MuJoCo's constants recomputed: bit for bit."""
+    from cmpx.analysis.compose import compose_conf
+    from cmpx.learner import Setup, learn_holes
+
+    n = len(two_masses.conf.task.holes)
+    mixed = learn_holes(two_masses, [0, n], np.zeros((2, 25, 7)), "zero")
+    alone = Setup.from_conf(compose_conf([*ONE, "task.tool_mass=2.5"]))
+    (heavy,) = learn_holes(alone, [0], np.zeros((1, 25, 7)), "zero")
+    assert mixed[1].e_p == heavy.e_p
+    np.testing.assert_array_equal(mixed[1].weights, heavy.weights)
+    # the heavier tool is a different task: its tracking error differs
+    assert abs(mixed[0].e_p[0] - mixed[1].e_p[0]) > 0.1
+
+
+def test_loo_leaves_out_only_the_instance_itself(two_masses, monkeypatch):
+    """Same hole at the other mass stays in; same hole, same mass goes."""
+    from cmpx import protocols
+
+    s = two_masses
+    n = len(s.conf.task.holes)
+    db = protocols.new_database(s)
+    for i, value in ((0, 1.0), (n, 2.0), (6, 4.0), (n + 6, 8.0)):
+        protocols.add_entry(s, db, i, np.full((25, 7), value), 1, "learn")
+    import dataclasses
+
+    s = dataclasses.replace(s, conf=dataclasses.replace(
+        s.conf, database=dataclasses.replace(s.conf.database, generalizer="mean")))
+    from cmpx.learner import HoleResult
+
+    calls = []
+
+    def learn_holes(setup, holes, initial, name, **kw):
+        calls.append((list(holes), np.array(initial)))
+        return [HoleResult(h, 1, True, [0.0], w, name) for h, w in zip(holes, initial)]
+
+    monkeypatch.setattr(protocols, "learn_holes", learn_holes)
+    protocols.loo(s, recorder=None, db=db)
+    holes, initial = calls[0]
+    assert holes == [0, n]
+    np.testing.assert_allclose(initial[:, 0, 0], [(2 + 4 + 8) / 3, (1 + 4 + 8) / 3])
+
+
+def test_generalizers_take_any_query_dimension_and_2d_is_unscaled(two_masses):
+    from cmpx import protocols
+    from cmpx.database.generalize import make_generalizer
+
+    rng = np.random.default_rng(0)
+    C = np.column_stack([rng.uniform(0.45, 0.65, 12), rng.uniform(-0.1, 0.1, 12),
+                         np.repeat([0.5, 1.5, 2.5], 4)])
+    W = np.column_stack([3 * C[:, 2] + C[:, 0], np.sin(10 * C[:, 1])])
+    q = np.array([[0.55, 0.0, 1.5]])
+    for name in ("gpr", "lwr", "mean"):
+        assert np.all(np.isfinite(make_generalizer(name).fit(C, W).predict(q)))
+    # the GP on scaled queries is the GP on queries divided by the scale
+    scale = [1.0, 1.0, 10.0]
+    a = make_generalizer("gpr", query_scale=scale).fit(C, W).predict(q, return_std=True)
+    b = make_generalizer("gpr").fit(C / scale, W).predict(q / scale, return_std=True)
+    np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+    # the protocols scale tool_mass to the positions' spread, and leave (x, y) alone
+    db = Database(25, 7, 3, query_names=["x", "y", "tool_mass"], query_units=["m", "m", "kg"])
+    for c in C:
+        db.add(c, np.zeros((25, 7)))
+    scale = protocols.query_scale(two_masses, db)
+    assert scale[:2].tolist() == [1.0, 1.0]
+    np.testing.assert_allclose(scale[2], C[:, 2].std() / C[:, :2].std(axis=0).mean())
+    import dataclasses
+
+    plain = dataclasses.replace(two_masses, query_names=("x", "y"))
+    assert protocols.generalizer(plain, db).get_params()["query_scale"] is None
+
+
+def test_query_names_round_trip_and_old_files_read_as_xy(tmp_path):
+    db = Database(2, 1, 3, query_names=["x", "y", "tool_mass"], query_units=["m", "m", "kg"])
+    db.add([0.5, 0.0, 1.5], np.ones((2, 1)))
+    back = Database.load(db.save(tmp_path / "a.npz"))
+    assert back.query_names == ("x", "y", "tool_mass") and back.query_units == ("m", "m", "kg")
+    assert back == db
+    plain = Database(2, 1)
+    plain.add([0.5, 0.0], np.ones((2, 1)))
+    assert plain.query_names == ("x", "y") and plain.query_units == ("m", "m")
+    with pytest.raises(ValueError, match="query_dim"):
+        Database(2, 1, 2, query_names=["x", "y", "tool_mass"], query_units=["m", "m", "kg"])
+
+
+def test_a_database_file_without_query_names_loads_as_xy(tmp_path):
+    """A file written before the names existed: the header lacks both fields."""
+    import json
+
+    db = Database(2, 1)
+    db.add([0.5, 0.0], np.ones((2, 1)))
+    path = db.save(tmp_path / "old.npz")
+    with np.load(path) as f:
+        members = {k: f[k] for k in f.files}
+    header = json.loads(members["header"].tobytes())
+    del header["query_names"], header["query_units"]
+    members["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
+    np.savez(path, **members)
+    back = Database.load(path)
+    assert back.query_names == ("x", "y") and len(back) == 1
+
+
+@pytest.fixture(scope="module")
+def mass_run(tmp_path_factory):
+    from conftest import run_cmpx
+
+    out = tmp_path_factory.mktemp("masses") / "run"
+    done = run_cmpx("learn", *ONE, "task.tool_masses=[0.5,2.5]", f"hydra.run.dir={out}",
+                    cwd=out.parent)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.mark.slow
+def test_tables_have_tool_mass_and_duration(mass_run):
+    for name in ("epochs.csv", "summary.csv"):
+        table = pd.read_csv(mass_run / name)
+        assert {"tool_mass", "duration"} <= set(table.columns)
+        np.testing.assert_allclose(table["duration"], 1.0)
+    summary = pd.read_csv(mass_run / "summary.csv")
+    assert sorted(summary["tool_mass"]) == [0.5, 2.5]
+    assert (summary["hole"] == 0).all()
+    db = Database.load(mass_run / "database.npz")
+    assert db.query_names == ("x", "y", "tool_mass")
+    learned = summary[summary["converged"]]
+    assert sorted(db.queries[:, 2]) == sorted(learned["tool_mass"])
+
+
+@pytest.mark.slow
+def test_seeded_expand_grows_a_copy_and_leaves_the_file_alone(mass_run, cmpx):
+    given = mass_run / "database.npz"
+    before = given.read_bytes()
+    seed = Database.load(given)
+    run = cmpx.cwd / "expand"
+    done = cmpx("expand", *ONE, "task.tool_masses=[1.5]", "database.generalizer=mean",
+                f"database.path={given}", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr
+    assert given.read_bytes() == before
+    grown = Database.load(run / "database.npz")
+    assert grown.query_names == ("x", "y", "tool_mass")
+    summary = pd.read_csv(run / "summary.csv")
+    assert summary["initial"].tolist() == (["mean"] if len(seed) else ["zero"])
+    assert len(grown) == len(seed) + int(summary["converged"].sum())
+    np.testing.assert_array_equal(grown.queries[: len(seed)], seed.queries)
+
+
+@pytest.mark.slow
+def test_a_database_that_does_not_cover_the_masses_exits_2(cmpx, tmp_path):
+    db = Database(25, 7)
+    db.add([0.45, 0.0], np.zeros((25, 7)))
+    path = db.save(tmp_path / "xy.npz")
+    run = cmpx.cwd / "run"
+    done = cmpx("loo", *ONE, "task.tool_masses=[0.5,1.5]", f"database.path={path}",
+                f"hydra.run.dir={run}")
+    assert done.returncode == 2, done.stderr
+    line = done.stderr.strip()
+    assert "\n" not in line and "(x, y)" in line and "(x, y, tool_mass)" in line, line
+    assert not run.exists()
+
+
+@pytest.mark.parametrize("masses", ["[1.5,0]", "[-1.0]"])
+def test_a_mass_not_above_zero_exits_2(cmpx, masses):
+    run = cmpx.cwd / "run"
+    done = cmpx("learn", *ONE, f"task.tool_masses={masses}", f"hydra.run.dir={run}")
+    assert done.returncode == 2
+    line = done.stderr.strip()
+    assert "\n" not in line and "task.tool_masses[" in line, line
+    assert not run.exists()
