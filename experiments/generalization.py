@@ -1,0 +1,154 @@
+"""Generalization over the tool mass: leave-one-out and seeded expansion with the
+GP, LWR and mean initial TPs, on the task instances holes x task.tool_masses.
+
+    python experiments/generalization.py --out results/generalization [overrides ...]
+
+Runs, one after the other (each a ``cmpx`` command; extra arguments are Hydra
+overrides passed to every run), under OUT/runs/:
+
+* ``learn``: protocol (a) at ``task.tool_masses=[0.5,1.5,2.5]`` (the 13 holes
+  at three masses, 39 instances) from zero TPs;
+* ``loo_gpr``, ``loo_lwr``, ``loo_mean``: protocol (b) on learn's database,
+  each instance from the estimate of the other 38 (the same hole at the other
+  masses stays in);
+* ``seed``: protocol (a) at masses [0.5, 2.5] only; ``expand_gpr``,
+  ``expand_mean``: ``cmpx expand task.tool_masses=[1.5] database.path=`` that
+  database, the 13 holes at the unseen middle mass one after the other.
+
+Then writes OUT/payload_loo.csv (per protocol and initial TP: the instances,
+their mean first-execution e_p and epochs, by tool mass and overall),
+OUT/seeded_expand.csv (the same for the seeded expansions), OUT/summary.csv
+(every run's summary.csv joined), and the tables between the markers of
+docs/generalization.md. ``--tables-only`` rebuilds the tables from the runs
+already in OUT/runs/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+DOC = ROOT / "docs" / "generalization.md"
+BEGIN, END = "<!-- generalization.py: begin -->", "<!-- generalization.py: end -->"
+
+MASSES = "[0.5,1.5,2.5]"
+SEED_MASSES, NEW_MASS = "[0.5,2.5]", "[1.5]"
+#: The GP's mean first-execution e_p is to be at most this share of the mean baseline's.
+TARGET = 0.5
+
+
+def runs(out: Path) -> list[tuple[str, list[str]]]:
+    """The (name, cmpx arguments) of every run, in order."""
+    r = out / "runs"
+    common = ["nthread=1", "log.mcap=false"]
+    steps = [("learn", ["learn", f"task.tool_masses={MASSES}"])]
+    steps += [(f"loo_{g}", ["loo", f"task.tool_masses={MASSES}", f"database.generalizer={g}",
+                            f"database.path={r / 'learn' / 'database.npz'}"])
+              for g in ("gpr", "lwr", "mean")]
+    steps.append(("seed", ["learn", f"task.tool_masses={SEED_MASSES}"]))
+    steps += [(f"expand_{g}", ["expand", f"task.tool_masses={NEW_MASS}",
+                               f"database.generalizer={g}",
+                               f"database.path={r / 'seed' / 'database.npz'}"])
+              for g in ("gpr", "mean")]
+    return [(name, [*args, *common, f"hydra.run.dir={r / name}"]) for name, args in steps]
+
+
+def run_all(out: Path, overrides: list[str]) -> None:
+    for name, args in runs(out):
+        start = time.perf_counter()
+        print("+ cmpx " + " ".join([*args, *overrides]), flush=True)
+        subprocess.run([sys.executable, "-m", "cmpx.cli", *args, *overrides], check=True)
+        print(f"{name}: {time.perf_counter() - start:.0f} s", flush=True)
+
+
+def table(summary: pd.DataFrame) -> pd.DataFrame:
+    """Mean first-execution e_p and epochs per (run, initial TP), by tool mass and overall."""
+    rows = []
+    for (run, initial), group in summary.groupby(["run", "initial"], sort=False):
+        for mass, part in [("all", group), *group.groupby("tool_mass")]:
+            rows.append({"run": run, "initial": initial, "tool_mass": mass,
+                         "instances": len(part), "converged": int(part["converged"].sum()),
+                         "e_p_first_mean": part["e_p_first"].mean(),
+                         "epochs_mean": part["epochs"].mean(),
+                         "epochs_sem": part["epochs"].sem() if len(part) > 1 else 0.0})
+    return pd.DataFrame(rows)
+
+
+def markdown(t: pd.DataFrame) -> str:
+    lines = ["| run | initial TP | tool mass [kg] | instances | converged | mean e_p first "
+             "| mean epochs (± s.e.) |", "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    for r in t.itertuples():
+        mass = r.tool_mass if r.tool_mass == "all" else f"{r.tool_mass:g}"
+        lines.append(f"| {r.run} | {r.initial} | {mass} | {r.instances} | {r.converged} | "
+                     f"{r.e_p_first_mean:.2f} | {r.epochs_mean:.2f} ± {r.epochs_sem:.2f} |")
+    return "\n".join(lines)
+
+
+def write_tables(out: Path) -> str:
+    frames = []
+    for name, _ in runs(out):
+        path = out / "runs" / name / "summary.csv"
+        if path.exists():
+            frames.append(pd.read_csv(path).assign(run=name))
+    summary = pd.concat(frames, ignore_index=True)
+    # a loo run given a database holds only its loo rows; learn's are in run "learn"
+    summary.to_csv(out / "summary.csv", index=False)
+    payload = table(summary[summary["run"].isin(["learn", "loo_gpr", "loo_lwr", "loo_mean"])])
+    seeded = table(summary[summary["run"].isin(["expand_gpr", "expand_mean"])])
+    payload.to_csv(out / "payload_loo.csv", index=False)
+    seeded.to_csv(out / "seeded_expand.csv", index=False)
+
+    overall = payload[payload["tool_mass"] == "all"].set_index("run")["e_p_first_mean"]
+    ratio = overall["loo_gpr"] / overall["loo_mean"]
+    verdict = (f"The GP's mean first-execution e_p is {overall['loo_gpr']:.2f}, "
+               f"{ratio:.2f} x the mean baseline's {overall['loo_mean']:.2f}: the target "
+               f"(<= {TARGET:g} x) {'holds' if ratio <= TARGET else 'does NOT hold'}. "
+               f"LWR: {overall['loo_lwr']:.2f}; zero TP (learn): {overall['learn']:.2f}.")
+    from cmpx.database import Database
+    from cmpx.protocols import query_scale
+
+    db = Database.load(out / "runs" / "learn" / "database.npz")
+    scale = query_scale(_Names(db.query_names), db)
+    verdict += (f" The tool mass was scaled by {scale[2]:.1f} kg per metre (the full "
+                f"database's; each instance's leave-one-out database gives its own), so "
+                f"the LWR bandwidth of 0.05 m is {0.05 * scale[2]:.2f} kg along the mass.")
+    text = "\n\n".join([
+        "Leave-one-out over 13 holes x masses " + MASSES.replace(",", ", ")
+        + " kg (`results/generalization/payload_loo.csv`):", markdown(payload), verdict,
+        f"Seeded expansion: a database learned at {SEED_MASSES.replace(',', ', ')} kg, "
+        f"expanded at {NEW_MASS} kg (`results/generalization/seeded_expand.csv`):",
+        markdown(seeded)])
+    doc = DOC.read_text()
+    head, rest = doc.split(BEGIN)
+    _, tail = rest.split(END)
+    DOC.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+    return text
+
+
+class _Names:
+    """What :func:`cmpx.protocols.query_scale` reads of a setup: its query's names."""
+
+    def __init__(self, names):
+        self.query_names = tuple(names)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "generalization")
+    parser.add_argument("--tables-only", action="store_true",
+                        help="rebuild the tables from OUT/runs/ without running")
+    args, overrides = parser.parse_known_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    if not args.tables_only:
+        run_all(args.out, overrides)
+    print(write_tables(args.out))
+
+
+if __name__ == "__main__":
+    main()
