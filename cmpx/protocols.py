@@ -231,8 +231,8 @@ def loo(setup: Setup, recorder: Recorder, db: Database,
         others = db.subset([j for j in range(len(db))
                             if not np.allclose(db.queries[j], setup.queries[k])])
         if len(others):
-            initial[i] = estimate_initial(others, setup.queries[k],
-                                          generalizer(setup, others)).w_tau
+            initial[i] = estimate_initial(others, setup.queries[k], generalizer(setup, others),
+                                          parts=("w_tau",)).w_tau
     new = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
                       on_epoch=lambda r: recorder.epoch("loo", r),
                       on_done=lambda r: recorder.hole_done("loo", r))
@@ -272,7 +272,8 @@ def expand(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None 
             results.append(done[k])
             continue
         if len(db):
-            initial = estimate_initial(db, setup.queries[k], generalizer(setup, db)).w_tau[None]
+            initial = estimate_initial(db, setup.queries[k], generalizer(setup, db),
+                                       parts=("w_tau",)).w_tau[None]
             source = setup.conf.database.generalizer
         else:
             initial, source = zeros(setup, 1), "zero"

@@ -59,8 +59,10 @@ def runs(out: Path) -> list[tuple[str, list[str]]]:
     return [(name, [*args, *common, f"hydra.run.dir={r / name}"]) for name, args in steps]
 
 
-def run_all(out: Path, overrides: list[str]) -> None:
-    for name, args in runs(out):
+def run_all(out: Path, overrides: list[str], start_at: str | None = None) -> None:
+    names = [name for name, _ in runs(out)]
+    first = names.index(start_at) if start_at else 0
+    for name, args in runs(out)[first:]:
         start = time.perf_counter()
         print("+ cmpx " + " ".join([*args, *overrides]), flush=True)
         subprocess.run([sys.executable, "-m", "cmpx.cli", *args, *overrides], check=True)
@@ -90,7 +92,14 @@ def markdown(t: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def write_tables(out: Path) -> str:
+def write_tables(out: Path, doc: Path = DOC) -> str:
+    """Write OUT's tables from its runs and the section between ``doc``'s markers.
+
+    Returns
+    -------
+    str
+        The section's text.
+    """
     frames = []
     for name, _ in runs(out):
         path = out / "runs" / name / "summary.csv"
@@ -124,10 +133,9 @@ def write_tables(out: Path) -> str:
         f"Seeded expansion: a database learned at {SEED_MASSES.replace(',', ', ')} kg, "
         f"expanded at {NEW_MASS} kg (`results/generalization/seeded_expand.csv`):",
         markdown(seeded)])
-    doc = DOC.read_text()
-    head, rest = doc.split(BEGIN)
+    head, rest = doc.read_text().split(BEGIN)
     _, tail = rest.split(END)
-    DOC.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
+    doc.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")
     return text
 
 
@@ -143,10 +151,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "generalization")
     parser.add_argument("--tables-only", action="store_true",
                         help="rebuild the tables from OUT/runs/ without running")
+    parser.add_argument("--from", dest="start_at", metavar="RUN",
+                        help="start at this run (e.g. loo_gpr), keeping the earlier ones")
     args, overrides = parser.parse_known_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.tables_only:
-        run_all(args.out, overrides)
+        run_all(args.out, overrides, args.start_at)
     print(write_tables(args.out))
 
 

@@ -69,7 +69,7 @@ def test_loo_leaves_out_only_the_instance_itself(two_masses, monkeypatch):
 
     def learn_holes(setup, holes, initial, name, **kw):
         calls.append((list(holes), np.array(initial)))
-        return [HoleResult(h, 1, True, [0.0], w, name) for h, w in zip(holes, initial)]
+        return [HoleResult(h, 1, True, [0.0], w, name) for h, w in zip(holes, initial, strict=True)]
 
     monkeypatch.setattr(protocols, "learn_holes", learn_holes)
     protocols.loo(s, recorder=None, db=db)
@@ -203,3 +203,17 @@ def test_a_mass_not_above_zero_exits_2(cmpx, masses):
     line = done.stderr.strip()
     assert "\n" not in line and "task.tool_masses[" in line, line
     assert not run.exists()
+
+
+def test_an_estimate_of_the_tp_alone_is_the_tp_of_the_full_estimate():
+    from cmpx.database.generalize import estimate_initial
+
+    db = Database(3, 2)
+    rng = np.random.default_rng(1)
+    for c in rng.uniform(0, 0.1, (5, 2)):
+        db.add(c, rng.standard_normal((3, 2)), rng.standard_normal((3, 4)))
+    full = estimate_initial(db, [0.05, 0.05], "gpr", n_restarts_optimizer=0)
+    tp = estimate_initial(db, [0.05, 0.05], "gpr", parts=("w_tau",), n_restarts_optimizer=0)
+    assert tp.w_q is None and tp.w_q_std is None
+    np.testing.assert_array_equal(tp.w_tau, full.w_tau)
+    np.testing.assert_array_equal(tp.w_tau_std, full.w_tau_std)

@@ -507,7 +507,8 @@ class Estimate(NamedTuple):
     w_tau_std: np.ndarray
 
 
-def estimate_initial(database, query, generalizer="gpr", **params) -> Estimate:
+def estimate_initial(database, query, generalizer="gpr", parts=("w_q", "w_tau"),
+                     **params) -> Estimate:
     """Generalize the database to ``query``: the initial [w_q, w_tau] of eq 23.
 
     Parameters
@@ -519,6 +520,11 @@ def estimate_initial(database, query, generalizer="gpr", **params) -> Estimate:
     generalizer : str or generalizer instance
         A name for ``make_generalizer`` (with ``params``) or an estimator, which is
         cloned, never modified.
+    parts : tuple of str
+        Which of ``"w_q"``, ``"w_tau"`` to fit; a part left out is None in the
+        estimate (the protocols need only the TP, and a fit costs as much as
+        the other's). Each part is fitted on its own, so leaving one out
+        does not change the other.
     **params
         Constructor parameters, only with a generalizer name.
 
@@ -526,7 +532,7 @@ def estimate_initial(database, query, generalizer="gpr", **params) -> Estimate:
     -------
     Estimate
         ``w_q`` (D, Nq), ``w_tau`` (N, M) [Nm] and their stds; with a leading
-        Q axis for a (Q, Dc) query.
+        Q axis for a (Q, Dc) query; None for a part not in ``parts``.
 
     Raises
     ------
@@ -567,6 +573,9 @@ def estimate_initial(database, query, generalizer="gpr", **params) -> Estimate:
     }
     out = {}
     for key, W in zip(("w_q", "w_tau"), database.flat_weights(), strict=True):
+        if key not in parts:
+            out[key] = (None, None)
+            continue
         if W.shape[1] == 0:
             mean, std = np.zeros((n_q, 0)), np.zeros((n_q, 0))
         else:

@@ -84,9 +84,10 @@ class Previous:
                             and (mass is None or meta.get("tool_mass") in (None, mass))):
                         weights = self.database.w_tau[k].copy()
             instance = hole if instance_of is None else instance_of(hole, mass)
-            out[instance] = HoleResult(hole=instance, epochs=int(row["epochs"]), converged=converged,
-                                   e_p=e_p, weights=weights, initial=row["initial"],
-                                   failed=_bool(row["failed"]), reason=row["reason"])
+            out[instance] = HoleResult(hole=instance, epochs=int(row["epochs"]),
+                                       converged=converged, e_p=e_p, weights=weights,
+                                       initial=row["initial"], failed=_bool(row["failed"]),
+                                       reason=row["reason"])
         return out
 
     def kept_epoch_rows(self) -> list[dict[str, str]]:

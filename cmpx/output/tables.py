@@ -32,13 +32,15 @@ from typing import Any
 from cmpx.output.atomic import atomic_open, fsync_dir
 
 EPOCH_COLUMNS = (
-    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "epoch", "e_p", "e_c", "converged",
+    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "epoch", "e_p", "e_c",
+    "converged",
     "mean_error_mm", "max_error_mm", "max_contact_force_n", "peak_contact_force_10ms_n",
     "final_depth_mm",
     "saturated_steps", "failed", "reason",
 )
 SUMMARY_COLUMNS = (
-    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "order", "epochs", "converged", "initial",
+    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "order", "epochs",
+    "converged", "initial",
     "e_p_first", "e_p_last", "failed", "reason",
 )
 
