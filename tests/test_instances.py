@@ -217,3 +217,24 @@ def test_an_estimate_of_the_tp_alone_is_the_tp_of_the_full_estimate():
     assert tp.w_q is None and tp.w_q_std is None
     np.testing.assert_array_equal(tp.w_tau, full.w_tau)
     np.testing.assert_array_equal(tp.w_tau_std, full.w_tau_std)
+
+
+def test_resume_reads_back_each_instance_by_hole_and_mass():
+    """Previous maps a table row (hole, tool_mass) to its instance and its TP."""
+    from cmpx.output.previous import Previous
+
+    db = Database(2, 1, 3, query_names=["x", "y", "tool_mass"], query_units=["m", "m", "kg"])
+    db.add([0.45, 0.0, 0.5], np.full((2, 1), 1.0), hole=0, tool_mass=0.5, protocol="learn")
+    db.add([0.45, 0.0, 2.5], np.full((2, 1), 2.0), hole=0, tool_mass=2.5, protocol="learn")
+    row = {"protocol": "learn", "hole": "0", "epochs": "1", "converged": "True",
+           "initial": "zero", "failed": "False", "reason": ""}
+    prev = Previous(summary=[{**row, "tool_mass": "0.5"}, {**row, "tool_mass": "2.5"}],
+                    epochs=[{**row, "tool_mass": "2.5", "epoch": "1", "e_p": "7.0"},
+                            {**row, "tool_mass": "0.5", "epoch": "1", "e_p": "3.0"},
+                            {**row, "tool_mass": "1.5", "epoch": "1", "e_p": "5.0"}],
+                    database=db)
+    done = prev.results("learn", 2, 1, instance_of=lambda h, m: {0.5: 0, 2.5: 13}[m] + h)
+    assert sorted(done) == [0, 13]
+    assert done[13].e_p == [7.0] and done[13].weights[0, 0] == 2.0
+    assert done[0].e_p == [3.0] and done[0].weights[0, 0] == 1.0
+    assert len(prev.kept_epoch_rows()) == 2  # the 1.5 kg row belongs to no finished instance
