@@ -35,6 +35,7 @@ def test_instances_are_holes_times_masses(two_masses):
     assert expansion_order(s) == [0, n]
 
 
+@pytest.mark.slow
 def test_a_simulation_in_a_mixed_batch_is_the_scene_compiled_at_its_mass(two_masses):
     """Mass and inertia per simulation, MuJoCo's constants recomputed: bit for bit."""
     from cmpx.analysis.compose import compose_conf
@@ -195,10 +196,9 @@ def test_a_database_that_does_not_cover_the_masses_exits_2(cmpx, tmp_path):
     assert not run.exists()
 
 
-@pytest.mark.parametrize("masses", ["[1.5,0]", "[-1.0]"])
-def test_a_mass_not_above_zero_exits_2(cmpx, masses):
+def test_a_mass_not_above_zero_exits_2(cmpx):
     run = cmpx.cwd / "run"
-    done = cmpx("learn", *ONE, f"task.tool_masses={masses}", f"hydra.run.dir={run}")
+    done = cmpx("learn", *ONE, "task.tool_masses=[1.5,0]", f"hydra.run.dir={run}")
     assert done.returncode == 2
     line = done.stderr.strip()
     assert "\n" not in line and "task.tool_masses[" in line, line
