@@ -218,6 +218,10 @@ class DmpConf:
             _positive(prefix, self, name)
 
 
+#: The learning-order policies of protocol (c) besides an explicit list (task.order).
+ORDER_POLICIES = ("spanning", "uncertainty", "random")
+
+
 @dataclass
 class TaskConf:
     """Peg-in-hole at a set of hole positions, the task parameter c of eq 23
@@ -227,7 +231,8 @@ class TaskConf:
     name: str = MISSING
     holes: list[list[float]] = MISSING
     only: list[int] | None = MISSING
-    order: list[int] | None = MISSING
+    # null | spanning | uncertainty | random | a list of hole indices (checked in check())
+    order: Any = MISSING
     hole_top_z: float = MISSING
     start: list[float] = MISSING
     approach_height: float = MISSING
@@ -257,8 +262,17 @@ class TaskConf:
         for k, hole in enumerate(self.holes):
             if len(hole) != 2 or not all(math.isfinite(v) for v in hole):
                 raise ConfigError(f"{prefix}holes[{k}]", f"must be a finite [x, y], got {hole}")
-        for key in ("only", "order"):
-            _check_indices(f"{prefix}{key}", getattr(self, key), len(self.holes))
+        _check_indices(f"{prefix}only", self.only, len(self.holes))
+        if isinstance(self.order, str):
+            if self.order not in ORDER_POLICIES:
+                raise ConfigError(f"{prefix}order", f"unknown order '{self.order}', valid: "
+                                  f"{', '.join(ORDER_POLICIES)} or a list of hole indices")
+        elif self.order is not None:
+            if not isinstance(self.order, list) or not all(
+                    isinstance(i, int) and not isinstance(i, bool) for i in self.order):
+                raise ConfigError(f"{prefix}order", f"must be {', '.join(ORDER_POLICIES)}, "
+                                  f"a list of hole indices or null, got {self.order!r}")
+            _check_indices(f"{prefix}order", self.order, len(self.holes))
         if len(self.start) != 3:
             raise ConfigError(f"{prefix}start", f"must be [x, y, z], got {self.start}")
         for name in (

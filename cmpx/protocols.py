@@ -54,28 +54,69 @@ def selected_holes(setup: Setup) -> list[int]:
 
 
 def expansion_order(setup: Setup) -> list[int]:
-    """Protocol (c)'s learning order.
+    """Protocol (c)'s learning order, or its candidates' order.
 
     Returns
     -------
     list of int
-        Instance indices: ``task.order`` (default:
-        :func:`cmpx.config.spanning_order` of the selected holes) restricted
-        to ``task.only``, selected holes missing from an explicit order last,
-        by index; the whole order once per tool mass, in ``task.masses``' order.
+        Instance indices, the holes' order once per tool mass, in
+        ``task.masses``' order. The holes' order: ``task.order`` null or
+        ``spanning``, :func:`cmpx.config.spanning_order` of the selected
+        holes; ``random``, a permutation drawn from ``seed``; a list, that
+        list restricted to ``task.only``, selected holes missing from it
+        last, by index. With ``uncertainty`` this is the spanning order, from
+        which :func:`expand` picks the most uncertain instance each time.
     """
     n = len(setup.conf.task.holes)
     only = setup.conf.task.only
     chosen = list(range(n)) if only is None else list(only)
     order = setup.conf.task.order
-    if order is None:
+    if order is None or isinstance(order, str) and order in ("spanning", "uncertainty"):
         holes = [chosen[i] for i in spanning_order(np.asarray(setup.conf.task.holes)[chosen]
                                                    .tolist())]
+    elif isinstance(order, str):  # "random": a permutation drawn from the run's seed
+        rng = np.random.default_rng([setup.conf.seed, _ORDER_STREAM])
+        holes = [chosen[i] for i in rng.permutation(len(chosen))]
     else:
         head = [k for k in order if k in chosen]
         holes = head + [k for k in chosen if k not in head]
     # Mass after mass, each in the holes' order.
     return [m * n + h for m in range(len(setup.holes) // n) for h in holes]
+
+
+#: Stream id of the seeded random learning order (task.order=random).
+_ORDER_STREAM = 0x0D3E
+
+
+def most_uncertain(setup: Setup, db: Database, candidates: list[int]) -> int:
+    """The candidate instance with the largest GP predictive standard deviation.
+
+    A GP (eq 23, ``database.gpr_restarts``) is fitted to the TPs of ``db`` and
+    each candidate scored by the mean over the TP's weights of its predictive
+    standard deviation [Nm]; ties (e.g. a database of one entry, whose
+    standard deviation is zero everywhere) go to the earlier candidate.
+
+    Parameters
+    ----------
+    db : Database
+        The database so far, at least one entry.
+    candidates : list of int
+        Instances not learned yet, in :func:`expansion_order`.
+
+    Returns
+    -------
+    int
+        One of ``candidates``.
+    """
+    from cmpx.database.generalize import GPRGeneralizer
+
+    d = setup.conf.database
+    scale = query_scale(setup, db)
+    gp = GPRGeneralizer(n_restarts_optimizer=d.gpr_restarts, random_state=setup.conf.seed,
+                        query_scale=None if scale is None else scale.tolist())
+    gp.fit(db.queries, db.flat_weights()[1])
+    _, std = gp.predict(setup.queries[candidates], return_std=True)
+    return candidates[int(np.argmax(np.round(std.mean(axis=1), 12)))]
 
 
 def new_database(setup: Setup) -> Database:
@@ -266,11 +307,20 @@ def expand(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None 
 
     done = done or {}
     db = db if db is not None else new_database(setup)
+    order = expansion_order(setup)
+    dynamic = setup.conf.task.order == "uncertainty"
+    if dynamic:  # the finished first (resuming), the rest chosen one by one
+        order = [k for k in order if k in done] + [k for k in order if k not in done]
     results = []
-    for position, k in enumerate(expansion_order(setup), start=1):
+    for position in range(1, len(order) + 1):
+        k = order[position - 1]
         if k in done:
             results.append(done[k])
             continue
+        if dynamic and len(db):
+            k = most_uncertain(setup, db, order[position - 1:])
+            order.remove(k)
+            order.insert(position - 1, k)
         if len(db):
             initial = estimate_initial(db, setup.queries[k], generalizer(setup, db),
                                        parts=("w_tau",)).w_tau[None]

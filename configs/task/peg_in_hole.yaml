@@ -22,6 +22,10 @@ only: null             # indices to run; null: all
 # so that every later hole is interpolated, as in the paper's Fig. 4(c). For
 # these 13 holes: [0, 8, 12, 4, 6, 1, 3, 9, 11, 2, 5, 7, 10] -- the four tips,
 # the centre, the four off-axis corners, the four inner neighbours.
+# spanning: the same; random: a permutation drawn from the seed; uncertainty:
+# next, the hole (of those left, at any tool mass) with the largest GP
+# predictive standard deviation given the database so far (the spanning order
+# breaks ties, e.g. the first hole); or a list of hole indices.
 order: null
 hole_top_z: 0.22       # m, top of the hole block in the base frame (the table at hole_top_z - hole_depth)
 start: [0.42, 0.0, 0.42]  # m, the peg tip at the start of every epoch (peg down; the arm's pose by IK)
