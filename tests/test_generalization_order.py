@@ -78,8 +78,7 @@ def test_uncertainty_picks_the_largest_gp_std_of_the_holes_left(smooth_learner):
 
 @pytest.mark.parametrize("order", ["bogus", "[1.5]"])
 def test_a_bad_order_is_a_config_error_naming_the_key(order):
-    from cmpx.analysis.compose import compose_conf
-    from cmpx.config import ConfigError
+    from cmpx.analysis.compose import OverrideError, compose_conf
 
-    with pytest.raises(ConfigError, match="task.order"):
+    with pytest.raises(OverrideError, match="task.order"):
         compose_conf([f"task.order={order}"])
