@@ -1,0 +1,3 @@
+- task.tool_masses=[0.5,1.5,2.5]
+- nthread=1
+- log.mcap=false
