@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import importlib.util
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -93,13 +94,15 @@ def spanning_order(holes: Sequence[Sequence[float]]) -> list[int]:
 
 @dataclass
 class RobotConf:
-    """The arm (``configs/robot/``): its joints' damping, friction and armature,
-    which with the tool the torque primitives learn; the arm's own gravity is
-    compensated (gravcomp), as the LWR-4's controller does."""
+    """The arm (``configs/robot/``): the module that builds it, its joints'
+    damping, friction and armature, which with the tool the torque primitives
+    learn; the arm's own gravity is compensated (gravcomp), as the robot's own
+    controller does (cmpx/sim/robots.py, docs/adding-a-robot.md)."""
 
     name: str = MISSING
+    module: str = MISSING
     joint_damping: float = MISSING
-    frictionloss: float = MISSING
+    frictionloss: float | None = MISSING
     armature: float = MISSING
     gravcomp: bool = MISSING
     timestep: float = MISSING
@@ -108,8 +111,17 @@ class RobotConf:
         """Raise :class:`ConfigError` for a value out of range; ``prefix`` is
         the section's key with its dot (``"robot."``)."""
         _positive(prefix, self, "timestep")
-        for name in ("joint_damping", "frictionloss", "armature"):
+        for name in ("joint_damping", "armature"):
             _non_negative(prefix, self, name)
+        if self.frictionloss is not None:
+            _non_negative(prefix, self, "frictionloss")
+        try:
+            found = importlib.util.find_spec(self.module)
+        except (ImportError, ValueError):
+            found = None
+        if found is None:
+            raise ConfigError(f"{prefix}module", f"no Python module '{self.module}' "
+                                                 "(the module that defines ROBOT)")
 
 
 @dataclass

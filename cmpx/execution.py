@@ -38,13 +38,14 @@ from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import PEG_DOWN_MAT
 from cmpx.tasks.peg_in_hole import Reference
 
-#: The per-step signals an execution records, with their per-simulation shapes.
+#: The per-step signals an execution records, with their per-simulation shapes
+#: ("n": the arm's number of joints, the model's nu).
 LOG_FIELDS = {
     "t": (),
-    "q": (7,),
-    "q_dot": (7,),
-    "tau_u": (7,),
-    "tau_f": (7,),
+    "q": ("n",),
+    "q_dot": ("n",),
+    "tau_u": ("n",),
+    "tau_f": ("n",),
     "p": (3,),
     "p_d": (3,),
     "e": (3,),
@@ -165,9 +166,9 @@ def execute(
     logged = slice(0, T, log_stride)
     # Logged at every log step (copies of state the next step overwrites); the
     # rest of LOG_FIELDS comes from the reference and from `errors` at the end.
-    log = {k: np.zeros((B, n_log, *LOG_FIELDS[k]))
-           for k in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth")}
     nu = sim.model.nu
+    log = {k: np.zeros((B, n_log, *(nu if d == "n" else d for d in LOG_FIELDS[k])))
+           for k in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth")}
     # Per step, step-major: the pose errors [p_d - p, orientation error] (each
     # step's e is a row of it), the contact force and the saturated joints.
     errors = np.zeros((T, B, 6))
@@ -321,7 +322,8 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phas
 
     L = native.Loop()
     L.cookie = float(next(_cookies))
-    L.nsim, L.nv, L.nsteps, L.log_stride, L.nlog = B, nu, T, log_stride, n_log
+    # loop.c takes n from the model (m->nv) and steps only a model of this size
+    L.nsim, L.nv, L.nsteps, L.log_stride, L.nlog = B, sim.model.nv, T, log_stride, n_log
     L.tip_site, L.hole_top_site, L.root_body, L.sensor_adr = sim.native_ids
     k, root, damping = _gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
     L.kp[:], L.root[:], L.damping[:], L.kn = list(k), list(root), list(damping), gains.kn

@@ -219,10 +219,13 @@ void cmpx_control(const mjModel* m, mjData* d) {
   if (!L || m->nuserdata < 2 || d->userdata[1] != L->cookie) return;
   const int b = (int)d->userdata[0];
   if (b < 0 || b >= L->nsim) return;
+  /* n comes from the model; a model of another size than the buffers were
+   * made for is left uncontrolled, which the caller sees (step < nsteps). */
+  if (m->nv > NMAX || m->nv != L->nv || m->nu != m->nv) return;
   const int j = L->step[b];
   if (j >= L->nsteps) return;  /* a call after the execution's last step */
   L->step[b] = j + 1;
-  const int n = L->nv, B = L->nsim, K = L->nkernels;
+  const int n = m->nv, B = L->nsim, K = L->nkernels;
 
   /* Instability: MuJoCo resets a simulation whose state it finds bad; its
    * time then falls back and its warning counters rise. */

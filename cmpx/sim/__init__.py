@@ -1,7 +1,10 @@
-"""MuJoCo models of the experiment, both built with ``mujoco.MjSpec``.
+"""MuJoCo models of the experiment, all built with ``mujoco.MjSpec``.
 
-* :mod:`cmpx.sim.lwr4` -- the KUKA LWR-4 arm.
-* :mod:`cmpx.sim.scene` -- the peg-in-hole scene around it.
+* :mod:`cmpx.sim.robots` -- what a robot provides, and how the scene finds it
+  (``robot.module``).
+* :mod:`cmpx.sim.lwr4` -- the KUKA LWR-4 arm (``robot=lwr4``).
+* :mod:`cmpx.sim.panda` -- the Franka Emika Panda arm (``robot=panda``).
+* :mod:`cmpx.sim.scene` -- the peg-in-hole scene around the arm.
 * :mod:`cmpx.sim.batch` -- many scenes stepped in lockstep (imported on its own).
 """
 
@@ -16,6 +19,7 @@ from cmpx.sim.lwr4 import (
     build_lwr4_spec,
     dh_flange_pose,
 )
+from cmpx.sim.robots import ArmHandles, RobotModel, registered, robot_model
 from cmpx.sim.scene import (
     CONTACT_SENSOR,
     HOLE_BODY,
@@ -30,6 +34,7 @@ from cmpx.sim.scene import (
     ContactParams,
     IKResult,
     arm_indices,
+    arm_posture,
     build_scene,
     compile_scene,
     hole_body_id,
@@ -44,6 +49,11 @@ from cmpx.sim.scene import (
 )
 
 __all__ = [
+    "ArmHandles",
+    "RobotModel",
+    "arm_posture",
+    "registered",
+    "robot_model",
     "CONTACT_SENSOR",
     "FLANGE_HEIGHT_Q0",
     "HOLE_BODY",

@@ -17,7 +17,8 @@ one of them trips. ``state(copy=False)`` hands out these buffers and MuJoCo's
 own bound fields without copying (the 1 kHz loop of :mod:`cmpx.execution`
 uses it); ``state()`` copies, so what it returns stays valid.
 
-Shapes: B simulations, n = 7 arm joints (the scene has no other dofs).
+Shapes: B simulations, n arm joints, as many as the compiled model has dofs and
+motors (the scene has no other dofs).
 """
 
 from __future__ import annotations
@@ -29,7 +30,6 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from cmpx.sim.lwr4 import TORQUE_LIMITS
 from cmpx.sim.scene import (
     CONTACT_SENSOR,
     HOLE_TOP_SITE,
@@ -92,8 +92,8 @@ class SceneBatch:
     Parameters
     ----------
     model : mujoco.MjModel
-        The compiled scene (:func:`cmpx.sim.scene.compile_scene`): a 7-dof
-        arm with 7 motors.
+        The compiled scene (:func:`cmpx.sim.scene.compile_scene`): an n-dof
+        arm with one motor per dof.
     holes : array_like, shape (B, 2)
         Hole positions (x, y) [m], one per simulation.
     nthread : int
@@ -126,13 +126,13 @@ class SceneBatch:
     Raises
     ------
     ValueError
-        If the model is not a 7-dof arm with 7 motors.
+        If the model's dofs are not its motors' (nv != nu).
     """
 
     def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0,
                  frictionloss: np.ndarray | None = None):
-        if model.nv != model.nu or model.nv != len(TORQUE_LIMITS):
-            raise ValueError(f"expected a 7-dof arm with 7 motors, got nv={model.nv}, "
+        if model.nv != model.nu:
+            raise ValueError(f"expected an arm with one motor per dof, got nv={model.nv}, "
                              f"nu={model.nu}")
         self.model = model
         self.holes = np.atleast_2d(np.asarray(holes, dtype=float))

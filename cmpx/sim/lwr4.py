@@ -58,19 +58,23 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
+from cmpx.sim.robots import (  # noqa: F401  (COLLIDE_TOOL, new_spec: re-exported)
+    COLLIDE_ARM,
+    COLLIDE_ENV,
+    COLLIDE_TOOL,
+    ArmHandles,
+    RobotModel,
+    new_spec,
+)
+
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
-
-# Collision bit groups (contype is the geom's own bit, conaffinity the bits it collides with).
-COLLIDE_ENV = 1  # table, hole block, floor
-COLLIDE_ARM = 2  # the arm's links
-COLLIDE_TOOL = 4  # the tool and peg on the flange
 
 NJOINT = 7
 
@@ -161,28 +165,14 @@ _LINK_CAPSULES = (
 PREFIX = "lwr_"
 
 
-@dataclass
-class LWR4Handles:
-    """Names of what :func:`add_lwr4` added (look them up in the compiled model).
+#: The handles :func:`add_lwr4` returns (the names of what it added).
+LWR4Handles = ArmHandles
 
-    Attributes
-    ----------
-    base : str
-        The base body (welded to its parent).
-    links, joints, actuators : list of str, length 7
-        Link 1..7 bodies, joint 1..7, motor 1..7.
-    flange_site : str
-        The flange frame (the DH flange frame of :func:`dh_flange_pose`).
-    flange_body : str
-        Link 7, where tools attach.
-    """
-
-    base: str
-    links: list[str] = field(default_factory=list)
-    joints: list[str] = field(default_factory=list)
-    actuators: list[str] = field(default_factory=list)
-    flange_site: str = ""
-    flange_body: str = ""
+#: Elbow-up null-space posture [rad]: joints 1, 3, 5, 7 at 0 (joint 1 is aimed at the
+#: target by :func:`cmpx.sim.scene.posture_for`), shoulder forward, elbow and wrist bent
+#: so the peg points down in the comfortable workspace; every joint at least 28 deg from
+#: its hard limit.
+ELBOW_UP_POSTURE = np.array([0.0, -0.5, 0.0, 1.6, 0.0, -1.05, 0.0])
 
 
 def mass_scale(total_mass: float | None) -> float:
@@ -229,12 +219,13 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
 
     Returns
     -------
-    LWR4Handles
+    ArmHandles
         The names of the bodies, joints, motors and the flange site.
     """
     n = prefix
     scale = mass_scale(total_mass)
     gravcomp = 1.0 if robot.gravcomp else 0.0
+    friction = ROBOT.joint_frictionloss(robot)
     h = LWR4Handles(base=f"{n}base")
     if not isinstance(spec, mujoco.MjSpec):
         raise TypeError("add_lwr4 takes the spec (the motors are spec-level elements)")
@@ -258,7 +249,7 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
         joint = body.add_joint(
             name=f"{n}joint{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=JOINT_AXES[i].tolist(),
             range=[-JOINT_LIMITS[i], JOINT_LIMITS[i]], damping=robot.joint_damping,
-            frictionloss=robot.frictionloss, armature=robot.armature,
+            frictionloss=float(friction[i]), armature=robot.armature,
         )
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         if i < len(_LINK_CAPSULES):
@@ -290,27 +281,6 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     body.add_site(name=h.flange_site, pos=[0, 0, FLANGE_OFFSET], size=[0.01, 0, 0],
                   rgba=[0, 0, 1, 1])
     return h
-
-
-def new_spec(timestep: float) -> mujoco.MjSpec:
-    """An empty spec in radians with the implicitfast integrator.
-
-    Parameters
-    ----------
-    timestep : float
-        The simulation step [s] (``robot.timestep``: 1 ms, the FRI rate).
-
-    Returns
-    -------
-    mujoco.MjSpec
-    """
-    spec = mujoco.MjSpec()
-    spec.compiler.degree = False
-    spec.compiler.autolimits = True
-    spec.option.timestep = timestep
-    # implicitfast integrates the joint damping implicitly: stable with light distal links.
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    return spec
 
 
 def build_lwr4_spec(robot: RobotConf | None = None, *,
@@ -372,3 +342,7 @@ def _set_inertial(body: mujoco.MjsBody, inertial: _Inertial, scale: float) -> No
     body.mass = inertial.mass * scale
     body.ipos = list(inertial.com)
     body.fullinertia = [v * scale for v in inertial.inertia]
+
+
+ROBOT = RobotModel(name="lwr4", add=add_lwr4, torque_limits=TORQUE_LIMITS,
+                   posture=ELBOW_UP_POSTURE)

@@ -1,7 +1,9 @@
-"""The peg-in-hole scene: the LWR-4, a square peg on its flange, a hole block on a table.
+"""The peg-in-hole scene: the arm, a square peg on its flange, a hole block on a table.
 
 The scene is built from the config's own sections (:class:`~cmpx.config.RobotConf`
-and :class:`~cmpx.config.TaskConf`, under their own names): the joints' damping,
+and :class:`~cmpx.config.TaskConf`, under their own names).  The arm is the robot
+that ``robot.module`` names (:func:`cmpx.sim.robots.robot_model`): its model
+function adds it, and its posture seeds the inverse kinematics.  The joints' damping,
 friction and armature, the time step, the tool's mass, the peg, the hole's
 clearance, depth and chamfer, the height of the holes' tops and the start pose.
 What the config does not set (the tool's length, the block's walls, the contact
@@ -39,16 +41,14 @@ import mujoco
 import numpy as np
 
 from cmpx.config import RobotConf, TaskConf
-from cmpx.sim.lwr4 import (
+from cmpx.sim.robots import (
     COLLIDE_ARM,
     COLLIDE_ENV,
     COLLIDE_TOOL,
-    JOINT_LIMITS,
-    NJOINT,
-    PREFIX,
-    LWR4Handles,
-    add_lwr4,
+    POSTURE_NUMERIC,
+    ArmHandles,
     new_spec,
+    robot_model,
 )
 
 #: Names in the compiled scene.
@@ -74,16 +74,11 @@ TOOL_LENGTH = HOLDER_LENGTH + PEG_LENGTH
 HOLE_WALL = 0.03
 
 #: Peg pointing down: the flange frame rotated by pi about the world y axis
-#: (x -> -x, z -> -z), quaternion (w, x, y, z).  Keeps joint 7 near 0 at every hole (a
-#: target of diag(1, -1, -1), a rotation about x, needs joint 7 at +-pi, beyond its limit).
+#: (x -> -x, z -> -z), quaternion (w, x, y, z).  Keeps the LWR-4's joint 7 near 0 at every
+#: hole (a target of diag(1, -1, -1), a rotation about x, needs its joint 7 at +-pi,
+#: beyond its limit).
 PEG_DOWN_QUAT = np.array([0.0, 0.0, 1.0, 0.0])
 PEG_DOWN_MAT = np.diag([-1.0, 1.0, -1.0])
-
-#: Elbow-up null-space posture [rad]: joints 1, 3, 5, 7 at 0 (joint 1 is aimed at the
-#: target by :func:`posture_for`), shoulder forward, elbow and wrist bent so the peg points
-#: down in the comfortable workspace; every joint at least 28 deg from its hard limit.
-ELBOW_UP_POSTURE = np.array([0.0, -0.5, 0.0, 1.6, 0.0, -1.05, 0.0])
-
 
 @dataclass(frozen=True)
 class ContactParams:
@@ -201,8 +196,9 @@ def build_scene(robot: RobotConf | None = None, task: TaskConf | None = None, *,
     if hole_xy is None:
         hole_xy = layout_centre(task)
     c = CONTACT
+    arm_model = robot_model(robot)
     spec = new_spec(robot.timestep)
-    spec.modelname = "lwr4_peg_in_hole"
+    spec.modelname = f"{robot.name}_peg_in_hole"
     # Two userdata slots (simulation index, execution cookie): how the native
     # loop's control callback tells which simulation MuJoCo is stepping.
     spec.nuserdata = USERDATA_SLOTS
@@ -223,7 +219,9 @@ def build_scene(robot: RobotConf | None = None, task: TaskConf | None = None, *,
                    pos=[0.60, 0.0, table_z(task) - 0.015], rgba=[0.6, 0.45, 0.3, 1],
                    contype=COLLIDE_ENV, conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
 
-    arm = add_lwr4(spec, robot)
+    arm = arm_model.add(spec, robot)
+    # The posture travels with the compiled model, for solve_ik's default.
+    spec.add_numeric(name=POSTURE_NUMERIC, data=[float(v) for v in arm_model.posture])
     _add_tool(spec, arm, task)
     _add_hole(spec, task, hole_xy)
 
@@ -262,11 +260,12 @@ def compile_scene(robot: RobotConf | None = None, task: TaskConf | None = None,
     return build_scene(robot, task, **kwargs).compile()
 
 
-def _add_tool(spec: mujoco.MjSpec, arm: LWR4Handles, task: TaskConf) -> None:
+def _add_tool(spec: mujoco.MjSpec, arm: ArmHandles, task: TaskConf) -> None:
     """The holder and the square peg (``task.peg_size``) on the flange, of mass
     ``task.tool_mass`` as a solid cylinder, the tip site and the touch sensor."""
     flange = spec.body(arm.flange_body)
-    # gravcomp 0: the KRC does not know the tool; its weight is what the TPs learn.
+    # gravcomp 0: the robot's controller does not know the tool; its weight is what
+    # the TPs learn.
     tool = flange.add_body(name=TOOL_BODY, pos=[0, 0, 0], gravcomp=0.0)
     mass = task.tool_mass
     tool.explicitinertial = True
@@ -469,7 +468,7 @@ class IKResult:
 
     Attributes
     ----------
-    q : ndarray, shape (7,)
+    q : ndarray, shape (n,)
         Joint angles [rad].
     converged : bool
         Both errors within their tolerances.
@@ -486,39 +485,44 @@ class IKResult:
     iterations: int
 
 
-def arm_indices(model: mujoco.MjModel, prefix: str = PREFIX) -> tuple[np.ndarray, np.ndarray]:
-    """The qpos and dof addresses of the arm's 7 joints.
+def arm_indices(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The qpos and dof addresses of the arm's joints: those its motors drive.
 
     Parameters
     ----------
     model : mujoco.MjModel
-        A model with the arm (:func:`cmpx.sim.lwr4.add_lwr4`).
-    prefix : str
-        The arm's name prefix.
+        A model with the arm (a robot's model function, :mod:`cmpx.sim.robots`).
 
     Returns
     -------
-    qpos_adr, dof_adr : ndarray of int, shape (7,)
-        In joint order.
+    qpos_adr, dof_adr : ndarray of int, shape (n,)
+        In motor order (joint 1 first).
     """
-    ids = [model.joint(f"{prefix}joint{k}").id for k in range(1, NJOINT + 1)]
+    ids = model.actuator_trnid[:, 0]
     return model.jnt_qposadr[ids].copy(), model.jnt_dofadr[ids].copy()
 
 
-def posture_for(target_pos) -> np.ndarray:
-    """:data:`ELBOW_UP_POSTURE` with joint 1 aimed at the target's azimuth.
+def arm_posture(model: mujoco.MjModel) -> np.ndarray:
+    """The robot's null-space posture stored in a compiled scene [rad], shape (n,)."""
+    return np.array(model.numeric(POSTURE_NUMERIC).data, dtype=float)
+
+
+def posture_for(target_pos, posture) -> np.ndarray:
+    """The robot's posture with joint 1 (a vertical axis) aimed at the target's azimuth.
 
     Parameters
     ----------
     target_pos : (3,) array_like
         The target [m], base frame.
+    posture : (n,) array_like
+        The robot's null-space posture [rad] (:func:`arm_posture`).
 
     Returns
     -------
-    ndarray, shape (7,)
+    ndarray, shape (n,)
         Joint angles [rad].
     """
-    q = ELBOW_UP_POSTURE.copy()
+    q = np.array(posture, dtype=float)
     q[0] = np.arctan2(target_pos[1], target_pos[0])
     return q
 
@@ -564,11 +568,11 @@ def solve_ik(
     """Damped-least-squares IK of ``site`` to a pose, on the MuJoCo model's kinematics.
 
     Each iteration takes dq = J+ e + (I - J+ J) k (q_posture - q), with the damped pseudo-
-    inverse J+ = J^T (J J^T + damping^2 I)^-1 of the site's 6x7 Jacobian (mj_jacSite) and
+    inverse J+ = J^T (J J^T + damping^2 I)^-1 of the site's 6 x n Jacobian (mj_jacSite) and
     e the position error [m] and rotation vector [rad] (steps clipped to 5 cm / 0.3 rad),
-    then clips q to the joint limits shrunk by ``limit_margin`` [rad].  The null-space
-    term pulls the redundant elbow towards ``q_posture`` (default :func:`posture_for`,
-    elbow up).  Converged: position error < ``pos_tol`` [m] and rotation error <
+    then clips q to the joint limits (the model's ranges) shrunk by ``limit_margin``
+    [rad].  The null-space term pulls the redundant elbow towards ``q_posture``
+    (default :func:`posture_for` with the robot's posture).  Converged: position error < ``pos_tol`` [m] and rotation error <
     ``rot_tol`` [rad].  Other joints (none in this scene) keep their qpos0.
 
     Parameters
@@ -581,10 +585,11 @@ def solve_ik(
         The site's orientation (w, x, y, z); default peg down.
     site : str
         The site to place.
-    q_init : (7,) array_like, optional
+    q_init : (n,) array_like, optional
         Initial joint angles [rad]; default the posture.
-    q_posture : (7,) array_like, optional
-        The null-space posture [rad]; default :func:`posture_for` the target.
+    q_posture : (n,) array_like, optional
+        The null-space posture [rad]; default :func:`posture_for` the target and the
+        robot's posture (:func:`arm_posture`).
     limit_margin : float
         Kept from the joint limits [rad].
     damping : float
@@ -606,14 +611,16 @@ def solve_ik(
     R_target = np.empty(9)
     mujoco.mju_quat2Mat(R_target, np.asarray(target_quat, float) / np.linalg.norm(target_quat))
     R_target = R_target.reshape(3, 3)
-    posture = posture_for(target_pos) if q_posture is None else np.asarray(q_posture, float)
+    posture = (posture_for(target_pos, arm_posture(model)) if q_posture is None
+               else np.asarray(q_posture, float))
     q = posture.copy() if q_init is None else np.asarray(q_init, float).copy()
-    lo, hi = -JOINT_LIMITS + limit_margin, JOINT_LIMITS - limit_margin
+    ranges = model.jnt_range[model.actuator_trnid[:, 0]]
+    lo, hi = ranges[:, 0] + limit_margin, ranges[:, 1] - limit_margin
     q = np.clip(q, lo, hi)
     sid = model.site(site).id
     jacp = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
-    eye = np.eye(NJOINT)
+    eye = np.eye(len(qadr))
     pos_err = rot_err = np.inf
     it = 0
     for it in range(max_iter + 1):

@@ -2,6 +2,7 @@
 # The arm's own gravity is compensated (gravcomp), as by the KRC controller;
 # joint friction, damping and the tool's weight are not.
 name: lwr4
+module: cmpx.sim.lwr4  # defines ROBOT, the model function and limits (docs/adding-a-robot.md)
 joint_damping: 0.5   # Nm s/rad, viscous, every joint
 frictionloss: 0.5    # Nm, Coulomb friction, every joint (spread per seed: noise.friction_spread)
 armature: 0.1        # kg m^2, reflected rotor inertia, every joint

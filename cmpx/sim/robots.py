@@ -1,0 +1,200 @@
+"""What a robot provides to the scene, and how the scene finds it.
+
+A robot is one Python module and one config file.  The config file
+(``configs/robot/<name>.yaml``) names the module (``robot.module``); the module
+defines ``ROBOT``, a :class:`RobotModel` with
+
+* its model function, which adds the arm to a ``mujoco.MjSpec`` from the config's
+  ``robot`` section and returns :class:`ArmHandles` (bodies, joints, motors and the
+  flange site and body the tool attaches to);
+* its motors' torque limits [Nm] (the model function puts them in ``ctrlrange``);
+* its posture: the null-space posture of the inverse kinematics, which also picks
+  the start configuration (joint 1 is turned towards the target);
+* its per-joint friction loss when the config leaves ``robot.frictionloss`` null.
+
+The arm's own gravity is compensated when ``robot.gravcomp`` is true: the model
+function sets ``gravcomp`` on its links (as the robot's controller compensates them),
+never on the tool.  :func:`robot_model` imports the module the config names.  The
+robots that ship are the option files of the ``robot`` config group
+(:func:`registered`).
+
+Collision groups (:data:`COLLIDE_ENV`, :data:`COLLIDE_ARM`, :data:`COLLIDE_TOOL`)
+and :func:`new_spec` are shared by every robot and the scene.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+if TYPE_CHECKING:
+    from cmpx.config import RobotConf
+
+# Collision bit groups (contype is the geom's own bit, conaffinity the bits it collides with).
+COLLIDE_ENV = 1  # table, hole block, floor
+COLLIDE_ARM = 2  # the arm's links
+COLLIDE_TOOL = 4  # the tool and peg on the flange
+
+#: Name of the numeric element that stores the robot's posture in a compiled scene.
+POSTURE_NUMERIC = "arm_posture"
+
+
+@dataclass
+class ArmHandles:
+    """Names of what a model function added (look them up in the compiled model).
+
+    Attributes
+    ----------
+    base : str
+        The base body (welded to its parent).
+    links, joints, actuators : list of str, length n
+        Link 1..n bodies, joint 1..n, motor 1..n, in chain order.
+    flange_site : str
+        The flange frame.
+    flange_body : str
+        The last link, where tools attach.
+    """
+
+    base: str
+    links: list[str] = field(default_factory=list)
+    joints: list[str] = field(default_factory=list)
+    actuators: list[str] = field(default_factory=list)
+    flange_site: str = ""
+    flange_body: str = ""
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A robot as the scene uses it.
+
+    Attributes
+    ----------
+    name : str
+        As in its config file.
+    add : callable
+        ``add(spec, robot_conf) -> ArmHandles``: adds the arm to the spec, base at the
+        world origin, z up.
+    torque_limits : ndarray, shape (n,)
+        The motors' maximum torques [Nm].
+    posture : ndarray, shape (n,)
+        Null-space posture of the IK [rad]; joint 1 (a vertical axis) is aimed at the
+        target (:func:`cmpx.sim.scene.posture_for`).
+    frictionloss : ndarray, shape (n,), optional
+        Per-joint friction loss [Nm] used when ``robot.frictionloss`` is null.
+    """
+
+    name: str
+    add: Callable[..., ArmHandles]
+    torque_limits: np.ndarray
+    posture: np.ndarray
+    frictionloss: np.ndarray | None = None
+
+    @property
+    def n_joints(self) -> int:
+        """n, the arm's number of joints."""
+        return len(self.torque_limits)
+
+    def joint_frictionloss(self, robot: RobotConf) -> np.ndarray:
+        """Each joint's friction loss [Nm], shape (n,): ``robot.frictionloss`` on every
+        joint, or the robot's own values when it is null.
+
+        Raises
+        ------
+        ValueError
+            ``robot.frictionloss`` is null and the robot has no values of its own.
+        """
+        if robot.frictionloss is not None:
+            return np.full(self.n_joints, float(robot.frictionloss))
+        if self.frictionloss is None:
+            raise ValueError(f"robot.frictionloss: {self.name} has no per-joint friction of "
+                             "its own; give a value in Nm")
+        return np.asarray(self.frictionloss, dtype=float)
+
+
+def robot_model(robot: RobotConf) -> RobotModel:
+    """The :class:`RobotModel` of the module that ``robot.module`` names.
+
+    Parameters
+    ----------
+    robot : RobotConf
+        The config's ``robot`` section.
+
+    Returns
+    -------
+    RobotModel
+
+    Raises
+    ------
+    ImportError
+        The module cannot be imported.
+    TypeError
+        It has no ``ROBOT`` of type :class:`RobotModel`.
+    """
+    module = importlib.import_module(robot.module)
+    found = getattr(module, "ROBOT", None)
+    if not isinstance(found, RobotModel):
+        raise TypeError(f"robot.module: {robot.module} defines no ROBOT (a "
+                        "cmpx.sim.robots.RobotModel)")
+    return found
+
+
+def registered() -> list[str]:
+    """The robots that ship: the option files of the ``robot`` config group.
+
+    Returns
+    -------
+    list of str
+        Sorted names (``robot=<name>``).
+    """
+    import cmpx.config
+
+    package = importlib.import_module(cmpx.config.CONFIG_MODULE)
+    folder = Path(next(iter(package.__path__))) / "robot"
+    return sorted(p.stem for p in folder.glob("*.yaml"))
+
+
+def new_spec(timestep: float) -> mujoco.MjSpec:
+    """An empty spec in radians with the implicitfast integrator.
+
+    Parameters
+    ----------
+    timestep : float
+        The simulation step [s] (``robot.timestep``).
+
+    Returns
+    -------
+    mujoco.MjSpec
+    """
+    spec = mujoco.MjSpec()
+    spec.compiler.degree = False
+    spec.compiler.autolimits = True
+    spec.option.timestep = timestep
+    # implicitfast integrates the joint damping implicitly: stable with light distal links.
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    return spec
+
+
+def add_motor(spec: mujoco.MjSpec, name: str, joint: str, limit: float) -> None:
+    """A torque motor on a joint: gear 1, ``ctrlrange`` and ``forcerange`` at +-limit.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+    name, joint : str
+        The motor's name and its joint's.
+    limit : float
+        The maximum torque [Nm].
+    """
+    act = spec.add_actuator(name=name, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_motor()
+    act.gear = [1, 0, 0, 0, 0, 0]
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.ctrlrange = [-limit, limit]
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    act.forcerange = [-limit, limit]
