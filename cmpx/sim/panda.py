@@ -300,9 +300,11 @@ def sigmoid_friction(q_dot) -> np.ndarray:
         The torque the friction takes from the motors [Nm] (opposing the motion; 0 at
         rest).
     """
+    from scipy.special import expit  # the logistic 1 / (1 + e^-x), without overflow
+
     phi1, phi2, phi3 = FRICTION_PHI
     q_dot = np.asarray(q_dot, dtype=float)
-    return phi1 / (1 + np.exp(-phi2 * (q_dot + phi3))) - phi1 / (1 + np.exp(-phi2 * phi3))
+    return phi1 * expit(phi2 * (q_dot + phi3)) - phi1 * expit(phi2 * phi3)
 
 
 ROBOT = RobotModel(name="panda", add=add_panda, torque_limits=TORQUE_LIMITS, posture=POSTURE,

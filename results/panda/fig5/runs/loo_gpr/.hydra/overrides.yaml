@@ -1,0 +1,3 @@
+- seed=0
+- experiment=panda
+- database.path=results/panda/fig5/runs/learn/database.npz

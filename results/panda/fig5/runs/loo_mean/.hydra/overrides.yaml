@@ -1,0 +1,4 @@
+- seed=0
+- experiment=panda
+- database.path=results/panda/fig5/runs/learn/database.npz
+- database.generalizer=mean
