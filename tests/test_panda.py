@@ -135,3 +135,33 @@ def test_unknown_robot_is_bad_input_listing_the_robots(tmp_path):
     assert len(lines) == 1 and "robot/nosuch" in lines[0], done.stderr
     assert "lwr4" in lines[0] and "panda" in lines[0]
     assert not out.exists() and done.stdout == ""
+
+
+def test_the_native_loop_computes_what_the_numpy_loop_computes(scene_model):
+    import dataclasses
+
+    from test_native import HOLES, _agree, _both
+
+    from cmpx import native
+    from cmpx.tasks.peg_in_hole import hole_reference, impedance_gains
+
+    if native._compiler() is None:
+        pytest.skip("no C compiler")
+    task = dataclasses.replace(CONF.task, t_approach=0.3, t_insert=0.2, t_hold=0.1)
+    ref = hole_reference(task, HOLES, 0.001)[0]
+    out = _both((scene_model, ref, impedance_gains(CONF.controller)))
+    _agree(out)
+    assert np.abs(out["native"][1].weights).max() > 0.1  # it learned something
+
+
+def test_a_robot_without_friction_of_its_own_needs_a_value():
+    import dataclasses
+
+    lwr = default_conf()
+    robot = dataclasses.replace(lwr.robot, frictionloss=None)
+    with pytest.raises(ValueError, match="robot.frictionloss: lwr4 has no per-joint friction"):
+        sc.compile_scene(robot, lwr.task)
+    # the Panda's null is its own per-joint level; a number is every joint's
+    panda_conf = dataclasses.replace(CONF.robot, frictionloss=0.3)
+    m = panda.build_panda_spec(panda_conf).compile()
+    np.testing.assert_allclose(m.dof_frictionloss, 0.3)

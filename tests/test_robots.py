@@ -59,7 +59,7 @@ def test_shared_code_does_not_name_a_robot():
     shared = ["cmpx/control", "cmpx/learner.py", "cmpx/execution.py", "cmpx/native",
               "cmpx/protocols.py", "cmpx/commands/protocols.py", "cmpx/sim/batch.py",
               "cmpx/sim/scene.py"]
-    pattern = re.compile(r"lwr4|add_lwr4|cmpx\.sim\.lwr4|cmpx\.sim\.panda|panda", re.I)
+    pattern = re.compile(r"lwr-?4|kuka|panda|franka", re.I)
     for part in shared:
         path = ROOT / part
         for f in ([path] if path.is_file() else sorted(path.rglob("*.[pc]*"))):

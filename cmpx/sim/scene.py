@@ -74,9 +74,9 @@ TOOL_LENGTH = HOLDER_LENGTH + PEG_LENGTH
 HOLE_WALL = 0.03
 
 #: Peg pointing down: the flange frame rotated by pi about the world y axis
-#: (x -> -x, z -> -z), quaternion (w, x, y, z).  Keeps the LWR-4's joint 7 near 0 at every
-#: hole (a target of diag(1, -1, -1), a rotation about x, needs its joint 7 at +-pi,
-#: beyond its limit).
+#: (x -> -x, z -> -z), quaternion (w, x, y, z).  The tool's frame is held there; a robot
+#: whose wrist cannot reach it within its joint limits mounts the tool turned about the
+#: flange's z axis (docs/adding-a-robot.md).
 PEG_DOWN_QUAT = np.array([0.0, 0.0, 1.0, 0.0])
 PEG_DOWN_MAT = np.diag([-1.0, 1.0, -1.0])
 
@@ -572,8 +572,9 @@ def solve_ik(
     e the position error [m] and rotation vector [rad] (steps clipped to 5 cm / 0.3 rad),
     then clips q to the joint limits (the model's ranges) shrunk by ``limit_margin``
     [rad].  The null-space term pulls the redundant elbow towards ``q_posture``
-    (default :func:`posture_for` with the robot's posture).  Converged: position error < ``pos_tol`` [m] and rotation error <
-    ``rot_tol`` [rad].  Other joints (none in this scene) keep their qpos0.
+    (default :func:`posture_for` with the robot's posture).  Converged: position error
+    < ``pos_tol`` [m] and rotation error < ``rot_tol`` [rad].  Other joints (none in
+    this scene) keep their qpos0.
 
     Parameters
     ----------
