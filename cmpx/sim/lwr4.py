@@ -33,7 +33,8 @@ Dynamics (one published set, with documented fixes)
 
 Actuation
     One ``motor`` per joint (gear 1, torque in Nm), ctrlrange and forcerange at the
-    LWR-4's maximum torques.  ``gravcomp`` on the links models the KRC controller, which
+    LWR-4's maximum torques, added with the links' ``gravcomp`` by
+    :func:`cmpx.sim.robots.actuate`.  ``gravcomp`` on the links models the KRC controller, which
     always compensates the arm's own gravity underneath the user's torque command.
     Joint damping, Coulomb friction (frictionloss) and armature (reflected rotor inertia)
     are uncompensated, as on the real robot.
@@ -70,6 +71,7 @@ from cmpx.sim.robots import (  # noqa: F401  (COLLIDE_TOOL, new_spec: re-exporte
     COLLIDE_TOOL,
     ArmHandles,
     RobotModel,
+    actuate,
     new_spec,
 )
 
@@ -202,11 +204,11 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     Parameters
     ----------
     spec : mujoco.MjSpec
-        The spec to add the arm to (the motors are spec-level elements).
+        The spec to add the arm to (its motors and gravity compensation:
+        :func:`cmpx.sim.robots.actuate`).
     robot : RobotConf
         The ``robot`` section of the config: ``joint_damping`` [Nm s/rad],
-        ``frictionloss`` [Nm] and ``armature`` [kg m^2] of every joint, and
-        ``gravcomp`` (the links' gravity compensated, as by the KRC).
+        ``frictionloss`` [Nm] and ``armature`` [kg m^2] of every joint.
     parent : mujoco.MjsBody, optional
         The body the base is welded to; default the world.
     pos : (3,) array_like
@@ -220,15 +222,14 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     Returns
     -------
     ArmHandles
-        The names of the bodies, joints, motors and the flange site.
+        The names of the bodies, joints and the flange site.
     """
     n = prefix
     scale = mass_scale(total_mass)
-    gravcomp = 1.0 if robot.gravcomp else 0.0
     friction = ROBOT.joint_frictionloss(robot)
-    h = LWR4Handles(base=f"{n}base")
+    h = LWR4Handles(base=f"{n}base", prefix=n)
     if not isinstance(spec, mujoco.MjSpec):
-        raise TypeError("add_lwr4 takes the spec (the motors are spec-level elements)")
+        raise TypeError("add_lwr4 takes the spec")
     if parent is None:
         parent = spec.worldbody
 
@@ -243,8 +244,7 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     body = base
     for i in range(NJOINT):
         k = i + 1
-        body = body.add_body(name=f"{n}link{k}", pos=[0, 0, JOINT_OFFSETS[i]],
-                             gravcomp=gravcomp)
+        body = body.add_body(name=f"{n}link{k}", pos=[0, 0, JOINT_OFFSETS[i]])
         _set_inertial(body, _ISIR_LINKS[i], scale)
         joint = body.add_joint(
             name=f"{n}joint{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=JOINT_AXES[i].tolist(),
@@ -263,18 +263,8 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
             body.add_geom(name=f"{n}link{k}_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                           size=[0.04, 0.0158, 0], pos=[0, 0, -0.0158],
                           rgba=[0.3, 0.3, 0.3, 1], contype=0, conaffinity=0)
-        act = spec.add_actuator(
-            name=f"{n}motor{k}", target=f"{n}joint{k}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
-        )
-        act.set_to_motor()
-        act.gear = [1, 0, 0, 0, 0, 0]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-TORQUE_LIMITS[i], TORQUE_LIMITS[i]]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-TORQUE_LIMITS[i], TORQUE_LIMITS[i]]
         h.links.append(f"{n}link{k}")
         h.joints.append(f"{n}joint{k}")
-        h.actuators.append(f"{n}motor{k}")
 
     h.flange_body = f"{n}link7"
     h.flange_site = f"{n}flange"
@@ -305,7 +295,7 @@ def build_lwr4_spec(robot: RobotConf | None = None, *,
         robot = default_conf().robot
     spec = new_spec(robot.timestep)
     spec.modelname = "lwr4"
-    add_lwr4(spec, robot, total_mass=total_mass)
+    actuate(spec, robot, ROBOT, add_lwr4(spec, robot, total_mass=total_mass))
     return spec
 
 

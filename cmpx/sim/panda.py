@@ -69,7 +69,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from cmpx.sim.robots import COLLIDE_ARM, COLLIDE_ENV, ArmHandles, RobotModel, add_motor, new_spec
+from cmpx.sim.robots import COLLIDE_ARM, COLLIDE_ENV, ArmHandles, RobotModel, actuate, new_spec
 
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
@@ -169,7 +169,8 @@ def add_panda(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody |
         The spec (compiler in radians, :func:`cmpx.sim.robots.new_spec`).
     robot : RobotConf
         ``joint_damping`` [Nm s/rad], ``frictionloss`` [Nm] (null: :data:`FRICTION_LOSS`
-        per joint), ``armature`` [kg m^2] and ``gravcomp``.
+        per joint) and ``armature`` [kg m^2]; the motors and the links' ``gravcomp``
+        are added by :func:`cmpx.sim.robots.actuate`.
     parent : mujoco.MjsBody, optional
         The body the base is welded to; default the world.
     pos : (3,) array_like
@@ -182,9 +183,8 @@ def add_panda(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody |
     ArmHandles
     """
     n = prefix
-    gravcomp = 1.0 if robot.gravcomp else 0.0
     friction = ROBOT.joint_frictionloss(robot)
-    h = ArmHandles(base=f"{n}base")
+    h = ArmHandles(base=f"{n}base", prefix=n)
     if parent is None:
         parent = spec.worldbody
     base = parent.add_body(name=h.base, pos=list(pos))
@@ -196,7 +196,7 @@ def add_panda(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody |
     for i in range(NJOINT):
         k = i + 1
         p, q = _dh_frame(i)
-        body = body.add_body(name=f"{n}link{k}", pos=p, quat=q, gravcomp=gravcomp)
+        body = body.add_body(name=f"{n}link{k}", pos=p, quat=q)
         link = LINKS[i]
         body.explicitinertial = True
         body.mass = link.mass
@@ -226,17 +226,15 @@ def add_panda(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody |
             body.add_geom(name=f"{n}link{k}_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                           size=[_RADIUS[i], 0, 0], density=0.0, rgba=[0.3, 0.3, 0.3, 1],
                           contype=COLLIDE_ARM, conaffinity=COLLIDE_ENV)
-        add_motor(spec, f"{n}motor{k}", f"{n}joint{k}", float(TORQUE_LIMITS[i]))
         h.links.append(f"{n}link{k}")
         h.joints.append(f"{n}joint{k}")
-        h.actuators.append(f"{n}motor{k}")
     h.flange_site = f"{n}flange"
     body.add_site(name=h.flange_site, pos=[0, 0, FLANGE_D], size=[0.01, 0, 0],
                   rgba=[0, 0, 1, 1])
     # The tool mount: the flange frame turned by TOOL_MOUNT_ANGLE about its z axis.
     half = TOOL_MOUNT_ANGLE / 2
     mount = body.add_body(name=f"{n}tool_mount", pos=[0, 0, FLANGE_D],
-                          quat=[np.cos(half), 0, 0, np.sin(half)], gravcomp=gravcomp)
+                          quat=[np.cos(half), 0, 0, np.sin(half)])
     h.flange_body = mount.name
     return h
 
@@ -255,7 +253,7 @@ def build_panda_spec(robot: RobotConf) -> mujoco.MjSpec:
     """
     spec = new_spec(robot.timestep)
     spec.modelname = "panda"
-    add_panda(spec, robot)
+    actuate(spec, robot, ROBOT, add_panda(spec, robot))
     return spec
 
 

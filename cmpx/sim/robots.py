@@ -5,16 +5,17 @@ A robot is one Python module and one config file.  The config file
 defines ``ROBOT``, a :class:`RobotModel` with
 
 * its model function, which adds the arm to a ``mujoco.MjSpec`` from the config's
-  ``robot`` section and returns :class:`ArmHandles` (bodies, joints, motors and the
-  flange site and body the tool attaches to);
-* its motors' torque limits [Nm] (the model function puts them in ``ctrlrange``);
+  ``robot`` section and returns :class:`ArmHandles` (links, joints, and the flange
+  site and body the tool attaches to);
+* its motors' torque limits [Nm] (:func:`actuate` adds one motor per joint at them);
 * its posture: the null-space posture of the inverse kinematics, which also picks
   the start configuration (joint 1 is turned towards the target);
 * its per-joint friction loss when the config leaves ``robot.frictionloss`` null.
 
-The arm's own gravity is compensated when ``robot.gravcomp`` is true: the model
-function sets ``gravcomp`` on its links (as the robot's controller compensates them),
-never on the tool.  :func:`robot_model` imports the module the config names.  The
+The arm's own gravity is compensated when ``robot.gravcomp`` is true: :func:`actuate`
+sets ``gravcomp`` on its links (as the robot's controller compensates them), never on
+the tool.  :func:`add_arm` does all of it for the scene; :func:`robot_model` imports
+the module the config names.  The
 robots that ship are the option files of the ``robot`` config group
 (:func:`registered`).
 
@@ -53,8 +54,13 @@ class ArmHandles:
     ----------
     base : str
         The base body (welded to its parent).
-    links, joints, actuators : list of str, length n
-        Link 1..n bodies, joint 1..n, motor 1..n, in chain order.
+    prefix : str
+        The prefix of the arm's names (the motors are named ``<prefix>motor<k>``).
+    links, joints : list of str, length n
+        Link 1..n bodies and joints 1..n, in chain order.  The links are the bodies
+        whose gravity the robot's controller compensates.
+    actuators : list of str, length n
+        Motor 1..n, filled in by :func:`actuate`.
     flange_site : str
         The flange frame.
     flange_body : str
@@ -62,6 +68,7 @@ class ArmHandles:
     """
 
     base: str
+    prefix: str = ""
     links: list[str] = field(default_factory=list)
     joints: list[str] = field(default_factory=list)
     actuators: list[str] = field(default_factory=list)
@@ -142,6 +149,59 @@ def robot_model(robot: RobotConf) -> RobotModel:
         raise TypeError(f"robot.module: {robot.module} defines no ROBOT (a "
                         "cmpx.sim.robots.RobotModel)")
     return found
+
+
+def actuate(spec: mujoco.MjSpec, robot: RobotConf, model: RobotModel,
+            arm: ArmHandles) -> ArmHandles:
+    """Motors and gravity compensation for an arm a model function added.
+
+    One torque motor per joint (:func:`add_motor`) at ``model.torque_limits``, named
+    ``<prefix>motor<k>``, and ``gravcomp`` on ``arm.links`` when ``robot.gravcomp``.
+
+    Parameters
+    ----------
+    spec : mujoco.MjSpec
+    robot : RobotConf
+        The config's ``robot`` section (``gravcomp``).
+    model : RobotModel
+        The robot.
+    arm : ArmHandles
+        What its model function added; ``actuators`` is filled in.
+
+    Returns
+    -------
+    ArmHandles
+        ``arm``.
+
+    Raises
+    ------
+    ValueError
+        The arm has not one joint per torque limit.
+    """
+    if len(arm.joints) != model.n_joints:
+        raise ValueError(f"{model.name}: {len(arm.joints)} joints, "
+                         f"{model.n_joints} torque limits")
+    gravcomp = 1.0 if robot.gravcomp else 0.0
+    for name in arm.links:
+        spec.body(name).gravcomp = gravcomp
+    arm.actuators = []
+    for k, (joint, limit) in enumerate(zip(arm.joints, model.torque_limits, strict=True)):
+        name = f"{arm.prefix}motor{k + 1}"
+        add_motor(spec, name, joint, float(limit))
+        arm.actuators.append(name)
+    return arm
+
+
+def add_arm(spec: mujoco.MjSpec, robot: RobotConf) -> tuple[RobotModel, ArmHandles]:
+    """The robot ``robot.module`` names, added to ``spec`` with its motors and its
+    gravity compensation (:func:`actuate`).
+
+    Returns
+    -------
+    RobotModel, ArmHandles
+    """
+    model = robot_model(robot)
+    return model, actuate(spec, robot, model, model.add(spec, robot))
 
 
 def registered() -> list[str]:

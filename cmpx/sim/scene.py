@@ -47,8 +47,8 @@ from cmpx.sim.robots import (
     COLLIDE_TOOL,
     POSTURE_NUMERIC,
     ArmHandles,
+    add_arm,
     new_spec,
-    robot_model,
 )
 
 #: Names in the compiled scene.
@@ -196,7 +196,6 @@ def build_scene(robot: RobotConf | None = None, task: TaskConf | None = None, *,
     if hole_xy is None:
         hole_xy = layout_centre(task)
     c = CONTACT
-    arm_model = robot_model(robot)
     spec = new_spec(robot.timestep)
     spec.modelname = f"{robot.name}_peg_in_hole"
     # Two userdata slots (simulation index, execution cookie): how the native
@@ -219,7 +218,7 @@ def build_scene(robot: RobotConf | None = None, task: TaskConf | None = None, *,
                    pos=[0.60, 0.0, table_z(task) - 0.015], rgba=[0.6, 0.45, 0.3, 1],
                    contype=COLLIDE_ENV, conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
 
-    arm = arm_model.add(spec, robot)
+    arm_model, arm = add_arm(spec, robot)
     # The posture travels with the compiled model, for solve_ik's default.
     spec.add_numeric(name=POSTURE_NUMERIC, data=[float(v) for v in arm_model.posture])
     _add_tool(spec, arm, task)
