@@ -1,5 +1,5 @@
 seed: 0
-nthread: 0
+nthread: 1
 engine: auto
 resume: false
 robot:
@@ -28,6 +28,8 @@ learner:
   stop_at_e_c: true
   reset_covariance: true
   max_covariance: 1.0
+  q_filter_cutoff: null
+  q_filter_order: 2
 database:
   path: null
   generalizer: gpr

@@ -112,10 +112,11 @@ hydra:
     - hydra.mode=RUN
     task:
     - experiment=panda
+    - nthread=1
   job:
     name: stability
     chdir: null
-    override_dirname: experiment=panda
+    override_dirname: experiment=panda,nthread=1
     id: ???
     num: ???
     config_name: stability
@@ -129,7 +130,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/panda
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -140,7 +141,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/panda/results/panda/stability
+    output_dir: /work/main/results/panda/stability
     choices:
       experiment: panda
       task: peg_in_hole

@@ -1,1 +1,2 @@
 - experiment=panda
+- nthread=1

@@ -1,9 +1,10 @@
 seed: 0
-nthread: 0
+nthread: 1
 engine: auto
 resume: false
 robot:
   name: lwr4
+  module: cmpx.sim.lwr4
   joint_damping: 0.5
   frictionloss: 0.5
   armature: 0.1

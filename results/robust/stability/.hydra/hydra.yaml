@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/robust/results/robust/stability
+    dir: results/robust/stability
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,14 +108,15 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/robust/results/robust/stability
+    - hydra.run.dir=results/robust/stability
     - hydra.mode=RUN
     task:
     - learner=robust
+    - nthread=1
   job:
     name: stability
     chdir: null
-    override_dirname: learner=robust
+    override_dirname: learner=robust,nthread=1
     id: ???
     num: ???
     config_name: stability
@@ -129,7 +130,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/robust
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -140,7 +141,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/robust/results/robust/stability
+    output_dir: /work/main/results/robust/stability
     choices:
       experiment: null
       task: peg_in_hole

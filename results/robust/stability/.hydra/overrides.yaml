@@ -1,1 +1,2 @@
 - learner=robust
+- nthread=1

@@ -110,11 +110,12 @@ hydra:
     hydra:
     - hydra.run.dir=results/stability/cmpx_stability
     - hydra.mode=RUN
-    task: []
+    task:
+    - nthread=1
   job:
     name: stability
     chdir: null
-    override_dirname: ''
+    override_dirname: nthread=1
     id: ???
     num: ???
     config_name: stability
@@ -128,7 +129,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/robust
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -139,7 +140,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/robust/results/stability/cmpx_stability
+    output_dir: /work/main/results/stability/cmpx_stability
     choices:
       experiment: null
       task: peg_in_hole
