@@ -66,7 +66,7 @@ reproduce-fig5: install
 	$(BIN)/python experiments/reproduce_fig5.py --out results/fig5 --seeds $(SEEDS)
 
 bench: install
-	$(BIN)/cmpx bench
+	$(BIN)/cmpx bench hydra.run.dir=results/bench
 
 # Once, to set learner.e_c (then frozen by hand in configs/learner/default.yaml).
 calibrate: install

@@ -27,19 +27,18 @@ def test_bench_runs_and_writes_the_csv(cmpx):
     assert out.returncode == 0, out.stderr
     assert "loop/bare" in out.stdout and "loop/naive" in out.stdout
     assert "real-time factor" in out.stdout
-    with open(cmpx.cwd / "results" / "bench.csv", newline="") as f:
+    # only in Hydra's run directory: nothing else of the working tree is touched
+    (path,) = (cmpx.cwd / "results" / "bench").rglob("bench.csv")
+    assert sorted(p.name for p in (cmpx.cwd / "results").iterdir()) == ["bench"]
+    with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == ["case", "nsim", "nthread", "sim_steps_per_s"]
     assert {(r["case"], r["nsim"]) for r in rows} == {
         ("bare", "2"), ("loop", "2"), ("bare", "4"), ("loop", "4"), ("naive", "2")}
     assert all(float(r["sim_steps_per_s"]) > 0 for r in rows)
     assert all(r["nthread"] == "1" for r in rows)
-    # and a copy in Hydra's run directory
-    copies = list((cmpx.cwd / "results" / "bench").rglob("bench.csv"))
-    assert len(copies) == 1
-    assert copies[0].read_text() == (cmpx.cwd / "results" / "bench.csv").read_text()
     # the run's log starts with the library versions, as every command's does
-    (log,) = copies[0].parent.glob("bench.log")
+    (log,) = path.parent.glob("bench.log")
     first = log.read_text().splitlines()[0]
     versions = ", ".join(f"{name} {v}" for name, v in library_versions().items())
     assert first.endswith(f"[cmpx][INFO] - bench: library versions: {versions}")

@@ -24,9 +24,9 @@ and once, at ``sizes[0]`` simulations,
 Each of bare and loop is measured ``bench.repeats`` times, interleaved, and
 the fastest counts (other processes may share the CPUs). Prints
 simulation-steps/s, the ratios loop/bare and loop/naive, the wall time of one
-epoch of all the holes and its real-time factor; writes ``results/bench.csv``
-(relative to the working directory; columns case, nsim, nthread,
-sim_steps_per_s) and a copy in the run directory.
+epoch of all the holes and its real-time factor; writes ``bench.csv`` (columns
+case, nsim, nthread, sim_steps_per_s) into the run directory and nowhere else
+(``make bench`` gives it ``results/bench/``, the committed measurement).
 """
 
 from __future__ import annotations
@@ -50,7 +50,6 @@ from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import CONTACT_SENSOR, PEG_DOWN_MAT, PEG_TIP_SITE, START_KEY, set_hole
 from cmpx.tasks.peg_in_hole import Reference
 
-CSV_PATH = Path("results") / "bench.csv"
 COLUMNS = ("case", "nsim", "nthread", "sim_steps_per_s")
 
 
@@ -64,7 +63,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
         and repeats, ``conf.nthread`` and ``conf.engine`` the threads and
         the loop engine.
     out_dir : Path
-        The run directory, which gets a copy of ``bench.csv``.
+        The run directory, which gets ``bench.csv``.
 
     Notes
     -----
@@ -160,14 +159,13 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
           f"{epoch:.2f} s wall, real-time factor {simulated / epoch:.2f} per simulation "
           f"({holes * simulated / epoch:.1f} simulated s per wall s for the batch)")
 
-    for path in (CSV_PATH, Path(out_dir) / "bench.csv"):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_open(path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=COLUMNS)
-            writer.writeheader()
-            for r in rows:
-                writer.writerow({**r, "sim_steps_per_s": f"{r['sim_steps_per_s']:.1f}"})
-    print(f"wrote {CSV_PATH} and {Path(out_dir) / 'bench.csv'}")
+    path = Path(out_dir) / "bench.csv"
+    with atomic_open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({**r, "sim_steps_per_s": f"{r['sim_steps_per_s']:.1f}"})
+    print(f"wrote {path}")
 
 
 def _first_steps(ref: Reference, steps: int) -> Reference:
