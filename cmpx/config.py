@@ -261,11 +261,52 @@ class LogConf:
 
     rate_hz: float = MISSING
     mcap: bool = MISSING
+    scene: bool = MISSING
     progress: bool = MISSING
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range."""
         _positive(prefix, self, "rate_hz")
+
+
+#: The video formats of ``cmpx render``.
+RENDER_FORMATS = ("mp4", "gif")
+
+
+@dataclass
+class RenderConf:
+    """``cmpx render``: one execution of a run drawn offscreen to a video
+    (cmpx/commands/render.py; ``render`` in ``configs/common.yaml``). Whether
+    ``run``, ``hole`` and ``epoch`` exist in that run is checked where the run
+    is read (cmpx/cli.py)."""
+
+    run: str | None = MISSING
+    hole: int = MISSING
+    epoch: str = MISSING
+    format: str = MISSING
+    fps: float = MISSING
+    width: int = MISSING
+    height: int = MISSING
+    azimuth: float = MISSING
+    elevation: float = MISSING
+    distance: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
+        if self.hole < 0:
+            raise ConfigError(f"{prefix}hole", f"must be >= 0, got {self.hole}")
+        if self.epoch != "last" and not (self.epoch.isdigit() and int(self.epoch) >= 1):
+            raise ConfigError(f"{prefix}epoch", f"must be an epoch >= 1 or 'last', "
+                              f"got {self.epoch!r}")
+        if self.format not in RENDER_FORMATS:
+            raise ConfigError(f"{prefix}format", f"must be one of {', '.join(RENDER_FORMATS)}, "
+                              f"got {self.format!r}")
+        for name in ("fps", "distance"):
+            _positive(prefix, self, name)
+        for name in ("width", "height"):
+            if not 16 <= getattr(self, name) <= 4096:
+                raise ConfigError(f"{prefix}{name}",
+                                  f"must be in [16, 4096] px, got {getattr(self, name)}")
 
 
 @dataclass
@@ -401,10 +442,11 @@ class CmpxConf:
     collide: CollideConf = MISSING
     stability: StabilityConf = MISSING
     bench: BenchConf = MISSING
+    render: RenderConf = MISSING
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
-            "stability", "bench", "noise")
+            "stability", "bench", "noise", "render")
 
 
 def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:

@@ -23,6 +23,7 @@ noise:                 # drawn per seed (seed=...): sensor noise and joint frict
 log:
   rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
   mcap: true           # write run.mcap
+  scene: true          # and in it the robot for Foxglove's 3D panel: /tf (every body's pose) and /scene (its geoms)
   progress: true       # progress line on stderr when it is a terminal
 bench:                 # `cmpx bench` (cmpx/commands/bench.py)
   sizes: [13, 52, 130] # batch sizes: the holes repeated (holes x seeds)
@@ -50,6 +51,17 @@ collide:               # `cmpx collide`: an obstacle on one hole's approach (cmp
   max_epochs: 20       # learning the hole's TP without the obstacle (stops at e_c)
   stiff_kp_pos: [2500.0, 3000.0, 4000.0, 5000.0]  # N/m; the nearest free-motion error to the CMP's is compared
   impact_window: 0.05  # s after the first contact: the impact peak
+render:                # `cmpx render`: one execution of a run as a video (cmpx/commands/render.py)
+  run: null            # the run's directory (required): results/learn/<time>
+  hole: 0              # index into the run's task.holes
+  epoch: last          # 1, 2, ... or last (that hole's last epoch in the run)
+  format: mp4          # mp4 or gif
+  fps: 25.0            # frames per second of the video, at the execution's own speed
+  width: 640           # px
+  height: 480          # px
+  azimuth: 150.0       # deg, the free camera, looking at the hole
+  elevation: -25.0     # deg
+  distance: 0.9        # m
 
 hydra:
   run:

@@ -14,7 +14,15 @@ topic                     fields (``cmpx_msgs/msg/<Name>``, ROS 2 ``ros2msg`` sc
                           depth (tip below the hole's top) [m]
 ``/epoch_summary``        JSON (jsonschema): one message per hole per epoch, the row of
                           ``epochs.csv``
+``/tf``                   ``foxglove.FrameTransforms`` (protobuf), one message per logged
+                          step of a batch: every body's world pose in every simulation
+``/scene``                ``foxglove.SceneUpdate`` (protobuf), one per execution: the
+                          geoms of each simulation's bodies, in the bodies' frames
 ========================  ==============================================================
+
+``/tf`` and ``/scene`` (:mod:`cmpx.output.foxglove_scene`) are written when a
+scene model is given (``log.scene``); they show the robot in Foxglove's 3D
+panel.
 
 A metadata record, :data:`VERSIONS_METADATA` (``library_versions``), holds the
 versions of the libraries that decide the numbers
@@ -129,9 +137,15 @@ class McapLog:
         The file to write (truncated if it exists).
     chunk_size : int, optional
         Bytes of messages per compressed chunk before one is closed early.
+    scene : mujoco.MjModel, optional
+        The compiled scene (:func:`cmpx.sim.scene.compile_scene`): with it the
+        file also gets ``/tf`` and ``/scene``.
+    holes : numpy.ndarray, shape (H, 2), optional
+        Every hole's (x, y) [m] (``task.holes``), where ``scene`` places each
+        simulation's hole block; required with ``scene``.
     """
 
-    def __init__(self, path: Path, chunk_size: int = 1 << 20):
+    def __init__(self, path: Path, chunk_size: int = 1 << 20, scene=None, holes=None):
         self.path = Path(path)
         self._file = open(self.path, "wb")  # noqa: SIM115 -- closed in close()
         self._writer = Writer(self._file, chunk_size=chunk_size,
@@ -149,6 +163,18 @@ class McapLog:
                                               data=json.dumps(_SUMMARY_SCHEMA).encode())
         self._channels[SUMMARY_TOPIC] = self._writer.register_channel(
             topic=SUMMARY_TOPIC, message_encoding="json", schema_id=schema)
+        self._scene = scene
+        self._holes = None if holes is None else np.asarray(holes, dtype=float)
+        self._encoders: dict[tuple[int, ...], Any] = {}
+        if scene is not None:
+            if self._holes is None:
+                raise ValueError("a scene needs the holes' positions")
+            from cmpx.output import foxglove_scene
+
+            for topic, (name, data) in foxglove_scene.schemas().items():
+                schema = self._writer.register_schema(name=name, encoding="protobuf", data=data)
+                self._channels[topic] = self._writer.register_channel(
+                    topic=topic, message_encoding="protobuf", schema_id=schema)
         self._clock_ns = 0
         self._sequence = 0
         self.closed = False
@@ -190,6 +216,8 @@ class McapLog:
                 self._writer.add_message(channel, stamp, _CDR_LE + raw[i * size:(i + 1) * size],
                                          stamp, self._sequence)
                 self._sequence += 1
+        if self._scene is not None:
+            self._write_scene(holes, log["q"], stamps)
         end = self._clock_ns + int(round(duration * 1e9))
         for row in summaries:
             self._writer.add_message(self._channels[SUMMARY_TOPIC], end,
@@ -199,6 +227,44 @@ class McapLog:
         # Leave a gap after each execution so consecutive epochs never share a stamp.
         self._clock_ns = end + 1_000_000
         self._writer.flush()
+
+    def _write_scene(self, holes: np.ndarray, q: np.ndarray, stamps: np.ndarray) -> None:
+        """``/scene`` at the execution's start and ``/tf`` at every logged step.
+
+        Parameters
+        ----------
+        holes : numpy.ndarray, shape (B,), int
+            The batch's holes.
+        q : numpy.ndarray, shape (B, K, 7)
+            The logged joint positions [rad].
+        stamps : numpy.ndarray, shape (K,), int
+            The steps' log times [ns].
+        """
+        from cmpx.output import foxglove_scene as fs
+
+        model = self._scene
+        key = tuple(int(h) for h in holes)
+        encoder = self._encoders.get(key)
+        if encoder is None:
+            names = [model.body(b).name for b in range(1, model.nbody)]
+            encoder = self._encoders[key] = fs.TransformEncoder(
+                [fs.frame_name(h, n) for h in key for n in names])
+        start = int(stamps[0]) if len(stamps) else self._clock_ns
+        self._writer.add_message(self._channels[fs.SCENE_TOPIC], start,
+                                 fs.scene_update(model, key, start), start, self._sequence)
+        self._sequence += 1
+        B, K = q.shape[:2]
+        pos = np.empty((K, B, model.nbody - 1, 3))
+        quat = np.empty((K, B, model.nbody - 1, 4))
+        for b, h in enumerate(key):
+            p, r = fs.body_poses(model, self._holes[h], q[b])
+            pos[:, b], quat[:, b] = p[:, 1:], r[:, 1:]  # the world body is the root frame
+        messages = encoder.encode(stamps, pos.reshape(K, -1, 3), quat.reshape(K, -1, 4))
+        channel = self._channels[fs.TF_TOPIC]
+        for k, data in enumerate(messages):
+            stamp = int(stamps[k])
+            self._writer.add_message(channel, stamp, data, stamp, self._sequence)
+            self._sequence += 1
 
     def close(self) -> None:
         """Finish the file (summary section and index) and close it; idempotent."""
@@ -262,9 +328,10 @@ def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
     raw[SUMMARY_TOPIC] = []
     with open(path, "rb") as f:
         if recover:
-            messages = NonSeekingReader(f).iter_messages(log_time_order=False)
+            messages = NonSeekingReader(f).iter_messages(topics=list(raw), log_time_order=False)
         else:
-            messages = make_reader(f).iter_messages(log_time_order=False)
+            # /tf and /scene (the 3D view) are the bulk of the file and not read here.
+            messages = make_reader(f).iter_messages(topics=list(raw), log_time_order=False)
         try:
             for _, channel, message in messages:
                 raw.setdefault(channel.topic, []).append(message.data)

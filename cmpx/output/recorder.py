@@ -3,7 +3,8 @@
 ``epochs.csv`` gets a row per hole per epoch, appended and flushed after each
 epoch; ``summary.csv`` a row per finished hole, rewritten atomically; the
 database is saved atomically whenever it changes; ``run.mcap`` gets every
-epoch's per-step log and is flushed after it. A progress line goes to stderr
+epoch's per-step log and is flushed after it (with ``log.scene`` also the
+robot's poses and geoms for Foxglove's 3D panel). A progress line goes to stderr
 when it is a terminal.
 """
 
@@ -104,7 +105,14 @@ class RunRecorder:
             self.summary = list(previous.summary)
             mcap_name = f"run.resume-{n}.mcap"
         self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", EPOCH_COLUMNS)
-        self.mcap = McapLog(self.out_dir / mcap_name) if conf.log.mcap else None
+        self.mcap = None
+        if conf.log.mcap:
+            scene = None
+            if conf.log.scene:
+                from cmpx.sim.scene import compile_scene
+
+                scene = compile_scene(conf.robot, conf.task, start_keyframe=False)
+            self.mcap = McapLog(self.out_dir / mcap_name, scene=scene, holes=holes)
         self.progress = Progress(conf.log.progress)
         self.logging_seconds = 0.0
         self.started = time.perf_counter()
