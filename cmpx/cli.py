@@ -305,8 +305,14 @@ def check_inputs(command: str, conf) -> None:
     BadInput
         ``collide.hole`` out of range, or a selected hole the arm cannot reach.
     cmpx.commands.InputError
-        The database ``loo`` would read cannot be read.
+        The database ``loo`` would read cannot be read; ``render``'s run
+        directory is missing, or its hole or epoch is not in the run.
     """
+    if command == "render":
+        from cmpx.commands.render import check
+
+        check(conf)  # the run directory, its hole and epoch
+        return
     if command == "collide":
         n = len(conf.task.holes)
         if not 0 <= conf.collide.hole < n:

@@ -59,8 +59,8 @@ render:                # `cmpx render`: one execution of a run as a video (cmpx/
   fps: 25.0            # frames per second of the video, at the execution's own speed
   width: 640           # px
   height: 480          # px
-  azimuth: 150.0       # deg, the free camera, looking at the hole
-  elevation: -25.0     # deg
+  azimuth: 90.0        # deg, the free camera aimed between the start and the hole: 90 looks along +y (x right, z up)
+  elevation: -10.0     # deg
   distance: 0.9        # m
 
 hydra:

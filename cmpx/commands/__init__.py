@@ -65,4 +65,6 @@ COMMANDS: dict[str, Command] = {
                        "cmpx.commands.collide:run"),
     "bench": Command("throughput benchmark of the batched learning loop",
                      "cmpx.commands.bench:run"),
+    "render": Command("one execution of a run drawn offscreen to MP4 or GIF",
+                      "cmpx.commands.render:run"),
 }
