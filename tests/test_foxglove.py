@@ -21,11 +21,12 @@ RUN = ("experiment=quick", "task.only=[0,6]", "learner.max_epochs=2", "learner.e
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    from conftest import run_cmpx
+    """The learn command's run in this process (the console script's is tested elsewhere)."""
+    from cmpx.commands import COMMANDS
+    from cmpx.config import default_conf
 
     out = tmp_path_factory.mktemp("foxglove_run")
-    done = run_cmpx("learn", *RUN, f"hydra.run.dir={out}", cwd=out)
-    assert done.returncode == 0, done.stderr
+    COMMANDS["learn"].run(default_conf(RUN), out)
     return out
 
 
