@@ -280,8 +280,8 @@ class TransformEncoder:
     def __init__(self, frames: Sequence[str]):
         self.frames = list(frames)
         tx, ty, tz, qx, qy, qz, qw = _PLACEHOLDERS
-        templates, offsets, start = [], [], 0
-        self._spans = []
+        self._frames: list[bytes] = []  # each frame's encoding without its timestamp
+        self._doubles: list[np.ndarray] = []  # where its 7 doubles' 56 bytes are in it
         for name in self.frames:
             raw = bytes(fm.FrameTransform(
                 parent_frame_id=WORLD_FRAME, child_frame_id=name,
@@ -292,14 +292,10 @@ class TransformEncoder:
                 pattern = struct.pack("<d", value)
                 at = raw.find(pattern)
                 assert at >= 0 and raw.find(pattern, at + 1) < 0, (name, value)
-                where.append(start + at + np.arange(8))
-            templates.append(raw)
-            offsets.append(np.stack(where))
-            self._spans.append((start, start + len(raw)))
-            start += len(raw)
-        self._template = np.frombuffer(b"".join(templates), dtype=np.uint8)
-        self._offsets = np.concatenate(offsets).reshape(-1)  # (J * 7 * 8,)
-        self._layouts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+                where.append(at + np.arange(8))
+            self._frames.append(raw)
+            self._doubles.append(np.concatenate(where))
+        self._layouts: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def encode(self, stamps_ns: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> list[bytes]:
         """One message per step.
@@ -324,45 +320,45 @@ class TransformEncoder:
         values[..., :3] = pos
         values[..., 3:6] = quat[..., 1:]
         values[..., 6] = quat[..., 0]
-        body = np.tile(self._template, (K, 1))
-        body[:, self._offsets] = values.view(np.uint8).reshape(K, -1)
-        # The timestamp field comes first, as the sdk writes it. Its varints change
-        # length with the time, so it is the sdk's encoding per step, and the steps
-        # are laid out in groups of one timestamp length.
+        doubles = values.view(np.uint8).reshape(K, -1)
+        # The timestamp field comes first in each transform, as the sdk writes it.
+        # Its varints change length with the time, so it is the sdk's encoding per
+        # step, and the steps are laid out in groups of one timestamp length.
         stamps = [bytes(fm.FrameTransform(timestamp=_timestamp(int(ns))).encode())
                   for ns in stamps_ns]
         lengths = np.array([len(ts) for ts in stamps])
         out: list[bytes] = [b""] * K
         for t in np.unique(lengths):
             rows = np.flatnonzero(lengths == t)
-            heads, gather = self._layout(int(t))
+            template, ts_at, doubles_at = self._layout(int(t))
             ts = np.frombuffer(b"".join(stamps[k] for k in rows), np.uint8).reshape(len(rows), t)
-            source = np.concatenate([np.broadcast_to(heads, (len(rows), len(heads))), ts,
-                                     body[rows]], axis=1)
-            messages = source[:, gather]
+            messages = np.tile(template, (len(rows), 1))
+            messages[:, ts_at] = np.tile(ts, (1, J))
+            messages[:, doubles_at] = doubles[rows]
             for i, k in enumerate(rows):
                 out[k] = messages[i].tobytes()
         return out
 
-    def _layout(self, t: int) -> tuple[np.ndarray, np.ndarray]:
-        """The message of one step as a gather from [headers | timestamp | frames].
+    def _layout(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One step's message with a ``t``-byte timestamp field, to be filled in.
 
         Each transform is its field header (tag, varint length), the timestamp
-        field (``t`` bytes) and the frame's encoded rest; returns the headers'
-        bytes and the column of the source each message byte comes from.
+        field and the frame's encoded rest. Returns that message with zeros for
+        the timestamps and the placeholders for the doubles, the positions of the
+        timestamp fields' bytes (J * t) and of the doubles' bytes (J * 56), in
+        the order :meth:`encode` fills them.
         """
         cached = self._layouts.get(t)
         if cached is not None:
             return cached
-        heads = [_FIELD_TRANSFORMS + _varint(t + e - s) for s, e in self._spans]
-        n_heads = sum(len(h) for h in heads)
-        frames_at = n_heads + t
-        gather, at = [], 0
-        for h, (s, e) in zip(heads, self._spans, strict=True):
-            gather.append(np.arange(at, at + len(h)))
-            gather.append(n_heads + np.arange(t))
-            gather.append(frames_at + np.arange(s, e))
-            at += len(h)
-        cached = (np.frombuffer(b"".join(heads), np.uint8), np.concatenate(gather))
+        parts, ts_at, doubles_at, at = [], [], [], 0
+        for frame, where in zip(self._frames, self._doubles, strict=True):
+            head = _FIELD_TRANSFORMS + _varint(t + len(frame))
+            parts += [head, bytes(t), frame]
+            ts_at.append(at + len(head) + np.arange(t))
+            doubles_at.append(at + len(head) + t + where)
+            at += len(head) + t + len(frame)
+        cached = (np.frombuffer(b"".join(parts), np.uint8), np.concatenate(ts_at),
+                  np.concatenate(doubles_at))
         self._layouts[t] = cached
         return cached
