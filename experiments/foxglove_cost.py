@@ -5,7 +5,8 @@ Reads a protocol run's ``run.mcap``, rebuilds its executions batch by batch
 and writes them again into a scratch MCAP file twice, without and with the
 scene (``McapLog(..., scene=...)``), timing ``write_execution`` in CPU
 seconds of this process (``time.process_time``), so other jobs on the machine
-do not count. Prints both, the difference, and the difference as a share of
+do not count; the two are alternated ``--repeats`` times and the fastest
+of each counts. Prints both, the difference, and the difference as a share of
 the run's CPU time when given (``--run-cpu``, e.g. the user + sys seconds
 ``/usr/bin/time`` reported for the run).
 
@@ -56,18 +57,15 @@ def executions(log: dict) -> list[tuple[np.ndarray, np.ndarray, dict, list, floa
     return out
 
 
-def cpu_seconds(batches, scene, holes_xy, repeats: int) -> float:
-    """The fastest of ``repeats`` CPU times of writing every execution once."""
-    best = np.inf
-    for _ in range(repeats):
-        with tempfile.TemporaryDirectory() as tmp:
-            mcap = McapLog(Path(tmp) / "run.mcap", scene=scene, holes=holes_xy)
-            start = time.process_time()
-            for args in batches:
-                mcap.write_execution(*args)
-            mcap.close()
-            best = min(best, time.process_time() - start)
-    return best
+def cpu_seconds(batches, scene, holes_xy) -> float:
+    """The CPU time of writing every execution once."""
+    with tempfile.TemporaryDirectory() as tmp:
+        mcap = McapLog(Path(tmp) / "run.mcap", scene=scene, holes=holes_xy)
+        start = time.process_time()
+        for args in batches:
+            mcap.write_execution(*args)
+        mcap.close()
+        return time.process_time() - start
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,8 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     conf = run_config(args.run / ".hydra" / "config.yaml")
     batches = executions(read_log(args.run / "run.mcap"))
     scene = compile_scene(conf.robot, conf.task, start_keyframe=False)
-    off = cpu_seconds(batches, None, conf.task.holes, args.repeats)
-    on = cpu_seconds(batches, scene, conf.task.holes, args.repeats)
+    # Alternated, the fastest of each counts: other jobs on the machine slow both alike.
+    off = on = np.inf
+    for _ in range(args.repeats):
+        off = min(off, cpu_seconds(batches, None, conf.task.holes))
+        on = min(on, cpu_seconds(batches, scene, conf.task.holes))
     steps = sum(b[2]["t"].shape[1] for b in batches)
     sims = sum(b[2]["t"].size for b in batches)
     print(f"{len(batches)} executions, {sims} simulation-steps logged ({steps} /tf messages): "

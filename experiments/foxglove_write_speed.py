@@ -13,7 +13,7 @@ the same ``mcap`` writer as ``run.mcap`` uses (zstd chunks, in memory):
 
 The payloads of the two are checked to decode to the same message. Prints one
 line per library: messages per second and microseconds per message (the best
-of ``--repeats``), the encode share and the file size.
+of ``--repeats``, the libraries alternated), the encode share and the file size.
 
 Usage::
 
@@ -123,11 +123,15 @@ def main(argv: list[str] | None = None) -> int:
     n = len(pos)
     print(f"{n} FrameTransforms messages of {len(names)} transforms each "
           f"({args.sims} simulations x {args.steps} steps), best of {args.repeats}:")
-    for label, enc, sch in (("foxglove-sdk", encode_sdk, schema_sdk),
-                            ("foxglove-schemas-protobuf", encode_pb, schema_pb)):
-        best = min((write(enc, sch, names, pos, quat) for _ in range(args.repeats)),
-                   key=lambda r: r[0])
-        total, encoding, size = best
+    cases = (("foxglove-sdk", encode_sdk, schema_sdk),
+             ("foxglove-schemas-protobuf", encode_pb, schema_pb))
+    # Alternated, the fastest of each counts: other jobs on the machine slow both alike.
+    results: dict[str, list] = {label: [] for label, _, _ in cases}
+    for _ in range(args.repeats):
+        for label, enc, sch in cases:
+            results[label].append(write(enc, sch, names, pos, quat))
+    for label, _, _ in cases:
+        total, encoding, size = min(results[label], key=lambda r: r[0])
         print(f"  {label:<26} {n / total:9.0f} msg/s  {1e6 * total / n:6.1f} us/msg "
               f"(encoding {1e6 * encoding / n:5.1f})  {size / 1e6:.2f} MB")
     return 0

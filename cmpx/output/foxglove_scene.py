@@ -23,8 +23,8 @@ copy of the scene's model with that simulation's hole placed
 
 Encoding. The schemas and ``/scene`` come from ``foxglove-sdk``
 (``foxglove.messages``). ``/tf`` is the bulk (every body at ``log.rate_hz``):
-building one sdk object per transform costs ~6 us, a quarter of a default
-``cmpx learn``'s wall time, so :class:`TransformEncoder` lets the sdk encode
+building one sdk object per transform costs 6-13 us, 10-20 % of a default
+``cmpx learn``'s CPU time, so :class:`TransformEncoder` lets the sdk encode
 each frame once with placeholder numbers and then writes the real doubles
 into those bytes with numpy (protobuf's ``double`` is 8 little-endian bytes at
 a fixed place once the field is present). Values that are exactly 0 are then
