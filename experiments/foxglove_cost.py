@@ -5,10 +5,11 @@ Reads a protocol run's ``run.mcap``, rebuilds its executions batch by batch
 and writes them again into a scratch MCAP file twice, without and with the
 scene (``McapLog(..., scene=...)``), timing ``write_execution`` in CPU
 seconds of this process (``time.process_time``), so other jobs on the machine
-do not count; the two are alternated ``--repeats`` times and the fastest
-of each counts. Prints both, the difference, and the difference as a share of
-the run's CPU time when given (``--run-cpu``, e.g. the user + sys seconds
-``/usr/bin/time`` reported for the run).
+do not count (the wall-clock time is printed too); the two are alternated
+``--repeats`` times and the fastest of each counts. Prints both, the
+difference, and the difference as a share of the run's CPU time when given
+(``--run-cpu``, e.g. the user + sys seconds ``/usr/bin/time`` reported for
+the run).
 
 Usage::
 
@@ -57,15 +58,15 @@ def executions(log: dict) -> list[tuple[np.ndarray, np.ndarray, dict, list, floa
     return out
 
 
-def cpu_seconds(batches, scene, holes_xy) -> float:
-    """The CPU time of writing every execution once."""
+def seconds(batches, scene, holes_xy) -> tuple[float, float]:
+    """The CPU and the wall-clock time of writing every execution once."""
     with tempfile.TemporaryDirectory() as tmp:
         mcap = McapLog(Path(tmp) / "run.mcap", scene=scene, holes=holes_xy)
-        start = time.process_time()
+        start, wall = time.process_time(), time.perf_counter()
         for args in batches:
             mcap.write_execution(*args)
         mcap.close()
-        return time.process_time() - start
+        return time.process_time() - start, time.perf_counter() - wall
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,20 +77,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
     conf = run_config(args.run / ".hydra" / "config.yaml")
-    batches = executions(read_log(args.run / "run.mcap"))
+    batches = executions(read_log(args.run / "run.mcap", scene=False))
     scene = compile_scene(conf.robot, conf.task, start_keyframe=False)
     # Alternated, the fastest of each counts: other jobs on the machine slow both alike.
-    off = on = np.inf
+    off = on = (np.inf, np.inf)
     for _ in range(args.repeats):
-        off = min(off, cpu_seconds(batches, None, conf.task.holes))
-        on = min(on, cpu_seconds(batches, scene, conf.task.holes))
+        off = min(off, seconds(batches, None, conf.task.holes))
+        on = min(on, seconds(batches, scene, conf.task.holes))
     steps = sum(b[2]["t"].shape[1] for b in batches)
     sims = sum(b[2]["t"].size for b in batches)
     print(f"{len(batches)} executions, {sims} simulation-steps logged ({steps} /tf messages): "
-          f"writing without the scene {off:.2f} s CPU, with it {on:.2f} s; "
-          f"log.scene costs {on - off:.2f} s CPU"
-          + (f" = {100 * (on - off) / args.run_cpu:.1f} % of the run's {args.run_cpu:.1f} s"
-             if args.run_cpu else ""))
+          f"writing without the scene {off[0]:.2f} s CPU ({off[1]:.2f} s wall), with it "
+          f"{on[0]:.2f} s ({on[1]:.2f} s); log.scene costs {on[0] - off[0]:.2f} s CPU"
+          + (f" = {100 * (on[0] - off[0]) / args.run_cpu:.1f} % of the run's "
+             f"{args.run_cpu:.1f} s" if args.run_cpu else ""))
     return 0
 
 

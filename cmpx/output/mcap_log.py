@@ -306,7 +306,7 @@ def decode(topic: str, data: bytes) -> np.void:
     return np.frombuffer(data, dtype=group.dtype, count=1, offset=len(_CDR_LE))[0]
 
 
-def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
+def read_log(path: Path, recover: bool = False, scene: bool = True) -> dict[str, Any]:
     """Every message of a ``run.mcap``, keyed by topic.
 
     Parameters
@@ -317,21 +317,26 @@ def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
         Scan the file linearly and stop at the first damaged record, which
         reads a file whose writer was killed (no summary section) up to its
         last complete chunk.
+    scene : bool, optional
+        Also return ``/tf`` and ``/scene`` (and any other topic) as their raw
+        payloads; False leaves them out (they are the bulk of the file).
 
     Returns
     -------
     dict
         Each signal group's topic -> record array, shape (n,), of its
-        :attr:`SignalGroup.dtype`; ``"/epoch_summary"`` -> list of dict.
+        :attr:`SignalGroup.dtype`; ``"/epoch_summary"`` -> list of dict; any
+        other topic (``/tf``, ``/scene``: protobuf,
+        :mod:`cmpx.output.foxglove_scene`) -> list of bytes, in file order.
     """
     raw: dict[str, list[bytes]] = {g.topic: [] for g in SIGNAL_GROUPS}
     raw[SUMMARY_TOPIC] = []
+    topics = None if scene else list(raw)
     with open(path, "rb") as f:
         if recover:
-            messages = NonSeekingReader(f).iter_messages(topics=list(raw), log_time_order=False)
+            messages = NonSeekingReader(f).iter_messages(topics=topics, log_time_order=False)
         else:
-            # /tf and /scene (the 3D view) are the bulk of the file and not read here.
-            messages = make_reader(f).iter_messages(topics=list(raw), log_time_order=False)
+            messages = make_reader(f).iter_messages(topics=topics, log_time_order=False)
         try:
             for _, channel, message in messages:
                 raw.setdefault(channel.topic, []).append(message.data)
@@ -343,6 +348,7 @@ def read_log(path: Path, recover: bool = False) -> dict[str, Any]:
         blob = b"".join(d[len(_CDR_LE):] for d in raw[group.topic])
         out[group.topic] = np.frombuffer(blob, dtype=group.dtype)
     out[SUMMARY_TOPIC] = [json.loads(d) for d in raw[SUMMARY_TOPIC]]
+    out.update({topic: data for topic, data in raw.items() if topic not in out})
     return out
 
 

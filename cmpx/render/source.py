@@ -211,10 +211,10 @@ def from_mcap(run: Run, hole: int, epoch: int) -> Trajectory | None:
     best = None
     for path in _mcap_files(run.path):
         try:
-            log = read_log(path)
+            log = read_log(path, scene=False)
         except Exception:  # a killed run's file: read what it flushed
             try:
-                log = read_log(path, recover=True)
+                log = read_log(path, recover=True, scene=False)
             except Exception:
                 continue
         js, ts = log["/joint_state"], log["/task_space"]
