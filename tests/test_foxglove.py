@@ -197,3 +197,34 @@ def test_geoms_become_primitives_of_their_size():
     # (MuJoCo keeps mesh vertices in float32)
     assert sorted(map(tuple, np.round(world, 6) + 0.0)) == [(0, 0, 0), (0, 0, 1), (0, 1, 0),
                                                             (1, 0, 0)]
+
+
+def test_the_layout_is_the_scripts_and_names_what_the_run_has(run, tmp_path):
+    """docs/foxglove-layout.json is what experiments/foxglove_layout.py writes, and
+    every message path in it names a topic of run.mcap and a field of its schema."""
+    import json
+    import re
+
+    from conftest import ROOT, load_experiment
+
+    from cmpx.output.mcap_log import SIGNAL_GROUPS
+
+    committed = ROOT / "docs" / "foxglove-layout.json"
+    load_experiment("foxglove_layout").main(["--out", str(tmp_path / "layout.json")])
+    assert (tmp_path / "layout.json").read_text() == committed.read_text()
+    text = committed.read_text()
+    layout = json.loads(text)
+    assert layout["variables"] == {"hole": 6}
+    paths = re.findall(r'"(?:value|xValuePath|topicPath)": "([^"]+)"', text)
+    with open(run / "run.mcap", "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    fields = {g.topic: {n for n, _, _ in g.fields} for g in SIGNAL_GROUPS}
+    fields["/epoch_summary"] = {"hole", "epoch", "e_p"}
+    for path in paths:
+        m = re.fullmatch(r"(/\w+)(\{hole==\$hole\})?(?:\.(\w+)(\[\d\])?)?", path)
+        assert m, path
+        assert m[1] in topics, path
+        assert m[3] is None or m[3] in fields[m[1]], path
+    assert {fs.TF_TOPIC, fs.SCENE_TOPIC} <= topics
+    panels = re.findall(r'"panelType": "(\w+)"', text)
+    assert {"ThreeDee", "Plot", "VariableSlider", "Table"} <= set(panels)
