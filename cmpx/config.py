@@ -304,9 +304,13 @@ class RenderConf:
         for name in ("fps", "distance"):
             _positive(prefix, self, name)
         for name in ("width", "height"):
-            if not 16 <= getattr(self, name) <= 4096:
-                raise ConfigError(f"{prefix}{name}",
-                                  f"must be in [16, 4096] px, got {getattr(self, name)}")
+            size = getattr(self, name)
+            if not 16 <= size <= 4096:
+                raise ConfigError(f"{prefix}{name}", f"must be in [16, 4096] px, got {size}")
+            if self.format == "mp4" and size % 16:
+                # H.264 in yuv420p: ffmpeg would scale the frames to a multiple of 16.
+                raise ConfigError(f"{prefix}{name}", f"must be a multiple of 16 px for mp4, "
+                                  f"got {size}")
 
 
 @dataclass
