@@ -9,9 +9,10 @@ from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
 
+from cmpx.config import default_conf
 from cmpx.output import foxglove_scene as fs
 from cmpx.output.mcap_log import McapLog, read_log
-from cmpx.sim.scene import TOOL_BODY, TOOL_LENGTH, compile_scene
+from cmpx.sim.scene import HOLE_BODY, TOOL_BODY, TOOL_LENGTH, compile_scene, table_z
 
 HOLES = (0, 6)
 #: A short run: two holes in one batch, two epochs each (e_c never met), a 0.6 s movement.
@@ -23,7 +24,6 @@ RUN = ("experiment=quick", "task.only=[0,6]", "learner.max_epochs=2", "learner.e
 def run(tmp_path_factory):
     """The learn command's run in this process (the console script's is tested elsewhere)."""
     from cmpx.commands import COMMANDS
-    from cmpx.config import default_conf
 
     out = tmp_path_factory.mktemp("foxglove_run")
     COMMANDS["learn"].run(default_conf(RUN), out)
@@ -75,6 +75,11 @@ def test_tf_puts_the_peg_tip_where_the_simulation_logged_it(run):
                 R.reshape(3, 3) @ np.array([0.0, 0.0, TOOL_LENGTH])
             logged = ts["actual"][(ts["hole"] == h)][k]
             np.testing.assert_allclose(tip, logged, atol=1e-9)
+            # each simulation's hole block sits at its own hole, on the table
+            block = frames[fs.frame_name(h, HOLE_BODY)].translation
+            conf = default_conf(RUN)
+            np.testing.assert_allclose([block.x, block.y, block.z],
+                                       [*conf.task.holes[h], table_z(conf.task)], atol=1e-12)
 
 
 def test_scene_once_per_execution_each_entity_on_a_tf_frame(run, model):
