@@ -306,8 +306,14 @@ def check_inputs(command: str, conf) -> None:
         ``collide.hole`` out of range, or a selected hole the arm cannot reach.
     cmpx.commands.InputError
         The database ``loo`` or ``expand`` would read cannot be read, or its
-        queries do not cover the task's.
+        queries do not cover the task's; ``render``'s run directory is
+        missing, or its hole or epoch is not in the run.
     """
+    if command == "render":
+        from cmpx.commands.render import check
+
+        check(conf)  # the run directory, its hole and epoch
+        return
     if command == "collide":
         n = len(conf.task.holes)
         if not 0 <= conf.collide.hole < n:

@@ -1,0 +1,2 @@
+- experiment=panda
+- nthread=1
