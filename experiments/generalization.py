@@ -15,10 +15,17 @@ overrides passed to every run), under OUT/runs/:
   ``expand_mean``: ``cmpx expand task.tool_masses=[1.5] database.path=`` that
   database, the 13 holes at the unseen middle mass one after the other.
 
+* ``order_spanning``, ``order_uncertainty``, ``order_random0`` .. ``4``:
+  protocol (c) from an empty database over the 13 holes at the default mass,
+  in the spanning order, by the GP's uncertainty, and in five random orders
+  (explicit ``task.order`` lists drawn here, so the seed, and with it the
+  robot's friction and noise, is the same for all).
+
 Then writes OUT/payload_loo.csv (per protocol and initial TP: the instances,
 their mean first-execution e_p and epochs, by tool mass and overall),
 OUT/seeded_expand.csv (the same for the seeded expansions), OUT/summary.csv
-(every run's summary.csv joined), and the tables between the markers of
+(every run's summary.csv joined), OUT/orders.csv (each order run's learning
+order and total epochs), and the tables between the markers of
 docs/generalization.md. ``--tables-only`` rebuilds the tables from the runs
 already in OUT/runs/.
 """
@@ -31,6 +38,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,6 +47,7 @@ BEGIN, END = "<!-- generalization.py: begin -->", "<!-- generalization.py: end -
 
 MASSES = "[0.5,1.5,2.5]"
 SEED_MASSES, NEW_MASS = "[0.5,2.5]", "[1.5]"
+N_RANDOM, ORDER_SEED = 5, 2026
 #: The GP's mean first-execution e_p is to be at most this share of the mean baseline's.
 TARGET = 0.5
 
@@ -56,7 +65,19 @@ def runs(out: Path) -> list[tuple[str, list[str]]]:
                                f"database.generalizer={g}",
                                f"database.path={r / 'seed' / 'database.npz'}"])
               for g in ("gpr", "mean")]
+    # protocol (c) from an empty database at the default mass, under each order policy;
+    # the random orders are explicit lists, so that the seed (friction, noise) stays
+    steps += [(f"order_{policy}", ["expand", f"task.order={policy}"])
+              for policy in ("spanning", "uncertainty")]
+    steps += [(f"order_random{k}", ["expand", f"task.order={random_order(k)}"])
+              for k in range(N_RANDOM)]
     return [(name, [*args, *common, f"hydra.run.dir={r / name}"]) for name, args in steps]
+
+
+def random_order(k: int) -> str:
+    """The k-th random learning order of the 13 holes, as a task.order list."""
+    order = np.random.default_rng([ORDER_SEED, k]).permutation(13)
+    return "[" + ",".join(str(int(i)) for i in order) + "]"
 
 
 def run_all(out: Path, overrides: list[str], start_at: str | None = None) -> None:
@@ -89,6 +110,35 @@ def markdown(t: pd.DataFrame) -> str:
         mass = r.tool_mass if r.tool_mass == "all" else f"{r.tool_mass:g}"
         lines.append(f"| {r.run} | {r.initial} | {mass} | {r.instances} | {r.converged} | "
                      f"{r.e_p_first_mean:.2f} | {r.epochs_mean:.2f} ± {r.epochs_sem:.2f} |")
+    return "\n".join(lines)
+
+
+def order_table(summary: pd.DataFrame) -> pd.DataFrame:
+    """Total and mean epochs to learn every hole, per order-policy run."""
+    rows = []
+    for run, group in summary[summary["run"].str.startswith("order_")].groupby("run",
+                                                                             sort=False):
+        group = group.sort_values("order")
+        rows.append({"run": run, "policy": run.removeprefix("order_").rstrip("0123456789"),
+                     "order": " ".join(str(h) for h in group["hole"]),
+                     "holes": len(group), "converged": int(group["converged"].sum()),
+                     "epochs_total": int(group["epochs"].sum()),
+                     "epochs_mean": group["epochs"].mean()})
+    return pd.DataFrame(rows)
+
+
+def order_markdown(t: pd.DataFrame) -> str:
+    if t.empty:
+        return "(not run)"
+    lines = ["| run | policy | learning order (holes) | converged | total epochs |",
+             "| --- | --- | --- | ---: | ---: |"]
+    for r in t.itertuples():
+        lines.append(f"| {r.run} | {r.policy} | {r.order} | {r.converged}/{r.holes} | "
+                     f"{r.epochs_total} |")
+    random = t[t["policy"] == "random"]["epochs_total"]
+    if len(random):
+        lines.append(f"\nRandom orders: {random.mean():.1f} total epochs on average "
+                     f"(min {random.min()}, max {random.max()}, {len(random)} orders).")
     return "\n".join(lines)
 
 
@@ -127,12 +177,16 @@ def write_tables(out: Path, doc: Path = DOC) -> str:
     verdict += (f" The tool mass was scaled by {scale[2]:.1f} kg per metre (the full "
                 f"database's; each instance's leave-one-out database gives its own), so "
                 f"the LWR bandwidth of 0.05 m is {0.05 * scale[2]:.2f} kg along the mass.")
+    orders = order_table(summary)
+    orders.to_csv(out / "orders.csv", index=False)
     text = "\n\n".join([
         "Leave-one-out over 13 holes x masses " + MASSES.replace(",", ", ")
         + " kg (`results/generalization/payload_loo.csv`):", markdown(payload), verdict,
         f"Seeded expansion: a database learned at {SEED_MASSES.replace(',', ', ')} kg, "
         f"expanded at {NEW_MASS} kg (`results/generalization/seeded_expand.csv`):",
-        markdown(seeded)])
+        markdown(seeded),
+        "Order policies of `cmpx expand` (13 holes at 1.5 kg from an empty database, "
+        "GP; `results/generalization/orders.csv`):", order_markdown(orders)])
     head, rest = doc.read_text().split(BEGIN)
     _, tail = rest.split(END)
     doc.write_text(f"{head}{BEGIN}\n{text}\n{END}{tail}")

@@ -36,7 +36,7 @@ def test_the_docs_section_is_what_the_script_writes(tmp_path):
     shutil.copy(gen.DOC, doc)
     gen.write_tables(out, doc)
     assert doc.read_text() == gen.DOC.read_text()
-    for name in ("payload_loo.csv", "seeded_expand.csv"):
+    for name in ("payload_loo.csv", "seeded_expand.csv", "orders.csv"):
         pd.testing.assert_frame_equal(pd.read_csv(out / name), pd.read_csv(RESULTS / name))
     # the 39 instances of the payload runs, each at its own mass
     summary = pd.read_csv(RESULTS / "runs" / "loo_gpr" / "summary.csv")

@@ -1,0 +1,3 @@
+- task.order=[6,1,8,9,11,0,2,12,3,5,7,4,10]
+- nthread=1
+- log.mcap=false

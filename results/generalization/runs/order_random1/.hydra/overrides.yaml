@@ -1,0 +1,3 @@
+- task.order=[7,1,11,2,10,12,6,0,8,4,9,3,5]
+- nthread=1
+- log.mcap=false

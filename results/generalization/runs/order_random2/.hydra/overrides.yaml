@@ -1,0 +1,3 @@
+- task.order=[4,2,8,5,9,0,1,6,10,7,11,3,12]
+- nthread=1
+- log.mcap=false

@@ -1,0 +1,3 @@
+- task.order=[9,11,12,8,1,2,5,7,0,6,3,10,4]
+- nthread=1
+- log.mcap=false

@@ -1,0 +1,3 @@
+- task.order=[6,7,11,1,2,5,12,0,8,3,9,10,4]
+- nthread=1
+- log.mcap=false

@@ -1,0 +1,3 @@
+- task.order=spanning
+- nthread=1
+- log.mcap=false

@@ -1,0 +1,3 @@
+- task.order=uncertainty
+- nthread=1
+- log.mcap=false
