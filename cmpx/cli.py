@@ -303,9 +303,10 @@ def check_inputs(command: str, conf) -> None:
     Raises
     ------
     BadInput
-        ``collide.hole`` out of range, or a selected hole the arm cannot reach.
+        ``collide.hole`` out of range, a selected hole the arm cannot reach, or
+        ``rl.init=database`` without ``database.path``.
     cmpx.commands.InputError
-        The database ``loo`` would read cannot be read.
+        The database ``loo`` (or ``rl`` from a database) would read cannot be read.
     """
     if command == "collide":
         n = len(conf.task.holes)
@@ -318,7 +319,7 @@ def check_inputs(command: str, conf) -> None:
         if native.load() is None:  # e.g. a cache directory others can write
             raise BadInput(f"engine=native: the native loop is unavailable: "
                            f"{native.unavailable()}")
-    if command not in ("learn", "loo", "expand"):
+    if command not in ("learn", "loo", "expand", "rl"):
         return
     from cmpx.tasks.peg_in_hole import unreachable_holes
 
@@ -327,7 +328,10 @@ def check_inputs(command: str, conf) -> None:
         k, reason = bad[0]
         more = f" (and {len(bad) - 1} more: {[b[0] for b in bad[1:]]})" if len(bad) > 1 else ""
         raise BadInput(f"task.holes[{k}] {reason}{more}")
-    if command == "loo" and conf.database.path is not None:
+    if command == "rl" and conf.rl.init == "database" and conf.database.path is None:
+        raise BadInput("rl.init=database: no database given (database.path=<a database.npz>)")
+    if conf.database.path is not None and (
+            command == "loo" or (command == "rl" and conf.rl.init == "database")):
         from cmpx.commands.protocols import load_database
 
         load_database(conf)

@@ -40,6 +40,9 @@ GENERALIZERS = ("gpr", "lwr", "mean")
 #: The implementations of the 1 kHz loop (cmpx.execution.execute's ``engine``).
 ENGINES = ("auto", "native", "numpy")
 STABILITY_AXES = ("x", "y", "z")
+#: The black-box optimisers of ``cmpx rl`` and where their search starts.
+RL_METHODS = ("cmaes", "pibb")
+RL_INITS = ("zero", "database")
 
 
 class ConfigError(ValueError):
@@ -363,6 +366,42 @@ class BenchConf:
 
 
 @dataclass
+class RlConf:
+    """``cmpx rl``: the TP weights optimised by rollouts alone, CMA-ES or PI^BB
+    (cmpx/rl/; ``configs/rl/``)."""
+
+    method: str = MISSING
+    init: str = MISSING
+    budget: int = MISSING
+    population: int = MISSING
+    sigma0: float = MISSING
+    stop_at_e_c: bool = MISSING
+    pibb_eliteness: float = MISSING
+    pibb_covariance_rate: float = MISSING
+    pibb_min_relative_variance: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range (``init=database``
+        without a database is checked where the command is known, cmpx/cli.py)."""
+        for key, valid in (("method", RL_METHODS), ("init", RL_INITS)):
+            if getattr(self, key) not in valid:
+                raise ConfigError(f"{prefix}{key}", f"unknown {key} '{getattr(self, key)}', "
+                                  f"valid: {', '.join(valid)}")
+        if self.budget < 1:
+            raise ConfigError(f"{prefix}budget", f"must be >= 1 rollout, got {self.budget}")
+        if self.population < 2:
+            raise ConfigError(f"{prefix}population", f"must be >= 2, got {self.population}")
+        for name in ("sigma0", "pibb_eliteness"):
+            _positive(prefix, self, name)
+        if not (0.0 < self.pibb_covariance_rate <= 1.0):
+            raise ConfigError(f"{prefix}pibb_covariance_rate",
+                              f"must be in (0, 1], got {self.pibb_covariance_rate}")
+        if not (0.0 <= self.pibb_min_relative_variance <= 1.0):
+            raise ConfigError(f"{prefix}pibb_min_relative_variance",
+                              f"must be in [0, 1], got {self.pibb_min_relative_variance}")
+
+
+@dataclass
 class NoiseConf:
     """What differs from seed to seed: sensor noise and the arm's joint friction
     (``noise`` in ``configs/common.yaml``).
@@ -401,10 +440,11 @@ class CmpxConf:
     collide: CollideConf = MISSING
     stability: StabilityConf = MISSING
     bench: BenchConf = MISSING
+    rl: RlConf = MISSING
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
-            "stability", "bench", "noise")
+            "stability", "bench", "noise", "rl")
 
 
 def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:

@@ -10,6 +10,7 @@ defaults:
   - learner: default
   - database: default
   - task: peg_in_hole
+  - rl: default
   - experiment: null
 
 seed: 0

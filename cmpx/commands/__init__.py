@@ -63,6 +63,8 @@ COMMANDS: dict[str, Command] = {
                          "cmpx.commands.stability:run"),
     "collide": Command("compliant CMP vs stiff control hitting an unforeseen obstacle",
                        "cmpx.commands.collide:run"),
+    "rl": Command("the TPs optimised by rollouts alone: CMA-ES or PI^BB (rl.method)",
+                  "cmpx.commands.rl:run"),
     "bench": Command("throughput benchmark of the batched learning loop",
                      "cmpx.commands.bench:run"),
 }
