@@ -64,14 +64,12 @@ def plan(runs: Path, holes: list[int], seeds: list[int], budget: int, population
                           ["rl", *base, only, f"rl.method={m}", "rl.init=database",
                            f"database.path={db}", f"rl.budget={budget}",
                            f"rl.population={population}"]))
-    for s in seeds:
+    for s in seeds:  # a seed's expensive runs, then the leave-one-out runs they allow
         base = ["nthread=1", f"seed={s}", "log.mcap=false", *extra]
         for m in METHODS:
             steps.append((f"{m}_zero", runs / f"seed{s}" / f"{m}_zero",
                           ["rl", *base, only, f"rl.method={m}", "rl.init=zero",
                            f"rl.budget={budget}", f"rl.population={population}"]))
-    for s in seeds:
-        base = ["nthread=1", f"seed={s}", "log.mcap=false", *extra]
         sub = runs / f"seed{s}" / "ilc_subset.npz"
         steps.append(("loo_ilc", runs / f"seed{s}" / "loo_ilc",
                       ["loo", *base, only, f"database.path={sub}"]))

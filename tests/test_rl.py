@@ -1,6 +1,9 @@
 """``cmpx rl``: PI^BB and the CMA-ES wrapper on a known quadratic, rollouts on the
 learner's execution code, the command's files read back, and its bad input."""
 
+import copy
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -79,9 +82,9 @@ def test_a_rollout_does_not_depend_on_its_batch_and_keeps_its_tp(setup):
 
 
 def test_search_stops_at_e_c_on_the_first_rollout_that_meets_it(setup):
-    conf = default_conf([*SHORT, "task.only=[0,6]", "learner.e_c=1000", "rl.method=pibb"],
-                        command="rl")
-    results = search(Setup.from_conf(conf), [0, 6], np.zeros((2, 25, 7)))
+    conf = copy.deepcopy(setup.conf)
+    conf.learner.e_c, conf.rl.method = 1000.0, "pibb"
+    results = search(dataclasses.replace(setup, conf=conf), [0, 6], np.zeros((2, 25, 7)))
     assert [r.rollouts for r in results] == [1, 1]
     assert [r.rollouts_to_e_c for r in results] == [1, 1]
 
@@ -129,3 +132,15 @@ def test_bad_input_exits_2_with_one_line_and_no_output(overrides, key, capsys, t
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and key in err and "Traceback" not in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_new_run_sets_an_earlier_one_aside(tmp_path):
+    from cmpx.commands.rl import _set_aside_earlier_run
+
+    (tmp_path / "rollouts.csv").write_text("old\n")
+    (tmp_path / "summary.csv").write_text("old\n")
+    _set_aside_earlier_run(tmp_path)
+    assert not (tmp_path / "rollouts.csv").exists()
+    assert (tmp_path / "previous-1" / "rollouts.csv").read_text() == "old\n"
+    _set_aside_earlier_run(tmp_path)  # nothing left to move
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["previous-1"]

@@ -19,6 +19,7 @@ database.npz  the best TP of every hole (eq 22), readable by
 from __future__ import annotations
 
 import logging
+import os
 import time
 from pathlib import Path
 
@@ -28,10 +29,14 @@ from cmpx import protocols
 from cmpx.commands.protocols import load_database
 from cmpx.config import CmpxConf
 from cmpx.learner import Setup
+from cmpx.output.atomic import fsync_dir
 from cmpx.output.tables import AppendCsv, write_csv_atomic
 from cmpx.rl.search import Generation, SearchResult, search
 
 log = logging.getLogger("cmpx")
+
+#: What a run writes; an earlier run's are set aside into previous-<n>/ first.
+RUN_FILES = ("rollouts.csv", "summary.csv", "database.npz")
 
 ROLLOUT_COLUMNS = ("method", "init", "seed", "hole", "generation", "rollout", "e_p",
                    "best_so_far")
@@ -70,6 +75,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     initial, init_name = initial_tps(setup, holes)
     rc = conf.rl
     base = {"method": rc.method, "init": init_name, "seed": conf.seed}
+    _set_aside_earlier_run(out_dir)
     table = AppendCsv(out_dir / "rollouts.csv", ROLLOUT_COLUMNS)
     counted = [0]
 
@@ -105,6 +111,21 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     if failed:
         log.warning("rl: %d rollout simulation(s) failed; they count as the worst of their "
                     "generation", failed)
+
+
+def _set_aside_earlier_run(out_dir: Path) -> None:
+    """Move an earlier run's files into ``previous-<n>/``, so that the new
+    rollouts.csv does not append to the old one and nothing is lost."""
+    earlier = [out_dir / name for name in RUN_FILES if (out_dir / name).exists()]
+    if not earlier:
+        return
+    aside = out_dir / f"previous-{1 + sum(1 for _ in out_dir.glob('previous-*'))}"
+    aside.mkdir()
+    for f in earlier:
+        os.replace(f, aside / f.name)
+    fsync_dir(aside)
+    fsync_dir(out_dir)
+    log.info("rl: an earlier run's files in %s moved to %s", out_dir, aside)
 
 
 def _summary_row(setup: Setup, base: dict, r: SearchResult) -> dict:
