@@ -247,7 +247,7 @@ def draw(curve: pd.DataFrame, loo: pd.DataFrame, e_c: float, out: Path) -> None:
         ax.set_xlabel("executions (ILC epochs, RL rollouts)")
         ax.set_title(INITS[init])
         ax.legend(fontsize=8)
-    axes[0].set_ylabel("e_p (eq 21), best so far; median, range over instances")
+    axes[0].set_ylabel("e_p (eq 21): ILC per epoch, RL best so far\n(median, range over instances)")
     fig.tight_layout()
     fig.savefig(out / "curves.png", dpi=120)
     plt.close(fig)
