@@ -20,7 +20,9 @@ Run directories go to OUT/runs/ (a run whose summary.csv exists is not run
 again); then OUT/table.csv (executions to e_c per method, the ratio to ILC),
 OUT/loo.csv and OUT/loo.png (the second claim), OUT/curves.csv and
 OUT/curves.png (e_p against the number of executions), OUT/speed.csv and
-OUT/README.md. ``--from-csv`` only redraws from the run directories.
+OUT/README.md. ``--from-csv`` only redraws from the run directories;
+``--speed`` times the rollouts alone (OUT/rollout_speed.csv) and
+``--bench-csv`` copies a ``cmpx bench`` table next to them (OUT/bench.csv).
 """
 
 from __future__ import annotations
@@ -228,6 +230,30 @@ def speed(runs: Path, seeds: list[int]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def time_rollouts(sizes: list[int], repeats: int, holes: list[int], overrides: list[str]
+                  ) -> pd.DataFrame:
+    """Rollouts per wall second of :func:`cmpx.rl.run_rollouts` (zero TPs, one MuJoCo
+    thread) per batch size, the fastest of ``repeats``, as ``cmpx bench`` times its loop."""
+    from cmpx.config import default_conf
+    from cmpx.learner import Setup
+    from cmpx.rl import run_rollouts
+
+    setup = Setup.from_conf(default_conf(["nthread=1", *overrides], command="rl"))
+    steps = setup.reference.n_steps
+    rows = []
+    for size in sizes:
+        which = list(np.resize(holes, size))
+        weights = np.zeros((size, setup.conf.learner.n_kernels, setup.model.nu))
+        best = math.inf
+        for _ in range(repeats):
+            start = time.perf_counter()
+            run_rollouts(setup, which, weights, list(range(1, size + 1)))
+            best = min(best, time.perf_counter() - start)
+        rows.append({"case": "rollouts", "nsim": size, "nthread": 1,
+                     "rollouts_per_s": size / best, "sim_steps_per_s": size * steps / best})
+    return pd.DataFrame(rows)
+
+
 def draw(curve: pd.DataFrame, loo: pd.DataFrame, e_c: float, out: Path) -> None:
     import matplotlib
 
@@ -270,7 +296,9 @@ def draw(curve: pd.DataFrame, loo: pd.DataFrame, e_c: float, out: Path) -> None:
     plt.close(fig)
 
 
-def readme(tab: pd.DataFrame, loo: pd.DataFrame, spd: pd.DataFrame, args, e_c: float) -> str:
+def readme(tab: pd.DataFrame, loo: pd.DataFrame, spd: pd.DataFrame, args, e_c: float,
+           rate: pd.DataFrame | None = None, bench: pd.DataFrame | None = None,
+           steps: int = 4001) -> str:
     def fmt(v):
         return "never" if not np.isfinite(v) else f"{v:g}"
 
@@ -309,8 +337,18 @@ def readme(tab: pd.DataFrame, loo: pd.DataFrame, spd: pd.DataFrame, args, e_c: f
     if not spd.empty:
         lines += ["", f"Speed: {spd['rollouts'].sum()} rollouts in {spd['wall_s'].sum():.0f} s "
                   f"of wall time, {spd['rollouts'].sum() / spd['wall_s'].sum():.2f} rollouts per "
-                  "wall second on one MuJoCo thread (`speed.csv`), on a machine shared with "
-                  "other jobs."]
+                  "wall second on one MuJoCo thread over the whole experiment (`speed.csv`), on "
+                  "a machine shared with other jobs."]
+    if rate is not None and not rate.empty:
+        for _, r in rate.iterrows():
+            lines.append(f"Timed alone (`rollout_speed.csv`, fastest of 3): {r['nsim']} rollouts "
+                         f"in one batch, {r['rollouts_per_s']:.2f} rollouts/s = "
+                         f"{r['sim_steps_per_s']:.0f} sim-steps/s.")
+    if bench is not None and not bench.empty:
+        for _, r in bench[bench["case"] == "loop"].iterrows():
+            lines.append(f"`cmpx bench` (`bench.csv`, nthread={r['nthread']}): the learning "
+                         f"loop at nsim={r['nsim']}, {r['sim_steps_per_s']:.0f} sim-steps/s = "
+                         f"{r['sim_steps_per_s'] / steps:.2f} executions of {steps} steps per s.")
     return "\n".join(lines) + "\n"
 
 
@@ -325,6 +363,10 @@ def main(argv=None) -> int:
     parser.add_argument("--population", type=int, default=16)
     parser.add_argument("--from-csv", action="store_true",
                         help="only the tables and figures, from the run directories")
+    parser.add_argument("--speed", action="store_true",
+                        help="time run_rollouts alone (batches of 13 and 48), rollout_speed.csv")
+    parser.add_argument("--bench-csv", type=Path,
+                        help="a bench.csv of `cmpx bench`, copied to OUT/bench.csv and cited")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides for every run")
     args = parser.parse_args(argv)
     from cmpx.config import default_conf
@@ -353,8 +395,18 @@ def main(argv=None) -> int:
     loo.to_csv(args.out / "loo.csv", index=False)
     spd = speed(runs, args.seeds)
     spd.to_csv(args.out / "speed.csv", index=False)
+    if args.speed:
+        time_rollouts([13, 48], 3, args.holes, args.overrides).to_csv(
+            args.out / "rollout_speed.csv", index=False)
+    if args.bench_csv is not None:
+        pd.read_csv(args.bench_csv).to_csv(args.out / "bench.csv", index=False)
+    rate = (pd.read_csv(args.out / "rollout_speed.csv")
+            if (args.out / "rollout_speed.csv").exists() else None)
+    bench = pd.read_csv(args.out / "bench.csv") if (args.out / "bench.csv").exists() else None
     draw(curve, loo, e_c, args.out)
-    text = readme(tab, loo, spd, args, e_c)
+    steps = round((conf.task.t_approach + conf.task.t_insert + conf.task.t_hold)
+                  / conf.robot.timestep) + 1
+    text = readme(tab, loo, spd, args, e_c, rate, bench, steps)
     (args.out / "README.md").write_text(text)
     print(text)
     return 0

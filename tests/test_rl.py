@@ -65,6 +65,8 @@ def test_pibb_weights_and_covariance_update_by_hand():
     opt.min_relative_variance = 0.5
     opt.tell(samples, np.array([1.0, 1.0, 1.0]))
     assert opt.variance.min() >= 0.5 * opt.variance.max() - 1e-15
+    opt.tell(opt.mean + np.array([[30.0, 0.0], [-30.0, 0.0], [0.0, 0.0]]), np.ones(3))
+    assert opt.variance.max() == 1.0  # never above sigma0^2: far samples do not widen it
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ With the K samples theta_k ~ N(theta, Sigma) and their costs J_k:
       theta' = sum_k P_k theta_k
 
 * the covariance adapted the same way, around the old mean (as CMA-ES's
-  rank-mu update does), low-pass filtered with rate c and bounded below::
+  rank-mu update does), low-pass filtered with rate c and bounded::
 
       Sigma_est = sum_k P_k (theta_k - theta)(theta_k - theta)^T
       Sigma'    = (1 - c) Sigma + c Sigma_est
@@ -26,7 +26,14 @@ Only the diagonal of Sigma is adapted: with K of a few dozen samples in a
 would stop all exploration outside the span of the last samples. Each
 variance is bounded below by ``min_relative_variance`` times the largest
 one, against the premature convergence of plain reward-weighted averaging
-(the lower bound Stulp & Sigaud recommend).
+(the lower bound Stulp & Sigaud recommend), and above by the initial
+sigma0^2. Without the upper bound the two feed each other: with a high
+eliteness the estimate of a variance is nearly one sample's squared
+deviation, a chi-square draw, so the largest of 175 of them grows from
+update to update and the lower bound lifts every other variance with it;
+on the peg-in-hole task the exploration then grew until the mean walked
+away (hole 0, seed 0: the best e_p 46 after 9 updates, the population's
+median above 300 after 30).
 
 Pure numpy; :class:`PiBB` keeps the state of one optimisation.
 """
@@ -83,7 +90,8 @@ class PiBB:
     ----------
     mean : ndarray, shape (D,)
     variance : ndarray, shape (D,)
-        The diagonal of Sigma.
+        The diagonal of Sigma, each in [min_relative_variance * its largest,
+        sigma0^2].
     """
 
     def __init__(self, mean: np.ndarray, sigma0: float, population: int,
@@ -94,7 +102,8 @@ class PiBB:
         if not (np.isfinite(sigma0) and sigma0 > 0):
             raise ValueError(f"sigma0 must be > 0, got {sigma0}")
         self.mean = np.array(mean, dtype=float).ravel()
-        self.variance = np.full(self.mean.size, float(sigma0) ** 2)
+        self.max_variance = float(sigma0) ** 2
+        self.variance = np.full(self.mean.size, self.max_variance)
         self.population = int(population)
         self.rng = rng
         self.eliteness = float(eliteness)
@@ -123,4 +132,5 @@ class PiBB:
         self.mean = p @ samples
         c = self.covariance_rate
         variance = (1.0 - c) * self.variance + c * estimate
+        variance = np.minimum(variance, self.max_variance)
         self.variance = np.maximum(variance, self.min_relative_variance * variance.max())
