@@ -279,16 +279,18 @@ def draw(curve: pd.DataFrame, loo: pd.DataFrame, e_c: float, out: Path) -> None:
     plt.close(fig)
     if loo.empty:
         return
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     labels = list(dict.fromkeys(loo["database"]))
-    for ax, col, name in ((axes[0], "e_p_first", "e_p of the first execution"),
-                          (axes[1], "epochs", "epochs to e_c")):
+    for ax, col, name in ((axes[0], "e_p_first", "loo: e_p of the first execution"),
+                          (axes[1], "epochs", "loo: epochs to e_c"),
+                          (axes[2], "tp_rms_difference_to_ilc_nm",
+                           "the database's TP vs the ILC TP, rms [Nm]")):
         data = [loo[loo["database"] == lab][col].to_numpy() for lab in labels]
         for k, v in enumerate(data):
             ax.scatter(np.full(len(v), k) + np.linspace(-0.15, 0.15, len(v)), v, s=18)
             ax.hlines(np.median(v), k - 0.3, k + 0.3, color="k")
         ax.set_xticks(range(len(labels)), labels)
-        ax.set_title(f"leave-one-out (GPR): {name}")
+        ax.set_title(name, fontsize=10)
         if col == "e_p_first":
             ax.axhline(e_c, color="k", ls="--", lw=0.8)
     fig.tight_layout()

@@ -140,7 +140,8 @@ def format_table(results: list[SearchResult], conf: CmpxConf, init_name: str) ->
     """Rollouts to e_c per hole, as ``cmpx learn`` prints its epochs."""
     rc = conf.rl
     met = [r.rollouts_to_e_c for r in results if r.converged]
-    median = f"median {np.median(met):g} rollouts to e_c" if met else "e_c never met"
+    among = "them" if len(met) < len(results) else "all"
+    median = f"median {np.median(met):g} rollouts to e_c among {among}" if met else "e_c never met"
     lines = [f"rl {rc.method} from {init_name} (seed {conf.seed}, e_c {conf.learner.e_c:g}, "
              f"budget {rc.budget}, population {rc.population}, sigma0 {rc.sigma0:g} Nm): "
              f"{len(met)}/{len(results)} met e_c, {median}",
