@@ -142,6 +142,8 @@ def table(per: pd.DataFrame, budget: int, max_epochs: int) -> pd.DataFrame:
                     "ilc_median_executions": ilc[init], "ratio_to_ilc": ratio,
                     "orders_of_magnitude": math.log10(ratio) if ratio > 0 else math.nan,
                     "budget": budget if g["method"].iloc[0] != "ilc" else max_epochs,
+                    # an instance that never met e_c ran this many executions at least
+                    "censored_at": g.loc[g["executions"].isna(), "run"].min(),
                     "median_best_e_p": g["best_e_p"].median()})
     return pd.DataFrame(out)
 
@@ -319,9 +321,10 @@ def readme(tab: pd.DataFrame, loo: pd.DataFrame, spd: pd.DataFrame, args, e_c: f
     for _, r in tab.iterrows():
         censored = not np.isfinite(r["median_executions_to_e_c"])
         ilc = r["ilc_median_executions"]
-        median = f"> {r['budget']}" if censored else fmt(r["median_executions_to_e_c"])
-        ratio = f"> {r['budget'] / ilc:g}" if censored else f"{r['ratio_to_ilc']:.3g}"
-        orders = (f"> {math.log10(r['budget'] / ilc):.2f}" if censored
+        bound = r["censored_at"]
+        median = f"> {bound:g}" if censored else fmt(r["median_executions_to_e_c"])
+        ratio = f"> {bound / ilc:.3g}" if censored else f"{r['ratio_to_ilc']:.3g}"
+        orders = (f"> {math.log10(bound / ilc):.2f}" if censored
                   else f"{r['orders_of_magnitude']:.2f}")
         spread = "–" if r["met_e_c"] == 0 else f"{fmt(r['min'])}–{fmt(r['max'])}"
         best = "" if np.isnan(r["median_best_e_p"]) else f"{r['median_best_e_p']:.2f}"

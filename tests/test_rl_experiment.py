@@ -47,4 +47,4 @@ def test_medians_ratios_and_a_never_met_e_c(script, tmp_path):
     text = script.readme(tab.reset_index(), pd.DataFrame(), pd.DataFrame(),
                          type("A", (), {"holes": [0, 6, 12], "seeds": [0], "budget": 800,
                                         "population": 16})(), 23.59)
-    assert "| PI^BB from zero | 1/3 | > 800 |" in text and "> 160 |" in text
+    assert "| PI^BB from zero | 1/3 | > 785 |" in text and "> 157 |" in text

@@ -1,0 +1,9 @@
+- nthread=1
+- seed=0
+- log.mcap=false
+- task.only=[0,6,12]
+- rl.method=cmaes
+- rl.init=database
+- database.path=results/rl/runs/seed0/ilc_a/database.npz
+- rl.budget=800
+- rl.population=16

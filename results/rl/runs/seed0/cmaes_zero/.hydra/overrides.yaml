@@ -1,0 +1,8 @@
+- nthread=1
+- seed=0
+- log.mcap=false
+- task.only=[0,6,12]
+- rl.method=cmaes
+- rl.init=zero
+- rl.budget=800
+- rl.population=16

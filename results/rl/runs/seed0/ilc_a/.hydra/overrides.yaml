@@ -1,0 +1,3 @@
+- nthread=1
+- seed=0
+- log.mcap=false

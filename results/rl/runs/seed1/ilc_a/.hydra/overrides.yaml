@@ -1,0 +1,3 @@
+- nthread=1
+- seed=1
+- log.mcap=false

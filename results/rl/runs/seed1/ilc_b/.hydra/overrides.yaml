@@ -1,0 +1,5 @@
+- nthread=1
+- seed=1
+- log.mcap=false
+- task.only=[0,6,12]
+- database.path=results/rl/runs/seed1/ilc_a/database.npz

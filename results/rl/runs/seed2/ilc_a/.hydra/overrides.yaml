@@ -1,0 +1,3 @@
+- nthread=1
+- seed=2
+- log.mcap=false

@@ -1,0 +1,5 @@
+- nthread=1
+- seed=2
+- log.mcap=false
+- task.only=[0,6,12]
+- database.path=results/rl/runs/seed2/ilc_a/database.npz
