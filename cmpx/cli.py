@@ -306,8 +306,15 @@ def check_inputs(command: str, conf) -> None:
         ``collide.hole`` out of range, a selected hole the arm cannot reach, or
         ``rl.init=database`` without ``database.path``.
     cmpx.commands.InputError
-        The database ``loo`` (or ``rl`` from a database) would read cannot be read.
+        The database ``loo`` (or ``rl`` from a database) would read cannot be
+        read; ``render``'s run directory is missing, or its hole or epoch is not
+        in the run.
     """
+    if command == "render":
+        from cmpx.commands.render import check
+
+        check(conf)  # the run directory, its hole and epoch
+        return
     if command == "collide":
         n = len(conf.task.holes)
         if not 0 <= conf.collide.hole < n:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import importlib.util
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -96,13 +97,15 @@ def spanning_order(holes: Sequence[Sequence[float]]) -> list[int]:
 
 @dataclass
 class RobotConf:
-    """The arm (``configs/robot/``): its joints' damping, friction and armature,
-    which with the tool the torque primitives learn; the arm's own gravity is
-    compensated (gravcomp), as the LWR-4's controller does."""
+    """The arm (``configs/robot/``): the module that builds it, its joints'
+    damping, friction and armature, which with the tool the torque primitives
+    learn; the arm's own gravity is compensated (gravcomp), as the robot's own
+    controller does (cmpx/sim/robots.py, docs/adding-a-robot.md)."""
 
     name: str = MISSING
+    module: str = MISSING
     joint_damping: float = MISSING
-    frictionloss: float = MISSING
+    frictionloss: float | None = MISSING
     armature: float = MISSING
     gravcomp: bool = MISSING
     timestep: float = MISSING
@@ -111,8 +114,17 @@ class RobotConf:
         """Raise :class:`ConfigError` for a value out of range; ``prefix`` is
         the section's key with its dot (``"robot."``)."""
         _positive(prefix, self, "timestep")
-        for name in ("joint_damping", "frictionloss", "armature"):
+        for name in ("joint_damping", "armature"):
             _non_negative(prefix, self, name)
+        if self.frictionloss is not None:
+            _non_negative(prefix, self, "frictionloss")
+        try:
+            found = importlib.util.find_spec(self.module)
+        except (ImportError, ValueError):
+            found = None
+        if found is None:
+            raise ConfigError(f"{prefix}module", f"no Python module '{self.module}' "
+                                                 "(the module that defines ROBOT)")
 
 
 @dataclass
@@ -149,9 +161,16 @@ class LearnerConf:
     stop_at_e_c: bool = MISSING
     reset_covariance: bool = MISSING
     max_covariance: float | None = MISSING
+    q_filter_cutoff: float | None = MISSING
+    q_filter_order: int = MISSING
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range."""
+        if self.q_filter_cutoff is not None:
+            _positive(prefix, self, "q_filter_cutoff")
+        if self.q_filter_order < 1:
+            raise ConfigError(f"{prefix}q_filter_order",
+                              f"must be >= 1, got {self.q_filter_order}")
         if self.n_kernels < 2:
             raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
         if not (0.0 < self.forgetting <= 1.0):
@@ -165,6 +184,15 @@ class LearnerConf:
             raise ConfigError(f"{prefix}max_epochs", f"must be >= 1, got {self.max_epochs}")
         if self.max_covariance is not None:
             _positive(prefix, self, "max_covariance")
+
+    def check_sampling(self, prefix: str, timestep: float) -> None:
+        """Raise :class:`ConfigError` for a Q-filter cutoff at or above the
+        Nyquist frequency pi / timestep [rad/s] of the 1 kHz loop."""
+        nyquist = math.pi / timestep
+        if self.q_filter_cutoff is not None and self.q_filter_cutoff >= nyquist:
+            raise ConfigError(f"{prefix}q_filter_cutoff",
+                              f"must be below the Nyquist frequency {nyquist:.6g} rad/s "
+                              f"(robot.timestep {timestep:g} s), got {self.q_filter_cutoff}")
 
 
 @dataclass
@@ -264,11 +292,56 @@ class LogConf:
 
     rate_hz: float = MISSING
     mcap: bool = MISSING
+    scene: bool = MISSING
     progress: bool = MISSING
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range."""
         _positive(prefix, self, "rate_hz")
+
+
+#: The video formats of ``cmpx render``.
+RENDER_FORMATS = ("mp4", "gif")
+
+
+@dataclass
+class RenderConf:
+    """``cmpx render``: one execution of a run drawn offscreen to a video
+    (cmpx/commands/render.py; ``render`` in ``configs/common.yaml``). Whether
+    ``run``, ``hole`` and ``epoch`` exist in that run is checked where the run
+    is read (cmpx/cli.py)."""
+
+    run: str | None = MISSING
+    hole: int = MISSING
+    epoch: str = MISSING
+    format: str = MISSING
+    fps: float = MISSING
+    width: int = MISSING
+    height: int = MISSING
+    azimuth: float = MISSING
+    elevation: float = MISSING
+    distance: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
+        if self.hole < 0:
+            raise ConfigError(f"{prefix}hole", f"must be >= 0, got {self.hole}")
+        if self.epoch != "last" and not (self.epoch.isdigit() and int(self.epoch) >= 1):
+            raise ConfigError(f"{prefix}epoch", f"must be an epoch >= 1 or 'last', "
+                              f"got {self.epoch!r}")
+        if self.format not in RENDER_FORMATS:
+            raise ConfigError(f"{prefix}format", f"must be one of {', '.join(RENDER_FORMATS)}, "
+                              f"got {self.format!r}")
+        for name in ("fps", "distance"):
+            _positive(prefix, self, name)
+        for name in ("width", "height"):
+            size = getattr(self, name)
+            if not 16 <= size <= 4096:
+                raise ConfigError(f"{prefix}{name}", f"must be in [16, 4096] px, got {size}")
+            if self.format == "mp4" and size % 16:
+                # H.264 in yuv420p: ffmpeg would scale the frames to a multiple of 16.
+                raise ConfigError(f"{prefix}{name}", f"must be a multiple of 16 px for mp4, "
+                                  f"got {size}")
 
 
 @dataclass
@@ -440,11 +513,12 @@ class CmpxConf:
     collide: CollideConf = MISSING
     stability: StabilityConf = MISSING
     bench: BenchConf = MISSING
+    render: RenderConf = MISSING
     rl: RlConf = MISSING
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
-            "stability", "bench", "noise", "rl")
+            "stability", "bench", "noise", "render", "rl")
 
 
 def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:
@@ -592,6 +666,7 @@ def validate(conf: CmpxConf) -> None:
     for name in SECTIONS:
         section = getattr(conf, name)
         section.check(f"{name}.")
+    conf.learner.check_sampling("learner.", conf.robot.timestep)
 
 
 def register() -> None:

@@ -67,4 +67,6 @@ COMMANDS: dict[str, Command] = {
                   "cmpx.commands.rl:run"),
     "bench": Command("throughput benchmark of the batched learning loop",
                      "cmpx.commands.bench:run"),
+    "render": Command("one execution of a run drawn offscreen to MP4 or GIF",
+                      "cmpx.commands.render:run"),
 }

@@ -33,7 +33,8 @@ Dynamics (one published set, with documented fixes)
 
 Actuation
     One ``motor`` per joint (gear 1, torque in Nm), ctrlrange and forcerange at the
-    LWR-4's maximum torques.  ``gravcomp`` on the links models the KRC controller, which
+    LWR-4's maximum torques, added with the links' ``gravcomp`` by
+    :func:`cmpx.sim.robots.actuate`.  ``gravcomp`` on the links models the KRC controller, which
     always compensates the arm's own gravity underneath the user's torque command.
     Joint damping, Coulomb friction (frictionloss) and armature (reflected rotor inertia)
     are uncompensated, as on the real robot.
@@ -58,19 +59,24 @@ References
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
+from cmpx.sim.robots import (  # noqa: F401  (COLLIDE_TOOL, new_spec: re-exported)
+    COLLIDE_ARM,
+    COLLIDE_ENV,
+    COLLIDE_TOOL,
+    ArmHandles,
+    RobotModel,
+    actuate,
+    new_spec,
+)
+
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
-
-# Collision bit groups (contype is the geom's own bit, conaffinity the bits it collides with).
-COLLIDE_ENV = 1  # table, hole block, floor
-COLLIDE_ARM = 2  # the arm's links
-COLLIDE_TOOL = 4  # the tool and peg on the flange
 
 NJOINT = 7
 
@@ -161,28 +167,14 @@ _LINK_CAPSULES = (
 PREFIX = "lwr_"
 
 
-@dataclass
-class LWR4Handles:
-    """Names of what :func:`add_lwr4` added (look them up in the compiled model).
+#: The handles :func:`add_lwr4` returns (the names of what it added).
+LWR4Handles = ArmHandles
 
-    Attributes
-    ----------
-    base : str
-        The base body (welded to its parent).
-    links, joints, actuators : list of str, length 7
-        Link 1..7 bodies, joint 1..7, motor 1..7.
-    flange_site : str
-        The flange frame (the DH flange frame of :func:`dh_flange_pose`).
-    flange_body : str
-        Link 7, where tools attach.
-    """
-
-    base: str
-    links: list[str] = field(default_factory=list)
-    joints: list[str] = field(default_factory=list)
-    actuators: list[str] = field(default_factory=list)
-    flange_site: str = ""
-    flange_body: str = ""
+#: Elbow-up null-space posture [rad]: joints 1, 3, 5, 7 at 0 (joint 1 is aimed at the
+#: target by :func:`cmpx.sim.scene.posture_for`), shoulder forward, elbow and wrist bent
+#: so the peg points down in the comfortable workspace; every joint at least 28 deg from
+#: its hard limit.
+ELBOW_UP_POSTURE = np.array([0.0, -0.5, 0.0, 1.6, 0.0, -1.05, 0.0])
 
 
 def mass_scale(total_mass: float | None) -> float:
@@ -212,11 +204,11 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     Parameters
     ----------
     spec : mujoco.MjSpec
-        The spec to add the arm to (the motors are spec-level elements).
+        The spec to add the arm to (its motors and gravity compensation:
+        :func:`cmpx.sim.robots.actuate`).
     robot : RobotConf
         The ``robot`` section of the config: ``joint_damping`` [Nm s/rad],
-        ``frictionloss`` [Nm] and ``armature`` [kg m^2] of every joint, and
-        ``gravcomp`` (the links' gravity compensated, as by the KRC).
+        ``frictionloss`` [Nm] and ``armature`` [kg m^2] of every joint.
     parent : mujoco.MjsBody, optional
         The body the base is welded to; default the world.
     pos : (3,) array_like
@@ -229,15 +221,15 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
 
     Returns
     -------
-    LWR4Handles
-        The names of the bodies, joints, motors and the flange site.
+    ArmHandles
+        The names of the bodies, joints and the flange site.
     """
     n = prefix
     scale = mass_scale(total_mass)
-    gravcomp = 1.0 if robot.gravcomp else 0.0
-    h = LWR4Handles(base=f"{n}base")
+    friction = ROBOT.joint_frictionloss(robot)
+    h = LWR4Handles(base=f"{n}base", prefix=n)
     if not isinstance(spec, mujoco.MjSpec):
-        raise TypeError("add_lwr4 takes the spec (the motors are spec-level elements)")
+        raise TypeError("add_lwr4 takes the spec")
     if parent is None:
         parent = spec.worldbody
 
@@ -252,13 +244,12 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     body = base
     for i in range(NJOINT):
         k = i + 1
-        body = body.add_body(name=f"{n}link{k}", pos=[0, 0, JOINT_OFFSETS[i]],
-                             gravcomp=gravcomp)
+        body = body.add_body(name=f"{n}link{k}", pos=[0, 0, JOINT_OFFSETS[i]])
         _set_inertial(body, _ISIR_LINKS[i], scale)
         joint = body.add_joint(
             name=f"{n}joint{k}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=JOINT_AXES[i].tolist(),
             range=[-JOINT_LIMITS[i], JOINT_LIMITS[i]], damping=robot.joint_damping,
-            frictionloss=robot.frictionloss, armature=robot.armature,
+            frictionloss=float(friction[i]), armature=robot.armature,
         )
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         if i < len(_LINK_CAPSULES):
@@ -272,45 +263,14 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
             body.add_geom(name=f"{n}link{k}_geom", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
                           size=[0.04, 0.0158, 0], pos=[0, 0, -0.0158],
                           rgba=[0.3, 0.3, 0.3, 1], contype=0, conaffinity=0)
-        act = spec.add_actuator(
-            name=f"{n}motor{k}", target=f"{n}joint{k}", trntype=mujoco.mjtTrn.mjTRN_JOINT,
-        )
-        act.set_to_motor()
-        act.gear = [1, 0, 0, 0, 0, 0]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-TORQUE_LIMITS[i], TORQUE_LIMITS[i]]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-TORQUE_LIMITS[i], TORQUE_LIMITS[i]]
         h.links.append(f"{n}link{k}")
         h.joints.append(f"{n}joint{k}")
-        h.actuators.append(f"{n}motor{k}")
 
     h.flange_body = f"{n}link7"
     h.flange_site = f"{n}flange"
     body.add_site(name=h.flange_site, pos=[0, 0, FLANGE_OFFSET], size=[0.01, 0, 0],
                   rgba=[0, 0, 1, 1])
     return h
-
-
-def new_spec(timestep: float) -> mujoco.MjSpec:
-    """An empty spec in radians with the implicitfast integrator.
-
-    Parameters
-    ----------
-    timestep : float
-        The simulation step [s] (``robot.timestep``: 1 ms, the FRI rate).
-
-    Returns
-    -------
-    mujoco.MjSpec
-    """
-    spec = mujoco.MjSpec()
-    spec.compiler.degree = False
-    spec.compiler.autolimits = True
-    spec.option.timestep = timestep
-    # implicitfast integrates the joint damping implicitly: stable with light distal links.
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    return spec
 
 
 def build_lwr4_spec(robot: RobotConf | None = None, *,
@@ -335,7 +295,7 @@ def build_lwr4_spec(robot: RobotConf | None = None, *,
         robot = default_conf().robot
     spec = new_spec(robot.timestep)
     spec.modelname = "lwr4"
-    add_lwr4(spec, robot, total_mass=total_mass)
+    actuate(spec, robot, ROBOT, add_lwr4(spec, robot, total_mass=total_mass))
     return spec
 
 
@@ -372,3 +332,7 @@ def _set_inertial(body: mujoco.MjsBody, inertial: _Inertial, scale: float) -> No
     body.mass = inertial.mass * scale
     body.ipos = list(inertial.com)
     body.fullinertia = [v * scale for v in inertial.inertia]
+
+
+ROBOT = RobotModel(name="lwr4", add=add_lwr4, torque_limits=TORQUE_LIMITS,
+                   posture=ELBOW_UP_POSTURE)

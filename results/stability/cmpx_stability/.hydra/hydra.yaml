@@ -110,11 +110,12 @@ hydra:
     hydra:
     - hydra.run.dir=results/stability/cmpx_stability
     - hydra.mode=RUN
-    task: []
+    task:
+    - nthread=1
   job:
     name: stability
     chdir: null
-    override_dirname: ''
+    override_dirname: nthread=1
     id: ???
     num: ???
     config_name: stability

@@ -1,0 +1,2 @@
+- learner=robust
+- nthread=1
