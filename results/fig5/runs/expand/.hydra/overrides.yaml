@@ -1,1 +1,2 @@
+- nthread=1
 - seed=0

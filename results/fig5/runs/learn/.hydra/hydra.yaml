@@ -111,11 +111,12 @@ hydra:
     - hydra.run.dir=results/fig5/runs/learn
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
   job:
     name: learn
     chdir: null
-    override_dirname: seed=0
+    override_dirname: nthread=1,seed=0
     id: ???
     num: ???
     config_name: learn
@@ -143,6 +144,7 @@ hydra:
     output_dir: /work/main/results/fig5/runs/learn
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

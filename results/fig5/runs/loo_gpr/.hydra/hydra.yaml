@@ -111,12 +111,13 @@ hydra:
     - hydra.run.dir=results/fig5/runs/loo_gpr
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
     - database.path=results/fig5/runs/learn/database.npz
   job:
     name: loo
     chdir: null
-    override_dirname: database.path=results/fig5/runs/learn/database.npz,seed=0
+    override_dirname: database.path=results/fig5/runs/learn/database.npz,nthread=1,seed=0
     id: ???
     num: ???
     config_name: loo
@@ -144,6 +145,7 @@ hydra:
     output_dir: /work/main/results/fig5/runs/loo_gpr
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -1,2 +1,3 @@
+- nthread=1
 - seed=0
 - database.path=results/fig5/runs/learn/database.npz

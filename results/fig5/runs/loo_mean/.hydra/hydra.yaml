@@ -111,13 +111,14 @@ hydra:
     - hydra.run.dir=results/fig5/runs/loo_mean
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
     - database.path=results/fig5/runs/learn/database.npz
     - database.generalizer=mean
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=mean,database.path=results/fig5/runs/learn/database.npz,seed=0
+    override_dirname: database.generalizer=mean,database.path=results/fig5/runs/learn/database.npz,nthread=1,seed=0
     id: ???
     num: ???
     config_name: loo
@@ -145,6 +146,7 @@ hydra:
     output_dir: /work/main/results/fig5/runs/loo_mean
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

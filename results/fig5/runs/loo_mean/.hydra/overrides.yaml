@@ -1,3 +1,4 @@
+- nthread=1
 - seed=0
 - database.path=results/fig5/runs/learn/database.npz
 - database.generalizer=mean
