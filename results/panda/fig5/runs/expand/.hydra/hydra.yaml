@@ -111,12 +111,13 @@ hydra:
     - hydra.run.dir=results/panda/fig5/runs/expand
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
     - experiment=panda
   job:
     name: expand
     chdir: null
-    override_dirname: experiment=panda,seed=0
+    override_dirname: experiment=panda,nthread=1,seed=0
     id: ???
     num: ???
     config_name: expand
@@ -130,7 +131,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/panda
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -141,9 +142,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/panda/results/panda/fig5/runs/expand
+    output_dir: /work/main/results/panda/fig5/runs/expand
     choices:
       experiment: panda
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -111,13 +111,14 @@ hydra:
     - hydra.run.dir=results/panda/fig5/runs/loo_gpr
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
     - experiment=panda
     - database.path=results/panda/fig5/runs/learn/database.npz
   job:
     name: loo
     chdir: null
-    override_dirname: database.path=results/panda/fig5/runs/learn/database.npz,experiment=panda,seed=0
+    override_dirname: database.path=results/panda/fig5/runs/learn/database.npz,experiment=panda,nthread=1,seed=0
     id: ???
     num: ???
     config_name: loo
@@ -131,7 +132,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/panda
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,9 +143,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/panda/results/panda/fig5/runs/loo_gpr
+    output_dir: /work/main/results/panda/fig5/runs/loo_gpr
     choices:
       experiment: panda
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

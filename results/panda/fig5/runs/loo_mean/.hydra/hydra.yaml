@@ -111,6 +111,7 @@ hydra:
     - hydra.run.dir=results/panda/fig5/runs/loo_mean
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
     - experiment=panda
     - database.path=results/panda/fig5/runs/learn/database.npz
@@ -118,7 +119,7 @@ hydra:
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=mean,database.path=results/panda/fig5/runs/learn/database.npz,experiment=panda,seed=0
+    override_dirname: database.generalizer=mean,database.path=results/panda/fig5/runs/learn/database.npz,experiment=panda,nthread=1,seed=0
     id: ???
     num: ???
     config_name: loo
@@ -132,7 +133,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/panda
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -143,9 +144,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/panda/results/panda/fig5/runs/loo_mean
+    output_dir: /work/main/results/panda/fig5/runs/loo_mean
     choices:
       experiment: panda
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

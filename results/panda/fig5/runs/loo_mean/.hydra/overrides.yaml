@@ -1,3 +1,4 @@
+- nthread=1
 - seed=0
 - experiment=panda
 - database.path=results/panda/fig5/runs/learn/database.npz

@@ -1,2 +1,3 @@
+- nthread=1
 - seed=0
 - learner=robust

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/robust/results/robust/fig5/runs/loo_gpr
+    dir: results/robust/fig5/runs/loo_gpr
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,16 +108,17 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/robust/results/robust/fig5/runs/loo_gpr
+    - hydra.run.dir=results/robust/fig5/runs/loo_gpr
     - hydra.mode=RUN
     task:
+    - nthread=1
     - seed=0
     - learner=robust
-    - database.path=/work/wt/robust/results/robust/fig5/runs/learn/database.npz
+    - database.path=results/robust/fig5/runs/learn/database.npz
   job:
     name: loo
     chdir: null
-    override_dirname: database.path=/work/wt/robust/results/robust/fig5/runs/learn/database.npz,learner=robust,seed=0
+    override_dirname: database.path=results/robust/fig5/runs/learn/database.npz,learner=robust,nthread=1,seed=0
     id: ???
     num: ???
     config_name: loo
@@ -131,7 +132,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/robust
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,9 +143,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/robust/results/robust/fig5/runs/loo_gpr
+    output_dir: /work/main/results/robust/fig5/runs/loo_gpr
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: robust

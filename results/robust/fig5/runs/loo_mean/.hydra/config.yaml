@@ -1,9 +1,10 @@
 seed: 0
-nthread: 0
+nthread: 1
 engine: auto
 resume: false
 robot:
   name: lwr4
+  module: cmpx.sim.lwr4
   joint_damping: 0.5
   frictionloss: 0.5
   armature: 0.1
@@ -30,7 +31,7 @@ learner:
   q_filter_cutoff: 14.6
   q_filter_order: 2
 database:
-  path: /work/wt/robust/results/robust/fig5/runs/learn/database.npz
+  path: results/robust/fig5/runs/learn/database.npz
   generalizer: mean
   lwr_bandwidth: 0.05
   gpr_restarts: 3
@@ -77,6 +78,7 @@ task:
   chamfer: 0.002
   peg_size: 0.02
   tool_mass: 1.5
+  tool_masses: null
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
@@ -88,6 +90,7 @@ task:
 log:
   rate_hz: 100.0
   mcap: true
+  scene: true
   progress: true
 noise:
   position_std: 5.0e-05
@@ -133,3 +136,24 @@ bench:
   steps: null
   naive_steps: 400
   repeats: 5
+render:
+  run: null
+  hole: 0
+  epoch: last
+  format: mp4
+  fps: 25.0
+  width: 640
+  height: 480
+  azimuth: 90.0
+  elevation: -10.0
+  distance: 0.9
+rl:
+  method: cmaes
+  init: zero
+  budget: 400
+  population: 16
+  sigma0: 1.0
+  stop_at_e_c: true
+  pibb_eliteness: 10.0
+  pibb_covariance_rate: 1.0
+  pibb_min_relative_variance: 0.01

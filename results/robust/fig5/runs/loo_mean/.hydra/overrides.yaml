@@ -1,4 +1,5 @@
+- nthread=1
 - seed=0
 - learner=robust
-- database.path=/work/wt/robust/results/robust/fig5/runs/learn/database.npz
+- database.path=results/robust/fig5/runs/learn/database.npz
 - database.generalizer=mean
