@@ -243,6 +243,34 @@ def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None =
     return [done[k] for k in selected_holes(setup)], db
 
 
+def leave_one_out_initial(setup: Setup, db: Database, instances: list[int]) -> np.ndarray:
+    """Protocol (b)'s initial TPs: for each instance the estimate (eq 23) of the
+    entries of ``db`` that are not at its own query (same hole and same tool mass).
+
+    Parameters
+    ----------
+    db : Database
+        Its queries are the setup's (:attr:`cmpx.learner.Setup.query_names`).
+    instances : list of int
+        Indices into the setup's instances.
+
+    Returns
+    -------
+    ndarray, shape (n, N, M)
+        The initial TPs [Nm]; zero where ``db`` holds no other entry.
+    """
+    from cmpx.database.generalize import estimate_initial
+
+    initial = zeros(setup, len(instances))
+    for i, k in enumerate(instances):
+        others = db.subset([j for j in range(len(db))
+                            if not np.allclose(db.queries[j], setup.queries[k])])
+        if len(others):
+            initial[i] = estimate_initial(others, setup.queries[k], generalizer(setup, others),
+                                          parts=("w_tau",)).w_tau
+    return initial
+
+
 def loo(setup: Setup, recorder: Recorder, db: Database,
         done: dict[int, HoleResult] | None = None) -> list[HoleResult]:
     """Protocol (b): each hole from the estimate (eq 23) of the other holes' TPs.
@@ -262,18 +290,10 @@ def loo(setup: Setup, recorder: Recorder, db: Database,
     list of HoleResult
         One per selected hole, in index order.
     """
-    from cmpx.database.generalize import estimate_initial
-
     done = dict(done or {})
     holes = [k for k in selected_holes(setup) if k not in done]
     name = setup.conf.database.generalizer
-    initial = zeros(setup, len(holes))
-    for i, k in enumerate(holes):
-        others = db.subset([j for j in range(len(db))
-                            if not np.allclose(db.queries[j], setup.queries[k])])
-        if len(others):
-            initial[i] = estimate_initial(others, setup.queries[k], generalizer(setup, others),
-                                          parts=("w_tau",)).w_tau
+    initial = leave_one_out_initial(setup, db, holes)
     new = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
                       on_epoch=lambda r: recorder.epoch("loo", r),
                       on_done=lambda r: recorder.hole_done("loo", r))

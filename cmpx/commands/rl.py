@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from cmpx import protocols
-from cmpx.commands.protocols import load_database
+from cmpx.commands.protocols import load_database, run_query_names
 from cmpx.config import CmpxConf
+from cmpx.database import Database
 from cmpx.learner import Setup
 from cmpx.output.atomic import fsync_dir
 from cmpx.output.tables import AppendCsv, write_csv_atomic
@@ -44,35 +45,28 @@ SUMMARY_COLUMNS = ("method", "init", "seed", "hole", "x", "y", "rollouts_to_e_c"
                    "converged", "rollouts", "failed")
 
 
-def initial_tps(setup: Setup, holes: list[int]) -> tuple[np.ndarray, str]:
+def initial_tps(setup: Setup, holes: list[int], db: Database | None) -> tuple[np.ndarray, str]:
     """The initial TPs (n, N, M) [Nm] of ``rl.init`` and their name for the tables.
 
-    ``zero``: zeros. ``database``: for each hole the estimate (eq 23) of
-    ``database.generalizer`` from the entries of ``database.path`` not at that
-    hole, as :func:`cmpx.protocols.loo` computes it.
+    ``zero`` (``db`` None): zeros. ``database``: for each instance the estimate
+    (eq 23) of ``database.generalizer`` from the entries of ``db`` not at its
+    own query, as protocol (b) computes it
+    (:func:`cmpx.protocols.leave_one_out_initial`).
     """
-    initial = protocols.zeros(setup, len(holes))
-    if setup.conf.rl.init == "zero":
-        return initial, "zero"
-    from cmpx.database.generalize import estimate_initial
-
-    db = load_database(setup.conf, setup.model.nu)
-    gen = protocols.generalizer(setup)
-    for i, k in enumerate(holes):
-        others = db.subset([j for j in range(len(db))
-                            if not np.allclose(db.queries[j], setup.holes[k])])
-        if len(others):
-            initial[i] = estimate_initial(others, setup.holes[k], gen).w_tau
-    return initial, setup.conf.database.generalizer
+    if db is None:
+        return protocols.zeros(setup, len(holes)), "zero"
+    return protocols.leave_one_out_initial(setup, db, holes), setup.conf.database.generalizer
 
 
 def run(conf: CmpxConf, out_dir: Path) -> None:
     """Run ``cmpx rl``: search, write the three files, print the table."""
     start = time.perf_counter()
     out_dir = Path(out_dir)
-    setup = Setup.from_conf(conf)
+    # The given database decides the query (x, y, and tool_mass when it has several).
+    given = load_database(conf) if conf.rl.init == "database" else None
+    setup = Setup.from_conf(conf, query_names=run_query_names(conf, given))
     holes = protocols.selected_holes(setup)
-    initial, init_name = initial_tps(setup, holes)
+    initial, init_name = initial_tps(setup, holes, given)
     rc = conf.rl
     base = {"method": rc.method, "init": init_name, "seed": conf.seed}
     _set_aside_earlier_run(out_dir)
@@ -98,7 +92,8 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
                      SUMMARY_COLUMNS)
     db = protocols.new_database(setup)
     for r in results:
-        db.add(setup.holes[r.hole], r.best_weights, setup.dmp_weights[r.hole], hole=r.hole,
+        db.add(setup.queries[r.hole], r.best_weights, setup.dmp_weights[r.hole],
+               hole=int(setup.hole_of[r.hole]), tool_mass=float(setup.tool_mass[r.hole]),
                rollouts=r.rollouts, rollouts_to_e_c=r.rollouts_to_e_c, best_e_p=r.best_e_p,
                converged=r.converged, protocol=f"rl-{rc.method}")
     db.save(out_dir / "database.npz")
