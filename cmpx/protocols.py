@@ -37,6 +37,20 @@ class Recorder(Protocol):
     def database(self, db: Database) -> None: ...
 
 
+class NullRecorder:
+    """A :class:`Recorder` that keeps nothing: for running a protocol from a
+    script or a notebook that only wants its return values."""
+
+    def epoch(self, protocol: str, report: EpochReport) -> None:
+        pass
+
+    def hole_done(self, protocol: str, result: HoleResult, order: int | None = None) -> None:
+        pass
+
+    def database(self, db: Database) -> None:
+        pass
+
+
 def selected_holes(setup: Setup) -> list[int]:
     """The instances to run: those of the holes ``task.only`` (default every hole
     of ``task.holes``), at every tool mass.

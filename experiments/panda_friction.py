@@ -57,22 +57,11 @@ class SigmoidSetup(Setup):
                                     frictionloss=np.zeros((len(holes), self.model.nv)))
 
 
-class Quiet:
-    def epoch(self, protocol, report):
-        pass
-
-    def hole_done(self, protocol, result, order=None):
-        pass
-
-    def database(self, db):
-        pass
-
-
 def run(name: str) -> tuple[np.ndarray, float]:
     """The e_p curves (holes, epochs) of one variant, and its e_c."""
     conf = compose_conf([*BASE, *VARIANTS[name]])
     setup = (SigmoidSetup if name == "sigmoid" else Setup).from_conf(conf)
-    results, _ = protocols.learn(setup, Quiet())
+    results, _ = protocols.learn(setup, protocols.NullRecorder())
     if any(r.failed for r in results):
         raise RuntimeError(f"{name}: a simulation failed")
     return np.array([r.e_p for r in results]), conf.learner.e_c

@@ -12,14 +12,6 @@ BASE = ["task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1", "log.mcap
         "learner.n_kernels=5"]
 
 
-class Quiet:
-    def epoch(self, protocol, report): ...
-
-    def hole_done(self, protocol, result, order=None): ...
-
-    def database(self, db): ...
-
-
 def setup_for(*overrides):
     from cmpx.analysis.compose import compose_conf
     from cmpx.learner import Setup
@@ -58,7 +50,7 @@ def test_uncertainty_picks_the_largest_gp_std_of_the_holes_left(smooth_learner):
     from cmpx.database.generalize import GPRGeneralizer
 
     setup = setup_for("task.order=uncertainty", "database.gpr_restarts=0")
-    results, db = protocols.expand(setup, Quiet())
+    results, db = protocols.expand(setup, protocols.NullRecorder())
     order = [r.hole for r in results]
     spanning = protocols.expansion_order(setup)
     assert sorted(order) == list(range(13)) and order != spanning

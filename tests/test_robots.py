@@ -19,17 +19,6 @@ REDUCED = ["task.only=[0,6,12]", "task.t_approach=0.5", "task.t_insert=0.4", "ta
            "log.mcap=false"]
 
 
-class Recorder:
-    def epoch(self, protocol, report):
-        pass
-
-    def hole_done(self, protocol, result, order=None):
-        pass
-
-    def database(self, db):
-        pass
-
-
 @pytest.mark.parametrize("robot", registered())
 def test_learn_loo_and_expand_on_every_robot(robot):
     from cmpx import protocols
@@ -38,18 +27,18 @@ def test_learn_loo_and_expand_on_every_robot(robot):
 
     setup = Setup.from_conf(compose_conf([f"robot={robot}", *REDUCED]))
     assert setup.conf.robot.name == robot
-    learned, db = protocols.learn(setup, Recorder())
+    learned, db = protocols.learn(setup, protocols.NullRecorder())
     assert [r.hole for r in learned] == [0, 6, 12]
     assert all(r.converged for r in learned), [r.epochs for r in learned]
     assert max(r.epochs for r in learned) > 1  # something was learned
     assert all(r.e_p[-1] < r.e_p[0] for r in learned if r.epochs > 1)
     assert len(db) == 3
-    left_out = protocols.loo(setup, Recorder(), db)
+    left_out = protocols.loo(setup, protocols.NullRecorder(), db)
     assert all(r.converged for r in left_out)
     # at the centre hole, interpolated between the other two, the estimate of their
     # TPs starts closer than a zero TP
     assert left_out[1].hole == 6 and left_out[1].e_p[0] < learned[1].e_p[0]
-    expanded, db_c = protocols.expand(setup, Recorder())
+    expanded, db_c = protocols.expand(setup, protocols.NullRecorder())
     assert all(r.converged for r in expanded) and len(db_c) == 3
     assert db_c.w_tau.shape == (3, setup.conf.learner.n_kernels, setup.model.nu)
     assert np.all(np.isfinite(db_c.w_tau))
