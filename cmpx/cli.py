@@ -303,8 +303,10 @@ def check_inputs(command: str, conf) -> None:
     Raises
     ------
     BadInput
-        ``collide.hole`` out of range, a selected hole the arm cannot reach, or
-        ``rl.init=database`` without ``database.path``.
+        ``collide.hole`` out of range, a selected hole the arm cannot reach, a
+        duration of ``task.durations`` too short for the motors' torque limits
+        (:mod:`cmpx.tasks.torque_demand`), or ``rl.init=database`` without
+        ``database.path``.
     cmpx.commands.InputError
         The database ``loo``, ``expand`` (or ``rl`` from a database) would
         read cannot be read, or its queries do not cover the task's;
@@ -336,6 +338,15 @@ def check_inputs(command: str, conf) -> None:
         k, reason = bad[0]
         more = f" (and {len(bad) - 1} more: {[b[0] for b in bad[1:]]})" if len(bad) > 1 else ""
         raise BadInput(f"task.holes[{k}] {reason}{more}")
+    if conf.task.durations is not None:
+        if command == "rl" and len(conf.task.durations) > 1:
+            raise BadInput(f"task.durations={conf.task.durations}: cmpx rl runs one duration; "
+                           "give one, or null for the nominal")
+        from cmpx.tasks.torque_demand import too_fast
+
+        fast = too_fast(conf)  # inverse dynamics along each hole's path
+        if fast is not None:
+            raise BadInput(fast)
     if command == "rl" and conf.rl.init == "database" and conf.database.path is None:
         raise BadInput("rl.init=database: no database given (database.path=<a database.npz>)")
     if conf.database.path is not None and (

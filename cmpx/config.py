@@ -261,6 +261,7 @@ class TaskConf:
     t_approach: float = MISSING
     t_insert: float = MISSING
     t_hold: float = MISSING
+    durations: list[float] | None = MISSING
     dmp: DmpConf = MISSING
 
     @property
@@ -269,6 +270,18 @@ class TaskConf:
         ``[tool_mass]`` when it is null."""
         return [float(m) for m in self.tool_masses] if self.tool_masses is not None \
             else [float(self.tool_mass)]
+
+    @property
+    def nominal_duration(self) -> float:
+        """The demonstrated movement's total [s]: ``t_approach + t_insert + t_hold``."""
+        return float(self.t_approach + self.t_insert + self.t_hold)
+
+    @property
+    def duration_list(self) -> list[float]:
+        """The movement durations of the task's instances [s]: ``durations``, or
+        the nominal one (:attr:`nominal_duration`) when it is null."""
+        return [float(d) for d in self.durations] if self.durations is not None \
+            else [self.nominal_duration]
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range (the dmp too)."""
@@ -310,6 +323,16 @@ class TaskConf:
             if len(set(self.tool_masses)) != len(self.tool_masses):
                 raise ConfigError(f"{prefix}tool_masses",
                                   f"lists a mass twice: {self.tool_masses}")
+        if self.durations is not None:
+            if not self.durations:
+                raise ConfigError(f"{prefix}durations", "is empty: give at least one duration "
+                                  "[s], or null for the nominal t_approach + t_insert + t_hold")
+            for k, d in enumerate(self.durations):
+                if not (math.isfinite(d) and d > 0):
+                    raise ConfigError(f"{prefix}durations[{k}]", f"must be > 0 s, got {d}")
+            if len(set(self.durations)) != len(self.durations):
+                raise ConfigError(f"{prefix}durations",
+                                  f"lists a duration twice: {self.durations}")
         if self.insertion_depth > self.hole_depth:
             raise ConfigError(
                 f"{prefix}insertion_depth",

@@ -92,7 +92,7 @@ class EpochReport:
     converged : ndarray of bool, shape (B,)
         Which of them met e_c for the first time this epoch.
     duration : float
-        [s] of one execution.
+        [s] of one execution (the batch shares one duration).
     learned : dict of int to ndarray (N, M)
         hole -> the TP of each that converged this epoch (so a database can
         take them at once).
@@ -117,7 +117,9 @@ class Setup:
     conf: CmpxConf
     model: mujoco.MjModel
     holes: np.ndarray  # (I, 2) [m], the hole position of every task instance
-    reference: Reference  # (I, T, 3)
+    # (I, T, 3): every instance at the first of task.duration_list (with one
+    # duration, the reference of every instance); see reference_for
+    reference: Reference
     gains: ImpedanceGains
     learning: LearningGains
     log_stride: int
@@ -125,11 +127,16 @@ class Setup:
     friction: np.ndarray  # (n,) [Nm], this seed's joint friction loss
     nthread: int = 0
     engine: str = "auto"  # the loop implementation, see cmpx.execution.execute
-    # The task instances, holes x tool masses: instance i = m * H + h is hole h of
-    # task.holes with the m-th of task.masses; with one mass, instance i is hole i.
+    # The task instances, holes x tool masses x durations: instance
+    # i = (d * M + m) * H + h is hole h of task.holes with the m-th of the M
+    # task.masses and the d-th of task.duration_list; with one mass and one
+    # duration, instance i is hole i.
     hole_of: np.ndarray | None = None  # (I,) int, index into task.holes
     tool_mass: np.ndarray | None = None  # (I,) [kg]
+    duration: np.ndarray | None = None  # (I,) [s], the movement's total
     query_names: tuple[str, ...] = ("x", "y")  # the database query c of each instance
+    # duration [s] -> the reference of every hole of task.holes at it (H, T_d, 3)
+    references: dict = field(default_factory=dict, repr=False)
     _inertia: dict = field(default_factory=dict, repr=False)  # tool inertia by mass
 
     def __post_init__(self) -> None:
@@ -138,22 +145,57 @@ class Setup:
             self.hole_of = np.arange(n)
         if self.tool_mass is None:
             self.tool_mass = np.full(n, float(self.conf.task.tool_mass))
+        if self.duration is None:
+            self.duration = np.full(n, self.conf.task.nominal_duration)
 
-    def instance_of(self, hole: int, tool_mass: float | None = None) -> int:
+    def instance_of(self, hole: int, tool_mass: float | None = None,
+                    duration: float | None = None) -> int:
         """The instance of hole ``hole`` (index into task.holes) at ``tool_mass`` [kg]
-        (None: the first mass), e.g. to read back a run's tables."""
-        match = (self.hole_of == hole) & (self.tool_mass == (
-            self.tool_mass[0] if tool_mass is None else tool_mass))
+        and ``duration`` [s] (None: the first of each), e.g. to read back a run's
+        tables."""
+        match = ((self.hole_of == hole)
+                 & (self.tool_mass == (self.tool_mass[0] if tool_mass is None else tool_mass))
+                 & (self.duration == (self.duration[0] if duration is None else duration)))
         if not match.any():
-            raise KeyError(f"no instance of hole {hole} at tool mass {tool_mass} kg")
+            raise KeyError(f"no instance of hole {hole} at tool mass {tool_mass} kg, "
+                           f"duration {duration} s")
         return int(np.flatnonzero(match)[0])
 
     @property
     def queries(self) -> np.ndarray:
         """The database query c (eq 23) of every instance, (I, Dc): (x, y) [m],
-        then ``tool_mass`` [kg] when :attr:`query_names` has it."""
-        columns = {"x": self.holes[:, 0], "y": self.holes[:, 1], "tool_mass": self.tool_mass}
+        then ``tool_mass`` [kg] and ``duration`` [s] when :attr:`query_names` has
+        them."""
+        columns = {"x": self.holes[:, 0], "y": self.holes[:, 1], "tool_mass": self.tool_mass,
+                   "duration": self.duration}
         return np.column_stack([columns[name] for name in self.query_names])
+
+    def reference_for(self, instances) -> Reference:
+        """The desired motion of these instances (indices into :attr:`holes`), which
+        must share one duration: (n, T, 3), T that duration's steps."""
+        instances = np.asarray(instances, dtype=int)
+        durations = set(self.duration[instances].tolist())
+        if len(durations) > 1:
+            raise ValueError(f"one batch runs one duration, got {sorted(durations)} s")
+        if not self.references:  # one duration: the instances' own reference
+            return self.reference.take(instances)
+        (d,) = durations if durations else (float(self.duration[0]),)
+        return self.references[d].take(self.hole_of[instances])
+
+    def e_c_of(self, instances=None) -> np.ndarray:
+        """The threshold on e_p (eq 21) of each instance, (n,): ``learner.e_c``
+        times the instance's steps I over the nominal duration's I_0.
+
+        e_p sums the tracking error over the I steps of an execution, so the
+        same tracking at another duration sums to I / I_0 times as much; the
+        scaled threshold asks for the same mean tracking error at every
+        duration. At the nominal duration the factor is exactly 1.
+        """
+        instances = np.arange(len(self.holes)) if instances is None else np.asarray(instances)
+        dt = self.conf.robot.timestep
+        nominal = steps_of(self.conf.task.nominal_duration, dt)
+        steps = np.array([steps_of(float(d), dt) for d in self.duration[instances]])
+        return self.conf.learner.e_c * (steps / nominal)
 
     @classmethod
     def from_conf(cls, conf: CmpxConf, query_names: tuple[str, ...] | None = None) -> Setup:
@@ -168,10 +210,19 @@ class Setup:
         """
         holes = np.asarray(conf.task.holes, dtype=float)
         masses = conf.task.masses
+        durations = conf.task.duration_list
         dt = conf.robot.timestep
-        reference, dmp = hole_reference(conf.task, holes, dt)
-        hole_of = np.tile(np.arange(len(holes)), len(masses))
-        tool_mass = np.repeat(np.asarray(masses, dtype=float), len(holes))
+        H, M = len(holes), len(masses)
+        hole_of = np.tile(np.arange(H), M * len(durations))
+        tool_mass = np.tile(np.repeat(np.asarray(masses, dtype=float), H), len(durations))
+        duration = np.repeat(np.asarray(durations, dtype=float), H * M)
+        references = {}
+        if conf.task.durations is None:
+            reference, dmp = hole_reference(conf.task, holes, dt)
+        else:
+            for d in durations:
+                references[d], dmp = hole_reference(conf.task, holes, dt, duration=d)
+            reference = references[durations[0]]
         stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
         # The scene is compiled at the first mass; each simulation of a batch
         # gets its own instance's mass (cmpx.sim.batch.SceneBatch).
@@ -182,13 +233,17 @@ class Setup:
         spread = conf.noise.friction_spread
         draw = np.random.default_rng([conf.seed, _FRICTION_STREAM]).standard_normal(model.nv)
         friction = model.dof_frictionloss * np.maximum(0.0, 1.0 + spread * draw)
+        # The DMP's weights (w_q of eq 22) are the same at every duration: its
+        # time constant, not its shape, changes.
         return cls(conf=conf, model=model, holes=holes[hole_of],
-                   reference=reference.take(hole_of), gains=impedance_gains(conf.controller),
+                   reference=reference.take(hole_of),
+                   gains=impedance_gains(conf.controller),
                    dmp_weights=np.array(dmp.weights_)[hole_of], friction=friction,
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t),
                    log_stride=stride, nthread=conf.nthread, engine=conf.engine,
-                   hole_of=hole_of, tool_mass=tool_mass,
-                   query_names=tuple(query_names or task_query_names(conf)))
+                   hole_of=hole_of, tool_mass=tool_mass, duration=duration,
+                   query_names=tuple(query_names or task_query_names(conf)),
+                   references=references)
 
     def sensor_noise(self, holes: list[int], epoch: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Position and velocity noise (T, B, 3) for these holes in this epoch, each
@@ -196,7 +251,7 @@ class Setup:
         nc = self.conf.noise
         if nc.position_std == 0 and nc.velocity_std == 0:
             return None
-        T = self.reference.n_steps
+        T = self.reference_for(holes).n_steps
         # Seeded by the hole, not the instance: a hole's noise is the same at every mass.
         draws = [np.random.default_rng([self.conf.seed, int(self.hole_of[h]), epoch])
                  .standard_normal((2, T, 3)) for h in holes]
@@ -229,38 +284,52 @@ class Setup:
         """The tool mass [kg] :attr:`model` was compiled with (the first of task.masses)."""
         return self.conf.task.masses[0]
 
-    def torque_primitive(self, batch_size: int) -> TorquePrimitive:
+    def torque_primitive(self, batch_size: int, reference: Reference | None = None
+                         ) -> TorquePrimitive:
+        """``batch_size`` zero TPs (eq 12) over ``reference``'s phase (default
+        :attr:`reference`'s): its final phase is the TP's ``s_eps``."""
         lc = self.conf.learner
+        reference = self.reference if reference is None else reference
         return TorquePrimitive(n_kernels=lc.n_kernels, n_joints=self.model.nu,
                                batch_size=batch_size, alpha_s=self.conf.task.dmp.alpha_s,
                                width=lc.kernel_width, forgetting=lc.forgetting,
-                               s_eps=float(self.reference.s[-1]),
+                               s_eps=float(reference.s[-1]),
                                max_covariance=lc.max_covariance)
 
-    def q_filter(self) -> QFilter | None:
-        """The between-epoch Q-filter of the robust law (:mod:`cmpx.qfilter`) on this
-        run's time grid, or None for the paper's law (``learner.q_filter_cutoff`` null)."""
+    def q_filter(self, reference: Reference | None = None) -> QFilter | None:
+        """The between-epoch Q-filter of the robust law (:mod:`cmpx.qfilter`) on the
+        time grid of ``reference`` (default :attr:`reference`), or None for the
+        paper's law (``learner.q_filter_cutoff`` null)."""
         lc = self.conf.learner
         if lc.q_filter_cutoff is None:
             return None
-        features = self.torque_primitive(1).kernels.normalized(self.reference.s)
+        reference = self.reference if reference is None else reference
+        features = self.torque_primitive(1, reference).kernels.normalized(reference.s)
         return QFilter(cutoff=lc.q_filter_cutoff, order=lc.q_filter_order,
                        dt=self.conf.robot.timestep, features=np.asarray(features))
 
 
 def task_query_names(conf: CmpxConf) -> tuple[str, ...]:
     """The database query of the task alone: (x, y), plus ``tool_mass`` when
-    ``task.masses`` has more than one value.
+    ``task.masses`` has more than one value, plus ``duration`` when
+    ``task.duration_list`` has.
 
     Returns
     -------
     tuple of str
     """
-    return ("x", "y") + (("tool_mass",) if len(conf.task.masses) > 1 else ())
+    return (("x", "y") + (("tool_mass",) if len(conf.task.masses) > 1 else ())
+            + (("duration",) if len(conf.task.duration_list) > 1 else ()))
 
 
 #: Units of the query's components, stored in the database header.
-QUERY_UNITS = {"x": "m", "y": "m", "tool_mass": "kg"}
+QUERY_UNITS = {"x": "m", "y": "m", "tool_mass": "kg", "duration": "s"}
+
+
+def steps_of(duration: float, dt: float) -> int:
+    """I, the steps of one execution of a ``duration`` [s] movement at step ``dt``
+    [s] (the DMP's rollout, both ends included)."""
+    return int(round(duration / dt)) + 1
 
 
 def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,
@@ -309,6 +378,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     per_hole = [np.ndim(g) > 0 for g in (learning.alpha_t, learning.beta_t)]
     weights = np.array(initial, dtype=float, copy=True)
     covariance = np.ones_like(weights)
+    e_c = setup.e_c_of(holes) if n else np.zeros(0)
     e_p: list[list[float]] = [[] for _ in range(n)]
     first_converged = [0] * n
     learned = [None] * n  # weights when e_c was first met
@@ -316,45 +386,19 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     results: list[HoleResult | None] = [None] * n
     active = list(range(n))
     limit = lc.max_epochs
-    q_filter = setup.q_filter()
+    q_filters: dict[float, QFilter | None] = {}
     epoch = 0
     while active:
         epoch += 1
-        idx = np.array(active)
-        batch_holes = [holes[k] for k in active]
-        sim = setup.scene_batch(batch_holes)
-        tp = setup.torque_primitive(len(active))
-        tp.weights = weights[idx]
-        if not lc.reset_covariance:
-            tp.covariance = covariance[idx]
-        ref = setup.reference.take(batch_holes)
-        gains = LearningGains(*(np.asarray(g)[idx] if split else g
-                                for g, split in zip((learning.alpha_t, learning.beta_t),
-                                                    per_hole, strict=True)))
-        ex = execute(sim, ref, setup.gains, tp, gains, setup.log_stride,
-                     noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
-        # The robust law: the next epoch starts from the filtered TP, u_{i+1} = F[u_i].
-        weights[idx] = tp.weights if q_filter is None else q_filter.apply(tp.weights)
-        covariance[idx] = tp.covariance
-        now_converged = np.zeros(len(active), dtype=bool)
-        for b, k in enumerate(active):
-            e_p[k].append(float(ex.e_p[b]))
-            if ex.failed[b]:
-                failed[k], reasons[k] = True, ex.reason[b]
-            elif not first_converged[k]:
-                count, met = epochs_to_threshold(e_p[k], lc.e_c)
-                if met:
-                    first_converged[k] = int(count)
-                    learned[k] = weights[k].copy()
-                    now_converged[b] = True
-        if on_epoch is not None:
-            on_epoch(EpochReport(holes=np.array([holes[k] for k in active]),
-                                 epochs=np.full(len(active), epoch), execution=ex,
-                                 converged=now_converged,
-                                 duration=float(setup.reference.t[-1]),
-                                 learned={holes[k]: learned[k] for b, k in enumerate(active)
-                                          if now_converged[b]},
-                                 index=idx))
+        # One lockstep batch per duration (their executions have different
+        # numbers of steps), in the order of the instances' first appearance.
+        groups: dict[float, list[int]] = {}
+        for k in active:
+            groups.setdefault(float(setup.duration[holes[k]]), []).append(k)
+        for duration, members in groups.items():
+            _epoch_of(setup, holes, members, epoch, duration, weights, covariance, learning,
+                      per_hole, e_c, e_p, first_converged, learned, failed, reasons, q_filters,
+                      on_epoch)
         still = []
         for k in active:
             stop = failed[k] or epoch >= limit or (lc.stop_at_e_c and bool(first_converged[k]))
@@ -364,7 +408,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
             curve = np.array(e_p[k])
             if failed[k]:
                 curve[-1] = np.nan  # a failed execution never meets e_c
-            count, ok = epochs_to_threshold(curve, lc.e_c)
+            count, ok = epochs_to_threshold(curve, e_c[k])
             results[k] = HoleResult(
                 hole=holes[k], epochs=int(count), converged=bool(ok),
                 e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
@@ -373,3 +417,48 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
                 on_done(results[k])
         active = still
     return results  # every entry is set: a hole leaves `active` only when finished
+
+
+def _epoch_of(setup: Setup, holes, active, epoch, duration, weights, covariance, learning,
+              per_hole, e_c, e_p, first_converged, learned, failed, reasons, q_filters,
+              on_epoch) -> None:
+    """One epoch of the instances ``active`` (positions in ``holes``) that share one
+    ``duration``, in one batch; updates :func:`learn_holes`' state in place."""
+    lc = setup.conf.learner
+    idx = np.array(active)
+    batch_holes = [holes[k] for k in active]
+    ref = setup.reference_for(batch_holes)
+    if duration not in q_filters:
+        q_filters[duration] = setup.q_filter(ref)
+    q_filter = q_filters[duration]
+    sim = setup.scene_batch(batch_holes)
+    tp = setup.torque_primitive(len(active), ref)
+    tp.weights = weights[idx]
+    if not lc.reset_covariance:
+        tp.covariance = covariance[idx]
+    gains = LearningGains(*(np.asarray(g)[idx] if split else g
+                            for g, split in zip((learning.alpha_t, learning.beta_t),
+                                                per_hole, strict=True)))
+    ex = execute(sim, ref, setup.gains, tp, gains, setup.log_stride,
+                 noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
+    # The robust law: the next epoch starts from the filtered TP, u_{i+1} = F[u_i].
+    weights[idx] = tp.weights if q_filter is None else q_filter.apply(tp.weights)
+    covariance[idx] = tp.covariance
+    now_converged = np.zeros(len(active), dtype=bool)
+    for b, k in enumerate(active):
+        e_p[k].append(float(ex.e_p[b]))
+        if ex.failed[b]:
+            failed[k], reasons[k] = True, ex.reason[b]
+        elif not first_converged[k]:
+            count, met = epochs_to_threshold(e_p[k], e_c[k])
+            if met:
+                first_converged[k] = int(count)
+                learned[k] = weights[k].copy()
+                now_converged[b] = True
+    if on_epoch is not None:
+        on_epoch(EpochReport(holes=np.array(batch_holes),
+                             epochs=np.full(len(active), epoch), execution=ex,
+                             converged=now_converged, duration=float(ref.t[-1]),
+                             learned={holes[k]: learned[k] for b, k in enumerate(active)
+                                      if now_converged[b]},
+                             index=idx))

@@ -169,13 +169,22 @@ def add_entry(setup: Setup, db: Database, instance: int, weights: np.ndarray, ep
     """Add one instance's learned TP (N, M) [Nm] to ``db`` at its query (eq 22)."""
     db.add(setup.queries[instance], weights, setup.dmp_weights[instance],
            hole=int(setup.hole_of[instance]), tool_mass=float(setup.tool_mass[instance]),
-           epochs=int(epochs), protocol=protocol)
+           **_duration_meta(setup, instance), epochs=int(epochs), protocol=protocol)
+
+
+def _duration_meta(setup: Setup, instance: int) -> dict:
+    """An entry's duration [s], recorded when the task has set ``task.durations``
+    (a database of the defaults keeps the entries it always had)."""
+    if setup.conf.task.durations is None:
+        return {}
+    return {"duration": float(setup.duration[instance])}
 
 
 def query_scale(setup: Setup, db: Database) -> np.ndarray | None:
     """How the generalizers scale each query component, (Dc,), or None for (x, y).
 
-    The positions stay in metres; every other component (``tool_mass``) is
+    The positions stay in metres; every other component (``tool_mass``,
+    ``duration``) is
     divided by the ratio of its spread over the database to the positions'
     mean spread, so that it spans the layout's extent in metres and the GP's
     length-scale bounds and the LWR bandwidth, set for metres, fit it too.

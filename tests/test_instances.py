@@ -233,7 +233,7 @@ def test_resume_reads_back_each_instance_by_hole_and_mass():
                             {**row, "tool_mass": "0.5", "epoch": "1", "e_p": "3.0"},
                             {**row, "tool_mass": "1.5", "epoch": "1", "e_p": "5.0"}],
                     database=db)
-    done = prev.results("learn", 2, 1, instance_of=lambda h, m: {0.5: 0, 2.5: 13}[m] + h)
+    done = prev.results("learn", 2, 1, instance_of=lambda h, m, d=None: {0.5: 0, 2.5: 13}[m] + h)
     assert sorted(done) == [0, 13]
     assert done[13].e_p == [7.0] and done[13].weights[0, 0] == 2.0
     assert done[0].e_p == [3.0] and done[0].weights[0, 0] == 1.0

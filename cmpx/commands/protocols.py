@@ -47,7 +47,7 @@ def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ..
     if db is None or (len(db) == 0 and db.query_names is None):
         return task
     have = db.query_names
-    if have is None or not set(task) <= set(have) or not set(have) <= {"x", "y", "tool_mass"}:
+    if have is None or not set(task) <= set(have) or not set(have) <= {"x", "y", "tool_mass", "duration"}:
         shown = "unnamed" if have is None else f"({', '.join(have)})"
         raise InputError(f"database.path: {conf.database.path}: its queries are {shown}, "
                          f"the task's are ({', '.join(task)}); learn a database over the "
@@ -89,7 +89,8 @@ def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
     db = previous.database if previous is not None else None
     tables: dict[str, list[HoleResult]] = {}
     with RunRecorder(out_dir, conf, setup.holes, previous, hole_of=setup.hole_of,
-                     tool_mass=setup.tool_mass) as recorder:
+                     tool_mass=setup.tool_mass, duration=setup.duration,
+                     e_c=setup.e_c_of()) as recorder:
         if protocol == "learn":
             tables["learn"], _ = protocols.learn(setup, recorder, done("learn"), db)
         elif protocol == "loo":
@@ -127,6 +128,7 @@ def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf,
     """Epochs per hole and their mean +- standard error, as the paper's Fig. 5 reports
     (with each instance's tool mass when the task has several)."""
     several = setup is not None and len(set(setup.tool_mass.tolist())) > 1
+    timed = setup is not None and len(set(setup.duration.tolist())) > 1
     epochs = np.array([r.epochs for r in results], dtype=float)
     n = len(epochs)
     sem = epochs.std(ddof=1) / np.sqrt(n) if n > 1 else 0.0
@@ -134,11 +136,13 @@ def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf,
              f"{epochs.mean():.2f} +- {sem:.2f} epochs over {n} holes, "
              f"{sum(r.converged for r in results)}/{n} converged",
              "  hole       x       y" + ("  mass kg" if several else "")
+             + ("  dur s" if timed else "")
              + "  epochs  converged  initial   e_p first -> last"]
     for r in results:
         h = r.hole if setup is None else int(setup.hole_of[r.hole])
         x, y = conf.task.holes[h]
         mass = f"  {setup.tool_mass[r.hole]:7.2f}" if several else ""
+        mass += f"  {setup.duration[r.hole]:5.2f}" if timed else ""
         lines.append(f"  {h:4d}  {x:6.3f}  {y:6.3f}{mass}  "
                      f"{r.epochs:6d}  {'yes' if r.converged else 'NO':>9}  {r.initial:<7}  "
                      f"{r.e_p[0]:8.2f} -> {r.e_p[-1]:.2f}")

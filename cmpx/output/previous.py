@@ -30,6 +30,16 @@ def _mass(row: dict[str, str]) -> float | None:
     return float(text) if text else None
 
 
+def _duration(row: dict[str, str]) -> float | None:
+    """A row's movement duration [s]; None in the tables of an older cmpx."""
+    text = row.get("duration") or ""
+    return float(text) if text else None
+
+
+def _instance_key(row: dict[str, str]) -> tuple:
+    return row["protocol"], row["hole"], _mass(row), _duration(row)
+
+
 @dataclass
 class Previous:
     summary: list[dict[str, str]] = field(default_factory=list)
@@ -58,9 +68,10 @@ class Previous:
 
         Parameters
         ----------
-        instance_of : callable (hole, tool_mass or None) -> int, optional
+        instance_of : callable (hole, tool_mass or None, duration or None) -> int, optional
             The run's instance index of a hole of ``task.holes`` at a tool mass
-            [kg] (:meth:`cmpx.learner.Setup.instance_of`); default the hole.
+            [kg] and a duration [s] (:meth:`cmpx.learner.Setup.instance_of`);
+            default the hole.
 
         Returns
         -------
@@ -71,19 +82,20 @@ class Previous:
         for row in self.summary:
             if row["protocol"] != protocol:
                 continue
-            hole, mass = int(row["hole"]), _mass(row)
+            hole, mass, duration = int(row["hole"]), _mass(row), _duration(row)
             e_p = [float(r["e_p"]) for r in sorted(
                 (r for r in self.epochs if r["protocol"] == protocol and int(r["hole"]) == hole
-                 and _mass(r) == mass),
+                 and _mass(r) == mass and _duration(r) == duration),
                 key=lambda r: int(r["epoch"]))]
             converged = _bool(row["converged"])
             weights = np.zeros((n_kernels, n_dofs))
             if converged and self.database is not None:
                 for k, meta in enumerate(self.database.entry_meta):
                     if (meta.get("hole") == hole and meta.get("protocol") == protocol
-                            and (mass is None or meta.get("tool_mass") in (None, mass))):
+                            and (mass is None or meta.get("tool_mass") in (None, mass))
+                            and (duration is None or meta.get("duration") in (None, duration))):
                         weights = self.database.w_tau[k].copy()
-            instance = hole if instance_of is None else instance_of(hole, mass)
+            instance = hole if instance_of is None else instance_of(hole, mass, duration)
             out[instance] = HoleResult(hole=instance, epochs=int(row["epochs"]),
                                        converged=converged, e_p=e_p, weights=weights,
                                        initial=row["initial"], failed=_bool(row["failed"]),
@@ -92,8 +104,8 @@ class Previous:
 
     def kept_epoch_rows(self) -> list[dict[str, str]]:
         """The epochs.csv rows of finished holes (the rest will be redone)."""
-        done = {(r["protocol"], r["hole"], _mass(r)) for r in self.summary}
+        done = {_instance_key(r) for r in self.summary}
         # a column an older cmpx did not write stays empty
         blank = dict.fromkeys(EPOCH_COLUMNS, "")
         return [{**blank, **r} for r in self.epochs
-                if (r["protocol"], r["hole"], _mass(r)) in done]
+                if _instance_key(r) in done]

@@ -85,7 +85,7 @@ class RunRecorder:
     """Writes a protocol run's outputs into ``out_dir`` (see the module doc)."""
 
     def __init__(self, out_dir: Path, conf: CmpxConf, holes, previous: Previous | None = None,
-                 hole_of=None, tool_mass=None):
+                 hole_of=None, tool_mass=None, duration=None, e_c=None):
         """
         Parameters
         ----------
@@ -100,6 +100,12 @@ class RunRecorder:
             Each instance's index into ``task.holes``; default the identity.
         tool_mass : array_like, shape (I,), optional
             Each instance's tool mass [kg]; default ``task.tool_mass``.
+        duration : array_like, shape (I,), optional
+            Each instance's movement duration [s]; default the nominal
+            ``t_approach + t_insert + t_hold``.
+        e_c : array_like, shape (I,), optional
+            Each instance's threshold on e_p (:meth:`cmpx.learner.Setup.e_c_of`);
+            default ``learner.e_c``.
         """
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -109,9 +115,11 @@ class RunRecorder:
         self.hole_of = list(range(n)) if hole_of is None else [int(h) for h in hole_of]
         self.tool_mass = ([float(conf.task.tool_mass)] * n if tool_mass is None
                           else [float(m) for m in tool_mass])
-        t = conf.task
-        # The movement's nominal total [s]: approach, insertion and hold.
-        self.duration = float(t.t_approach + t.t_insert + t.t_hold)
+        # The movement's total [s] (approach, insertion and hold) and the
+        # threshold on e_p, per instance.
+        self.duration = ([conf.task.nominal_duration] * n if duration is None
+                         else [float(d) for d in duration])
+        self.e_c = [float(conf.learner.e_c)] * n if e_c is None else [float(e) for e in e_c]
         self.summary: list[dict[str, Any]] = []
         mcap_name = "run.mcap"
         if previous is None:
@@ -141,13 +149,14 @@ class RunRecorder:
         self.started = time.perf_counter()
 
     def epoch(self, protocol: str, report: EpochReport) -> None:
-        ex, e_c = report.execution, self.conf.learner.e_c
+        ex = report.execution
         rows = []
         for b, hole in enumerate(report.holes):
+            e_c = self.e_c[hole]
             rows.append({
                 "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[hole],
                 "x": float(self.holes[hole][0]), "y": float(self.holes[hole][1]),
-                "tool_mass": self.tool_mass[hole], "duration": self.duration,
+                "tool_mass": self.tool_mass[hole], "duration": self.duration[hole],
                 "epoch": int(report.epochs[b]), "e_p": float(ex.e_p[b]), "e_c": e_c,
                 "converged": bool(ex.e_p[b] <= e_c and not ex.failed[b]),
                 "mean_error_mm": float(ex.mean_error[b] * 1e3),
@@ -171,7 +180,7 @@ class RunRecorder:
         self.progress.show(
             f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "
             f"{int(report.converged.sum())} converged, {learning} still learning; "
-            f"mean e_p {ex.e_p.mean():.2f} (e_c {e_c:g})")
+            f"mean e_p {ex.e_p.mean():.2f} (e_c {self.conf.learner.e_c:g})")
         for row in rows:
             log.debug("%s hole %d epoch %d: e_p %.3f", protocol, row["hole"], row["epoch"],
                       row["e_p"])
@@ -180,14 +189,14 @@ class RunRecorder:
         self.summary.append({
             "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[r.hole],
             "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
-            "tool_mass": self.tool_mass[r.hole], "duration": self.duration,
+            "tool_mass": self.tool_mass[r.hole], "duration": self.duration[r.hole],
             "order": "" if order is None else order, "epochs": r.epochs,
             "converged": r.converged, "initial": r.initial, "e_p_first": r.e_p[0],
             "e_p_last": r.e_p[-1], "failed": r.failed, "reason": r.reason,
         })
         write_csv_atomic(self.out_dir / "summary.csv", self.summary, SUMMARY_COLUMNS)
-        log.info("%s: hole %d (%g kg) %s after %d epoch(s) (initial TP: %s)", protocol,
-                 self.hole_of[r.hole], self.tool_mass[r.hole],
+        log.info("%s: hole %d (%g kg, %g s) %s after %d epoch(s) (initial TP: %s)", protocol,
+                 self.hole_of[r.hole], self.tool_mass[r.hole], self.duration[r.hole],
                  "converged" if r.converged else "NOT converged", r.epochs, r.initial)
 
     def database(self, db: Database) -> None:

@@ -125,12 +125,20 @@ def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndar
 
 
 def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
-                   fit_method: str = "lstsq") -> tuple[Reference, DMP]:
+                   fit_method: str = "lstsq",
+                   duration: float | None = None) -> tuple[Reference, DMP]:
     """Fit one position DMP per hole (eqs 2-4) to its demonstration and integrate it.
 
     The batch least-squares fit is used by default: the insertion needs the
     desired path straight over the hole to a fraction of the 0.5 mm
     clearance, which it meets (the per-kernel LWR fit bends it by ~1 mm).
+
+    At another ``duration`` the same DMP is integrated with its time
+    constant scaled (tau of eqs 2-3 and the phase of eq 6): the same path in
+    space, approach, insertion and hold all faster or slower by
+    ``duration / task.nominal_duration``, and the phase runs from 1 to the
+    same final value, so that a torque primitive over it (eq 12) keeps its
+    kernels on the same parts of the movement.
 
     Parameters
     ----------
@@ -142,20 +150,32 @@ def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
         Time step [s].
     fit_method : str
         The DMP's fit (:class:`cmpx.primitives.DMP`).
+    duration : float, optional
+        The movement's total [s]; default (or equal to) the nominal
+        ``t_approach + t_insert + t_hold``, the demonstration's own.
 
     Returns
     -------
     reference : Reference
-        The rollout, H holes.
+        The rollout, H holes, ``round(duration / dt) + 1`` steps.
     dmp : DMP
-        The fitted DMP.
+        The fitted DMP (at the demonstration's time constant).
     """
     t, y = demonstration(task, holes, dt)
     d = task.dmp
     dmp = DMP(n_kernels=d.n_kernels, alpha_z=d.alpha_z, beta_z=d.beta_z, alpha_s=d.alpha_s,
               method=fit_method)
     dmp.fit(t, y)
-    t_roll, p, pd, pdd = dmp.rollout(dt)
+    if duration is None or float(duration) == task.nominal_duration:
+        t_roll, p, pd, pdd = dmp.rollout(dt)
+    else:
+        # tau scales with the duration; the demonstration's own time constant
+        # (its sampled length) times the ratio, so the nominal one is the fit's
+        tau = dmp.duration_ * float(duration) / task.nominal_duration
+        t_roll, p, pd, pdd = dmp.rollout(dt, duration=tau, v=tau)
+        s = dmp.kernels.phase(t_roll, tau)
+        top = np.column_stack([np.atleast_2d(holes), np.full(len(y), task.hole_top_z)])
+        return Reference(t_roll, s, p, pd, pdd, top), dmp
     s = dmp.kernels.phase(t_roll, dmp.duration_)
     top = np.column_stack([np.atleast_2d(holes), np.full(len(y), task.hole_top_z)])
     return Reference(t_roll, s, p, pd, pdd, top), dmp

@@ -43,6 +43,14 @@ tool_masses: null
 t_approach: 2.0        # s, minimum-jerk approach to above the hole
 t_insert: 1.5          # s, straight vertical insertion
 t_hold: 0.5            # s, hold at depth
+# The movement durations of the task's instances, in s (each > 0): the total of
+# approach, insertion and hold, all three scaled together (the DMP's time
+# constant tau of eqs 2-6, and with it the torque primitive's phase). Every
+# hole is learned once per duration (and tool mass), all in one run, and the
+# database's query gains `duration`. e_c is scaled by each execution's steps
+# over the nominal one's (docs/generalization.md). null: the nominal
+# t_approach + t_insert + t_hold (4.0 s), the query without duration.
+durations: null
 dmp:                   # the Cartesian position DMP of each hole's path (eqs 2-6)
   n_kernels: 25
   alpha_z: 48.0
