@@ -70,6 +70,31 @@ def windowed_peak(signal: np.ndarray, window: int) -> np.ndarray:
     return ((total[window:] - total[:-window]) / window).max(axis=0)
 
 
+def tracking_error(e_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """e_p of eq 21, sum_j ||p_d(j) - p(j)||, over the steps of an execution.
+
+    The norms are summed step by step, in step order (an accumulation,
+    whatever the batch size, as e_p += ||e|| at every step would). A sum: a
+    movement of more steps I scores more for the same tracking, hence the
+    threshold scaled by I (:meth:`cmpx.learner.Setup.e_c_of`).
+
+    Parameters
+    ----------
+    e_pos : ndarray, shape (T, B, 3)
+        The position errors [m] at each of T steps.
+
+    Returns
+    -------
+    e_p : ndarray, shape (B,)
+        [m, summed over steps]; 0 for T = 0.
+    norms : ndarray, shape (T, B)
+        ||p_d - p|| at each step [m].
+    """
+    norms = np.sqrt(np.add.reduce(e_pos * e_pos, axis=-1))
+    e_p = np.add.accumulate(norms, axis=0)[-1] if len(norms) else np.zeros(e_pos.shape[1])
+    return e_p, norms
+
+
 @dataclass(frozen=True)
 class LearningGains:
     """alpha_t, beta_t of eq 15."""
@@ -185,11 +210,7 @@ def execute(
     final = sim.state()
     if schedule is not None:
         tp.set_covariance_after(schedule[1])
-    # eq 21: the norms summed step by step, in step order (an accumulation,
-    # whatever the batch size, as e_p += ||e|| at every step would)
-    e_pos = errors[:, :, :3]
-    norms = np.sqrt(np.add.reduce(e_pos * e_pos, axis=-1))
-    e_p = np.add.accumulate(norms, axis=0)[-1] if T else np.zeros(B)
+    e_p, norms = tracking_error(errors[:, :, :3])
     log["t"] = np.broadcast_to(ref.t[logged], (B, n_log)).copy()
     log["p_d"] = ref.p[:, logged].copy()
     log["e"] = np.swapaxes(errors[logged, :, :3], 0, 1).copy()

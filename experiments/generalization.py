@@ -1,7 +1,9 @@
-"""Generalization over the tool mass: leave-one-out and seeded expansion with the
-GP, LWR and mean initial TPs, on the task instances holes x task.tool_masses.
+"""Generalization over the tool mass and the movement's duration: leave-one-out
+and seeded expansion with the GP, LWR and mean initial TPs, on the task
+instances holes x task.tool_masses and holes x task.durations.
 
     python experiments/generalization.py --out results/generalization [overrides ...]
+    python experiments/generalization.py --part duration   # the duration runs only
 
 Runs, one after the other (each a ``cmpx`` command; extra arguments are Hydra
 overrides passed to every run), under OUT/runs/:
@@ -21,13 +23,20 @@ overrides passed to every run), under OUT/runs/:
   (explicit ``task.order`` lists drawn here, so the seed, and with it the
   robot's friction and noise, is the same for all).
 
+* ``dur_learn``: protocol (a) at ``task.durations=[3.0,4.0,5.0]`` (39
+  instances at the default mass); ``dur_loo_gpr``, ``dur_loo_lwr``,
+  ``dur_loo_mean``: protocol (b) on its database; ``dur_seed``: protocol (a)
+  at durations [3.0, 5.0]; ``dur_expand_gpr``, ``dur_expand_mean``: ``cmpx
+  expand task.durations=[4.0] database.path=`` that database.
+
 Then writes OUT/payload_loo.csv (per protocol and initial TP: the instances,
 their mean first-execution e_p and epochs, by tool mass and overall),
 OUT/seeded_expand.csv (the same for the seeded expansions), OUT/summary.csv
 (every run's summary.csv joined), OUT/orders.csv (each order run's learning
 order and total epochs), and the tables between the markers of
-docs/generalization.md. ``--tables-only`` rebuilds the tables from the runs
-already in OUT/runs/.
+docs/generalization.md; and for the duration runs OUT/duration_loo.csv,
+OUT/duration_expand.csv, OUT/duration_summary.csv and their section of the
+docs. ``--tables-only`` rebuilds the tables from the runs already in OUT/runs/.
 """
 
 from __future__ import annotations
@@ -80,22 +89,26 @@ def random_order(k: int) -> str:
     return "[" + ",".join(str(int(i)) for i in order) + "]"
 
 
-def run_all(out: Path, overrides: list[str], start_at: str | None = None) -> None:
-    names = [name for name, _ in runs(out)]
+def run_all(out: Path, overrides: list[str], start_at: str | None = None,
+            part: str = "all") -> None:
+    chosen = {"all": runs(out) + duration_runs(out), "payload": runs(out),
+              "duration": duration_runs(out)}[part]
+    names = [name for name, _ in chosen]
     first = names.index(start_at) if start_at else 0
-    for name, args in runs(out)[first:]:
+    for name, args in chosen[first:]:
         start = time.perf_counter()
         print("+ cmpx " + " ".join([*args, *overrides]), flush=True)
         subprocess.run([sys.executable, "-m", "cmpx.cli", *args, *overrides], check=True)
         print(f"{name}: {time.perf_counter() - start:.0f} s", flush=True)
 
 
-def table(summary: pd.DataFrame) -> pd.DataFrame:
-    """Mean first-execution e_p and epochs per (run, initial TP), by tool mass and overall."""
+def table(summary: pd.DataFrame, by: str = "tool_mass") -> pd.DataFrame:
+    """Mean first-execution e_p and epochs per (run, initial TP), by ``by`` (the tool
+    mass or the duration) and overall."""
     rows = []
     for (run, initial), group in summary.groupby(["run", "initial"], sort=False):
-        for mass, part in [("all", group), *group.groupby("tool_mass")]:
-            rows.append({"run": run, "initial": initial, "tool_mass": mass,
+        for mass, part in [("all", group), *group.groupby(by)]:
+            rows.append({"run": run, "initial": initial, by: mass,
                          "instances": len(part), "converged": int(part["converged"].sum()),
                          "e_p_first_mean": part["e_p_first"].mean(),
                          "epochs_mean": part["epochs"].mean(),
@@ -103,11 +116,13 @@ def table(summary: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def markdown(t: pd.DataFrame) -> str:
-    lines = ["| run | initial TP | tool mass [kg] | instances | converged | mean e_p first "
+def markdown(t: pd.DataFrame, by: str = "tool_mass") -> str:
+    head = {"tool_mass": "tool mass [kg]", "duration": "duration [s]"}[by]
+    lines = [f"| run | initial TP | {head} | instances | converged | mean e_p first "
              "| mean epochs (± s.e.) |", "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
     for r in t.itertuples():
-        mass = r.tool_mass if r.tool_mass == "all" else f"{r.tool_mass:g}"
+        value = getattr(r, by)
+        mass = value if value == "all" else f"{value:g}"
         lines.append(f"| {r.run} | {r.initial} | {mass} | {r.instances} | {r.converged} | "
                      f"{r.e_p_first_mean:.2f} | {r.epochs_mean:.2f} ± {r.epochs_sem:.2f} |")
     return "\n".join(lines)
@@ -155,6 +170,8 @@ def write_tables(out: Path, doc: Path = DOC) -> str:
         path = out / "runs" / name / "summary.csv"
         if path.exists():
             frames.append(pd.read_csv(path).assign(run=name))
+    if not frames:
+        return "(the payload runs are not in OUT/runs/)"
     summary = pd.concat(frames, ignore_index=True)
     # a loo run given a database holds only its loo rows; learn's are in run "learn"
     summary.to_csv(out / "summary.csv", index=False)
@@ -193,6 +210,91 @@ def write_tables(out: Path, doc: Path = DOC) -> str:
     return text
 
 
+# --- the movement's duration: leave-one-out and seeded expansion ---------------
+
+DURATIONS = "[3.0,4.0,5.0]"
+SEED_DURATIONS, NEW_DURATION = "[3.0,5.0]", "[4.0]"
+DUR_BEGIN = "<!-- generalization.py duration: begin -->"
+DUR_END = "<!-- generalization.py duration: end -->"
+
+
+def duration_runs(out: Path) -> list[tuple[str, list[str]]]:
+    """The (name, cmpx arguments) of every duration run, in order: learn, loo with
+    each generalizer, the seed database and its expansion at the middle duration."""
+    r = out / "runs"
+    common = ["nthread=1", "log.mcap=false"]
+    steps = [("dur_learn", ["learn", f"task.durations={DURATIONS}"])]
+    steps += [(f"dur_loo_{g}", ["loo", f"task.durations={DURATIONS}",
+                                f"database.generalizer={g}",
+                                f"database.path={r / 'dur_learn' / 'database.npz'}"])
+              for g in ("gpr", "lwr", "mean")]
+    steps.append(("dur_seed", ["learn", f"task.durations={SEED_DURATIONS}"]))
+    steps += [(f"dur_expand_{g}", ["expand", f"task.durations={NEW_DURATION}",
+                                   f"database.generalizer={g}",
+                                   f"database.path={r / 'dur_seed' / 'database.npz'}"])
+              for g in ("gpr", "mean")]
+    return [(name, [*args, *common, f"hydra.run.dir={r / name}"]) for name, args in steps]
+
+
+def write_duration_tables(out: Path, doc: Path = DOC) -> str:
+    """Write OUT's duration tables from its runs and the section between ``doc``'s
+    duration markers.
+
+    Returns
+    -------
+    str
+        The section's text.
+    """
+    frames = []
+    for name, _ in duration_runs(out):
+        path = out / "runs" / name / "summary.csv"
+        if path.exists():
+            frames.append(pd.read_csv(path).assign(run=name))
+    if not frames:
+        return "(the duration runs are not in OUT/runs/)"
+    summary = pd.concat(frames, ignore_index=True)
+    summary.to_csv(out / "duration_summary.csv", index=False)
+    loo = table(summary[summary["run"].isin(["dur_learn", "dur_loo_gpr", "dur_loo_lwr",
+                                             "dur_loo_mean"])], by="duration")
+    seeded = table(summary[summary["run"].isin(["dur_expand_gpr", "dur_expand_mean"])],
+                   by="duration")
+    loo.to_csv(out / "duration_loo.csv", index=False)
+    seeded.to_csv(out / "duration_expand.csv", index=False)
+    overall = loo[loo["duration"] == "all"].set_index("run")["e_p_first_mean"]
+    parts = []
+    if {"dur_loo_gpr", "dur_loo_mean"} <= set(overall.index):
+        ratio = overall["dur_loo_gpr"] / overall["dur_loo_mean"]
+        parts.append(
+            f"The GP's mean first-execution e_p is {overall['dur_loo_gpr']:.2f}, "
+            f"{ratio:.2f} x the mean baseline's {overall['dur_loo_mean']:.2f}: the target "
+            f"(<= {TARGET:g} x) {'holds' if ratio <= TARGET else 'does NOT hold'}.")
+        if "dur_loo_lwr" in overall.index:
+            parts.append(f"LWR: {overall['dur_loo_lwr']:.2f}.")
+    if "dur_learn" in overall.index:
+        parts.append(f"Zero TP (learn): {overall['dur_learn']:.2f}.")
+    db_path = out / "runs" / "dur_learn" / "database.npz"
+    if db_path.exists():
+        from cmpx.database import Database
+        from cmpx.protocols import query_scale
+
+        db = Database.load(db_path)
+        scale = query_scale(_Names(db.query_names), db)
+        parts.append(f"The duration was scaled by {scale[-1]:.1f} s per metre (the full "
+                     f"database's), so the LWR bandwidth of 0.05 m is "
+                     f"{0.05 * scale[-1]:.2f} s along the duration.")
+    text = "\n\n".join([
+        "Leave-one-out over 13 holes x durations " + DURATIONS.replace(",", ", ")
+        + " s at 1.5 kg (`results/generalization/duration_loo.csv`; e_p as measured, each "
+        "instance's e_c scaled by its steps):", markdown(loo, by="duration"), " ".join(parts),
+        f"Seeded expansion: a database learned at {SEED_DURATIONS.replace(',', ', ')} s, "
+        f"expanded at {NEW_DURATION} s (`results/generalization/duration_expand.csv`):",
+        markdown(seeded, by="duration")])
+    head, rest = doc.read_text().split(DUR_BEGIN)
+    _, tail = rest.split(DUR_END)
+    doc.write_text(f"{head}{DUR_BEGIN}\n{text}\n{DUR_END}{tail}")
+    return text
+
+
 class _Names:
     """What :func:`cmpx.protocols.query_scale` reads of a setup: its query's names."""
 
@@ -207,11 +309,14 @@ def main(argv: list[str] | None = None) -> None:
                         help="rebuild the tables from OUT/runs/ without running")
     parser.add_argument("--from", dest="start_at", metavar="RUN",
                         help="start at this run (e.g. loo_gpr), keeping the earlier ones")
+    parser.add_argument("--part", choices=("all", "payload", "duration"), default="all",
+                        help="run these runs only (the tables of every part are rebuilt)")
     args, overrides = parser.parse_known_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.tables_only:
-        run_all(args.out, overrides, args.start_at)
+        run_all(args.out, overrides, args.start_at, args.part)
     print(write_tables(args.out))
+    print(write_duration_tables(args.out))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,3 @@
+- task.durations=[3.0,4.0,5.0]
+- nthread=1
+- log.mcap=false
