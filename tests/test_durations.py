@@ -1,6 +1,8 @@
 """Task instances at several movement durations: one run, one lockstep batch per
 duration; e_c scaled by the steps; the query's duration; bad durations."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -226,3 +228,48 @@ def test_a_duration_too_short_for_the_torque_limits_exits_2(cmpx):
     for part in ("task.durations[1]=0.15 s", "torque limits", "joint ", " Nm (limit "):
         assert part in line, line
     assert not run.exists()
+
+
+RESULTS = Path(__file__).resolve().parents[1] / "results" / "generalization"
+
+
+@pytest.mark.skipif(not (RESULTS / "runs" / "dur_learn" / "summary.csv").exists(),
+                    reason="no committed runs")
+def test_the_duration_section_is_what_the_script_writes(tmp_path):
+    import shutil
+
+    from conftest import load_experiment
+
+    gen = load_experiment("generalization")
+    out = tmp_path / "generalization"
+    shutil.copytree(RESULTS / "runs", out / "runs",
+                    ignore=shutil.ignore_patterns("*.mcap", "learn", "loo_*", "seed",
+                                                  "expand_*", "order_*"))
+    doc = tmp_path / "generalization.md"
+    shutil.copy(gen.DOC, doc)
+    gen.write_duration_tables(out, doc)
+    assert doc.read_text() == gen.DOC.read_text()
+    for name in ("duration_loo.csv", "duration_expand.csv"):
+        pd.testing.assert_frame_equal(pd.read_csv(out / name), pd.read_csv(RESULTS / name))
+    # the nominal duration's instances are the default task's (Fig. 5's learn) bit for bit
+    mixed = pd.read_csv(RESULTS / "runs" / "dur_learn" / "epochs.csv")
+    fig5 = pd.read_csv(RESULTS.parent / "fig5" / "runs" / "learn" / "epochs.csv")
+    both = mixed[mixed["duration"] == 4.0].merge(fig5, on=["hole", "epoch"])
+    assert len(both) == len(fig5) == len(mixed[mixed["duration"] == 4.0])
+    np.testing.assert_array_equal(both["e_p_x"], both["e_p_y"])
+    assert len(pd.read_csv(RESULTS / "runs" / "dur_loo_gpr" / "summary.csv")) == 39
+
+
+def test_the_default_path_with_the_heaviest_tool_passes_at_half_a_second_not_below(durations):
+    """The boundary docs/generalization.md states: hole 12, 2.5 kg, lwr_joint2."""
+    import dataclasses
+
+    from cmpx.tasks.torque_demand import torque_demands
+
+    conf = dataclasses.replace(durations.conf, task=dataclasses.replace(
+        durations.conf.task, t_approach=2.0, t_insert=1.5, t_hold=0.5, tool_masses=[2.5]))
+    ok, too_short = torque_demands(conf, [0.5, 0.4], holes=[12])
+    assert ok.feasible and not too_short.feasible
+    hole, joint, tau = too_short.worst
+    assert (hole, too_short.joints[joint]) == (12, "lwr_joint2")
+    assert tau > too_short.limit[joint] > ok.peak.max()

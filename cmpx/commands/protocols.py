@@ -47,7 +47,8 @@ def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ..
     if db is None or (len(db) == 0 and db.query_names is None):
         return task
     have = db.query_names
-    if have is None or not set(task) <= set(have) or not set(have) <= {"x", "y", "tool_mass", "duration"}:
+    known = {"x", "y", "tool_mass", "duration"}
+    if have is None or not set(task) <= set(have) or not set(have) <= known:
         shown = "unnamed" if have is None else f"({', '.join(have)})"
         raise InputError(f"database.path: {conf.database.path}: its queries are {shown}, "
                          f"the task's are ({', '.join(task)}); learn a database over the "
