@@ -129,8 +129,11 @@ def search(setup: Setup, holes: list[int], initial: np.ndarray,
     list of SearchResult, length n
         In the order of ``holes``.
     """
-    rc, e_c = setup.conf.rl, setup.conf.learner.e_c
+    rc = setup.conf.rl
     holes = [int(h) for h in holes]
+    # cmpx rl runs one duration: every hole's threshold is the same (scaled by
+    # its steps when that duration is not the nominal one, as the learner's)
+    e_c = float(setup.e_c_of(holes[:1])[0]) if holes else setup.conf.learner.e_c
     n = len(holes)
     shape = initial.shape[1:]
     initial = np.asarray(initial, dtype=float)
