@@ -1,7 +1,8 @@
 """The paper's three protocols (Figs 4 and 5) on top of the learner.
 
 A task instance is a hole of ``task.holes`` with one of ``task.masses`` (the
-tool masses); with one mass, instance k is hole k. "Hole" below means instance.
+tool masses) and one of ``task.duration_list`` (the movement durations); with
+one mass and one duration, instance k is hole k. "Hole" below means instance.
 
 (a) ``learn``: every selected hole from an empty database (initial TP zero),
     all in one batch.
@@ -53,13 +54,14 @@ class NullRecorder:
 
 def selected_holes(setup: Setup) -> list[int]:
     """The instances to run: those of the holes ``task.only`` (default every hole
-    of ``task.holes``), at every tool mass.
+    of ``task.holes``), at every tool mass and duration.
 
     Returns
     -------
     list of int
         Instance indices (into ``setup.holes``): hole by hole in ``task.only``'s
-        order, mass after mass; with one mass, indices into ``task.holes``.
+        order, mass after mass, duration after duration; with one of each,
+        indices into ``task.holes``.
     """
     only = setup.conf.task.only
     n = len(setup.conf.task.holes)
@@ -73,8 +75,8 @@ def expansion_order(setup: Setup) -> list[int]:
     Returns
     -------
     list of int
-        Instance indices, the holes' order once per tool mass, in
-        ``task.masses``' order. The holes' order: ``task.order`` null or
+        Instance indices, the holes' order once per tool mass (and
+        duration), in ``task.masses``' order (durations outermost). The holes' order: ``task.order`` null or
         ``spanning``, :func:`cmpx.config.spanning_order` of the selected
         holes; ``random``, a permutation drawn from ``seed``; a list, that
         list restricted to ``task.only``, selected holes missing from it
@@ -268,7 +270,8 @@ def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None =
 
 def leave_one_out_initial(setup: Setup, db: Database, instances: list[int]) -> np.ndarray:
     """Protocol (b)'s initial TPs: for each instance the estimate (eq 23) of the
-    entries of ``db`` that are not at its own query (same hole and same tool mass).
+    entries of ``db`` that are not at its own query (same hole, tool mass and
+    duration).
 
     Parameters
     ----------

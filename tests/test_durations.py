@@ -273,3 +273,26 @@ def test_the_default_path_with_the_heaviest_tool_passes_at_half_a_second_not_bel
     hole, joint, tau = too_short.worst
     assert (hole, too_short.joints[joint]) == (12, "lwr_joint2")
     assert tau > too_short.limit[joint] > ok.peak.max()
+
+
+def test_resume_reads_back_each_instance_by_hole_and_duration(durations):
+    """Previous maps a table row (hole, tool_mass, duration) to its instance and TP."""
+    from cmpx.output.previous import Previous
+
+    s = durations
+    n = len(s.conf.task.holes)
+    db = Database(2, 1, 3, query_names=["x", "y", "duration"], query_units=["m", "m", "s"])
+    for d, value in ((0.8, 1.0), (1.5, 2.0)):
+        db.add([0.45, 0.0, d], np.full((2, 1), value), hole=0, tool_mass=1.5, duration=d,
+               protocol="learn")
+    row = {"protocol": "learn", "hole": "0", "tool_mass": "1.5", "epochs": "1",
+           "converged": "True", "initial": "zero", "failed": "False", "reason": ""}
+    prev = Previous(summary=[{**row, "duration": "0.8"}, {**row, "duration": "1.5"}],
+                    epochs=[{**row, "duration": d, "epoch": "1", "e_p": e}
+                            for d, e in (("1.5", "7.0"), ("0.8", "3.0"), ("1.0", "5.0"))],
+                    database=db)
+    done = prev.results("learn", 2, 1, instance_of=s.instance_of)
+    assert sorted(done) == [0, 2 * n]
+    assert done[2 * n].e_p == [7.0] and done[2 * n].weights[0, 0] == 2.0
+    assert done[0].e_p == [3.0] and done[0].weights[0, 0] == 1.0
+    assert len(prev.kept_epoch_rows()) == 2  # the 1.0 s row belongs to no finished instance
