@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
+from cmpx.blas import one_blas_thread
 from cmpx.commands import COMMANDS, InputError
 from cmpx.provenance import library_versions
 
@@ -91,6 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"cmpx: unknown command '{command}' (valid: {valid}); see cmpx --help",
               file=sys.stderr)
         return 2
+    one_blas_thread()
     if not any(flag in rest for flag in _INFO_FLAGS):
         try:
             preflight(command, rest)

@@ -691,6 +691,8 @@ def validate(conf: CmpxConf) -> None:
     ConfigError
         The first value out of range; its message starts with the full key.
     """
+    if conf.seed < 0:  # numpy's generators take non-negative seeds only
+        raise ConfigError("seed", f"must be >= 0, got {conf.seed}")
     if conf.nthread < 0:
         raise ConfigError("nthread", f"must be >= 0, got {conf.nthread}")
     if conf.engine not in ENGINES:

@@ -11,6 +11,12 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# The in-process tests get the cmpx processes' BLAS setting (cmpx/blas.py):
+# the suite's workers share the cores, and the matrices are small.
+from cmpx.blas import one_blas_thread  # noqa: E402
+
+one_blas_thread()
+
 
 def load_experiment(name: str):
     """An ``experiments/<name>.py`` script as a module (they are scripts, not a package)."""

@@ -75,6 +75,7 @@ BAD = [
     (["task.only=[0,13]"], "task.only"),
     (["task.order=[1,1]"], "task.order"),
     (["seed=abc"], "seed"),
+    (["seed=-1"], "seed"),  # numpy takes non-negative seeds only
     (["-m", "learner.e_c=1,-1"], "learner.e_c"),
     (["-m", "seed=0,1,x"], "seed"),
     (["seed=0,1"], "seed=0,1"),  # a sweep without --multirun

@@ -169,3 +169,29 @@ def test_stability_grid_learns_each_gain_as_the_learner_does(tmp_path, capsys):
     np.testing.assert_allclose(at_default, curves["e_p"].to_numpy(), rtol=1e-5)  # %.6g
     assert grid.main(["--plot-only", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "grid.png").stat().st_size > 0
+
+
+def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, capsys):
+    import subprocess
+
+    import pytest
+
+    repro = load_experiment("reproduce_fig5")
+    Run = repro.Run
+    plan = [
+        Run("a", ["learn", "--cfg", "job", "seed=7"], None),
+        Run("b", ["learn", "seed=-1"], "a"),           # bad input: exits 2
+        Run("c", ["learn", "--cfg", "job", "seed=8"], "b"),  # its input failed: not run
+        Run("d", ["loo", "--cfg", "job", "seed=9"], None),
+    ]
+    timings = {}
+    with pytest.raises(subprocess.CalledProcessError) as failed:
+        repro.run_all(plan, 2, timings)
+    assert failed.value.returncode == 2 and "seed=-1" in failed.value.cmd
+    out, err = capsys.readouterr()
+    starts = [out.index("+ cmpx " + " ".join(run.args) + "\n") for run in plan]
+    assert starts == sorted(starts)
+    assert "seed: 7" in out[starts[0]:starts[1]] and "seed: 9" in out[starts[3]:]
+    assert "seed: 8" not in out
+    assert "seed: must be >= 0" in err and "not run: b failed" in err
+    assert set(timings) == {"a", "b", "d"}
