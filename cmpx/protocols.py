@@ -31,7 +31,10 @@ class Recorder(Protocol):
 
     def epoch(self, protocol: str, report: EpochReport) -> None: ...
 
-    def hole_done(self, protocol: str, result: HoleResult, order: int | None = None) -> None:
+    def hole_done(self, protocol: str, result: HoleResult, order: int | None = None,
+                  gp_std: float | None = None) -> None:
+        """``gp_std``: protocol (b) with the GP only, the GP's predictive standard
+        deviation of the hole's initial TP (:func:`tp_std`) [Nm]."""
         ...
 
     def database(self, db: Database) -> None: ...
@@ -44,7 +47,8 @@ class NullRecorder:
     def epoch(self, protocol: str, report: EpochReport) -> None:
         pass
 
-    def hole_done(self, protocol: str, result: HoleResult, order: int | None = None) -> None:
+    def hole_done(self, protocol: str, result: HoleResult, order: int | None = None,
+                  gp_std: float | None = None) -> None:
         pass
 
     def database(self, db: Database) -> None:
@@ -257,7 +261,8 @@ def learn(setup: Setup, recorder: Recorder, done: dict[int, HoleResult] | None =
     return [done[k] for k in selected_holes(setup)], db
 
 
-def leave_one_out_initial(setup: Setup, db: Database, instances: list[int]) -> np.ndarray:
+def leave_one_out_initial(setup: Setup, db: Database, instances: list[int],
+                          return_std: bool = False):
     """Protocol (b)'s initial TPs: for each instance the estimate (eq 23) of the
     entries of ``db`` that are not at its own query (same hole and same tool mass).
 
@@ -267,22 +272,53 @@ def leave_one_out_initial(setup: Setup, db: Database, instances: list[int]) -> n
         Its queries are the setup's (:attr:`cmpx.learner.Setup.query_names`).
     instances : list of int
         Indices into the setup's instances.
+    return_std : bool
+        Also return each estimate's standard deviation, from the same fit.
 
     Returns
     -------
-    ndarray, shape (n, N, M)
+    initial : ndarray, shape (n, N, M)
         The initial TPs [Nm]; zero where ``db`` holds no other entry.
+    std : ndarray, shape (n,)
+        Only with ``return_std``: the generalizer's predictive standard
+        deviation of each initial TP, averaged over its N x M weights [Nm]
+        (:func:`tp_std`); zero where ``db`` holds fewer than two other entries.
     """
     from cmpx.database.generalize import estimate_initial
 
     initial = zeros(setup, len(instances))
+    std = np.zeros(len(instances))
     for i, k in enumerate(instances):
         others = db.subset([j for j in range(len(db))
                             if not np.allclose(db.queries[j], setup.queries[k])])
         if len(others):
-            initial[i] = estimate_initial(others, setup.queries[k], generalizer(setup, others),
-                                          parts=("w_tau",)).w_tau
-    return initial
+            estimate = estimate_initial(others, setup.queries[k], generalizer(setup, others),
+                                        parts=("w_tau",))
+            initial[i], std[i] = estimate.w_tau, tp_std(estimate.w_tau_std)
+    return (initial, std) if return_std else initial
+
+
+def tp_std(w_tau_std: np.ndarray) -> float:
+    """One number for the uncertainty of a TP estimate: the mean over its N x M
+    weights of their predictive standard deviation [Nm].
+
+    With ``normalize_y`` (:class:`cmpx.database.generalize.GPRGeneralizer`)
+    every weight shares the GP's normalised posterior standard deviation at
+    the query, times the weight's own spread over the database, so for one
+    fit this mean orders queries as the normalised deviation does. It is the
+    score ``task.order=uncertainty`` ranks by (:func:`most_uncertain`).
+
+    Parameters
+    ----------
+    w_tau_std : ndarray, shape (..., N, M)
+        The estimate's standard deviation per weight [Nm].
+
+    Returns
+    -------
+    float or ndarray, shape (...)
+    """
+    std = np.asarray(w_tau_std, dtype=float)
+    return std.reshape(*std.shape[:-2], -1).mean(axis=-1)
 
 
 def loo(setup: Setup, recorder: Recorder, db: Database,
@@ -307,10 +343,18 @@ def loo(setup: Setup, recorder: Recorder, db: Database,
     done = dict(done or {})
     holes = [k for k in selected_holes(setup) if k not in done]
     name = setup.conf.database.generalizer
-    initial = leave_one_out_initial(setup, db, holes)
+    initial, std = leave_one_out_initial(setup, db, holes, return_std=True)
+    # The GP's own uncertainty of each initial TP, from the fit that gave it.
+    gp_std = dict(zip(holes, std.tolist(), strict=True)) if name == "gpr" else {}
+
+    def done_hole(r: HoleResult) -> None:
+        if r.hole in gp_std:
+            recorder.hole_done("loo", r, gp_std=gp_std[r.hole])
+        else:
+            recorder.hole_done("loo", r)
+
     new = learn_holes(setup, holes, initial, name if len(db) > 1 else "zero",
-                      on_epoch=lambda r: recorder.epoch("loo", r),
-                      on_done=lambda r: recorder.hole_done("loo", r))
+                      on_epoch=lambda r: recorder.epoch("loo", r), on_done=done_hole)
     done.update({r.hole: r for r in new})
     return [done[k] for k in selected_holes(setup)]
 

@@ -196,7 +196,7 @@ class Recorder:
     def epoch(self, protocol, report):
         self.epochs.append((protocol, report.holes.tolist(), report.epochs.tolist()))
 
-    def hole_done(self, protocol, result, order=None):
+    def hole_done(self, protocol, result, order=None, gp_std=None):
         self.done.append((protocol, result.hole, order))
 
     def database(self, db):

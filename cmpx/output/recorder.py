@@ -24,7 +24,13 @@ from cmpx.output.atomic import fsync_dir
 from cmpx.output.mcap_log import McapLog
 from cmpx.output.previous import Previous
 from cmpx.output.signals import deferred_interrupts
-from cmpx.output.tables import EPOCH_COLUMNS, SUMMARY_COLUMNS, AppendCsv, write_csv_atomic
+from cmpx.output.tables import (
+    EPOCH_COLUMNS,
+    EXTRA_SUMMARY_COLUMNS,
+    SUMMARY_COLUMNS,
+    AppendCsv,
+    write_csv_atomic,
+)
 
 log = logging.getLogger("cmpx")
 
@@ -176,16 +182,25 @@ class RunRecorder:
             log.debug("%s hole %d epoch %d: e_p %.3f", protocol, row["hole"], row["epoch"],
                       row["e_p"])
 
-    def hole_done(self, protocol: str, r: HoleResult, order: int | None = None) -> None:
-        self.summary.append({
+    def hole_done(self, protocol: str, r: HoleResult, order: int | None = None,
+                  gp_std: float | None = None) -> None:
+        row = {
             "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[r.hole],
             "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
             "tool_mass": self.tool_mass[r.hole], "duration": self.duration,
             "order": "" if order is None else order, "epochs": r.epochs,
             "converged": r.converged, "initial": r.initial, "e_p_first": r.e_p[0],
             "e_p_last": r.e_p[-1], "failed": r.failed, "reason": r.reason,
-        })
-        write_csv_atomic(self.out_dir / "summary.csv", self.summary, SUMMARY_COLUMNS)
+        }
+        if gp_std is not None:
+            row["gp_std"] = float(gp_std)
+        self.summary.append(row)
+        # gp_std (protocol (b) with the GP) is a last column only where some hole has one.
+        columns = SUMMARY_COLUMNS + tuple(c for c in EXTRA_SUMMARY_COLUMNS
+                                          if any(row.get(c, "") != "" for row in self.summary))
+        write_csv_atomic(self.out_dir / "summary.csv",
+                         [{c: row.get(c, "") for c in columns} for row in self.summary],
+                         columns)
         log.info("%s: hole %d (%g kg) %s after %d epoch(s) (initial TP: %s)", protocol,
                  self.hole_of[r.hole], self.tool_mass[r.hole],
                  "converged" if r.converged else "NOT converged", r.epochs, r.initial)

@@ -10,7 +10,7 @@ epochs.csv   protocol, seed, hole, x, y, tool_mass, duration, epoch, e_p, e_c, c
              saturated_steps, failed, reason
 summary.csv  protocol, seed, hole, x, y, tool_mass, duration, order, epochs, converged,
              initial,
-             e_p_first, e_p_last, failed, reason
+             e_p_first, e_p_last, failed, reason[, gp_std]
 
 ``hole`` indexes ``task.holes``; ``tool_mass`` [kg] and ``duration`` (the
 movement's total, approach + insertion + hold, s) are the task instance's
@@ -18,7 +18,8 @@ other parameters (with several tool masses a hole has a row per mass).
 ``e_p`` is eq 21 (summed over the execution's steps, m); ``epochs`` counts the
 executions up to and including the first with e_p <= e_c (``max_epochs`` and
 converged = False when none did); ``initial`` names where the hole's initial
-TP came from (zero, gpr, lwr, mean).
+TP came from (zero, gpr, lwr, mean); ``gp_std``, in a ``loo`` run with the
+GP only, that GP's predictive standard deviation of the initial TP [Nm].
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ SUMMARY_COLUMNS = (
     "converged", "initial",
     "e_p_first", "e_p_last", "failed", "reason",
 )
+#: Columns of summary.csv written only by the runs that have them, after the others:
+#: ``gp_std``, the GP's predictive standard deviation of a ``loo`` hole's initial TP
+#: (mean over its weights, Nm), with ``database.generalizer=gpr``.
+EXTRA_SUMMARY_COLUMNS = ("gp_std",)
 
 
 def _cell(value: Any) -> Any:
