@@ -20,6 +20,15 @@ overrides passed to every run), under OUT/runs/:
   in the spanning order, by the GP's uncertainty, and in five random orders
   (explicit ``task.order`` lists drawn here, so the seed, and with it the
   robot's friction and noise, is the same for all).
+* ``sweep_learn``, ``sweep_loo_gpr``, ``sweep_loo_lwr``, ``sweep_loo_mean``:
+  ``learn`` and ``loo`` (on sweep_learn's database) at the three masses with
+  ``learner.stop_at_e_c=false`` and SWEEP_EPOCHS epochs, every e_p curve
+  recorded; ``sweep1_*`` the same at the one default mass (the paper's 13
+  holes). From them: the epochs against e_c (OUT/epochs_vs_e_c.csv, .png), the
+  tips against the interior (OUT/tips.csv) and the GP's predictive standard
+  deviation against the first-execution e_p (OUT/uncertainty.csv,
+  OUT/uncertainty_spearman.csv, OUT/uncertainty.png), and the last section of
+  docs/generalization.md (its own markers).
 
 Then writes OUT/payload_loo.csv (per protocol and initial TP: the instances,
 their mean first-execution e_p and epochs, by tool mass and overall),
@@ -71,6 +80,7 @@ def runs(out: Path) -> list[tuple[str, list[str]]]:
               for policy in ("spanning", "uncertainty")]
     steps += [(f"order_random{k}", ["expand", f"task.order={random_order(k)}"])
               for k in range(N_RANDOM)]
+    steps += sweep_steps(r)
     return [(name, [*args, *common, f"hydra.run.dir={r / name}"]) for name, args in steps]
 
 
@@ -212,6 +222,302 @@ def main(argv: list[str] | None = None) -> None:
     if not args.tables_only:
         run_all(args.out, overrides, args.start_at)
     print(write_tables(args.out))
+    print(write_sweep(args.out))
+
+
+
+# --- Epochs against e_c, the layout's tips, the GP's uncertainty -----------------------
+# Runs that learn past e_c (learner.stop_at_e_c=false): the required epochs at any
+# threshold follow from the recorded curves by cmpx.convergence.epochs_to_threshold.
+
+SWEEP_BEGIN = "<!-- generalization.py sweep: begin -->"
+SWEEP_END = "<!-- generalization.py sweep: end -->"
+#: Epochs every instance runs; enough that each curve meets 0.5 x e_c (checked, reported).
+SWEEP_EPOCHS = 20
+#: The thresholds, as multiples of the frozen e_c.
+EC_FACTORS = np.round(np.linspace(0.5, 2.0, 31), 3)
+GENERALIZERS = ("gpr", "lwr", "mean")
+#: (task label, run prefix, its task.tool_masses override or None).
+SWEEP_TASKS = (("payload", "sweep", MASSES), ("one mass", "sweep1", None))
+INITIAL_STYLE = {"zero": ("k", "o"), "mean": ("tab:orange", "s"), "lwr": ("tab:green", "^"),
+                 "gpr": ("tab:blue", "D")}
+
+
+def sweep_steps(r: Path) -> list[tuple[str, list[str]]]:
+    """The (name, cmpx arguments) of the runs that learn past e_c, under ``r``."""
+    past = ["learner.stop_at_e_c=false", f"learner.max_epochs={SWEEP_EPOCHS}"]
+    steps = []
+    for _, prefix, masses in SWEEP_TASKS:
+        task = [] if masses is None else [f"task.tool_masses={masses}"]
+        steps.append((f"{prefix}_learn", ["learn", *task, *past]))
+        steps += [(f"{prefix}_loo_{g}", ["loo", *task, *past, f"database.generalizer={g}",
+                                         f"database.path={r / f'{prefix}_learn' / 'database.npz'}"])
+                  for g in GENERALIZERS]
+    return steps
+
+
+def sweep_runs(out: Path, prefix: str) -> list[tuple[str, str, str]]:
+    """(run name, protocol, initial TP) of one task's runs past e_c."""
+    return [(f"{prefix}_learn", "learn", "zero"),
+            *[(f"{prefix}_loo_{g}", "loo", g) for g in GENERALIZERS]]
+
+
+def sweep_tables(out: Path) -> dict[str, pd.DataFrame]:
+    """The e_c sweep, the instances, the tips and the Spearman tables from OUT's runs.
+
+    Returns
+    -------
+    dict of DataFrame
+        ``sweep`` (epochs_vs_e_c.csv), ``instances`` (uncertainty.csv: one row
+        per instance and initial TP), ``tips`` (tips.csv), ``spearman``
+        (uncertainty_spearman.csv), ``never`` (instances whose curve never
+        met 0.5 x e_c).
+    """
+    from cmpx.analysis import generalization as ga
+
+    sweep, instances, tips, stats = [], [], [], []
+    for label, prefix, _ in SWEEP_TASKS:
+        per_task = []
+        for name, protocol, initial in sweep_runs(out, prefix):
+            run = out / "runs" / name
+            if not (run / "summary.csv").exists():
+                continue
+            epochs = pd.read_csv(run / "epochs.csv")
+            summary = pd.read_csv(run / "summary.csv")
+            summary = summary[summary["protocol"] == protocol]
+            e_c = float(epochs["e_c"].iloc[0])
+            e_p = ga.curves(epochs, protocol)
+            sweep.append(ga.epochs_against_e_c(e_p, e_c, EC_FACTORS, initial)
+                         .assign(task=label))
+            rows = ga.instance_table(summary, e_p, e_c).assign(task=label, initial=initial)
+            rows["epochs_run"] = e_p.notna().sum(axis=1).loc[
+                list(zip(rows["hole"], rows["tool_mass"], strict=True))].to_numpy()
+            per_task.append(rows)
+        if not per_task:
+            continue
+        task_rows = pd.concat(per_task, ignore_index=True)
+        instances.append(task_rows)
+        tips.append(ga.tips_table(task_rows).assign(task=label))
+        gp = task_rows[task_rows["initial"] == "gpr"]
+        if "gp_std" in gp and len(gp) > 2:
+            subsets = [("all", gp)]
+            if gp["tool_mass"].nunique() > 1:
+                subsets += [(f"{m:g}", part) for m, part in gp.groupby("tool_mass")]
+            for subset, part in subsets:
+                for target in ("e_p_first", "epochs_half_e_c"):
+                    rho, p = ga.spearman(part["gp_std"], part[target])
+                    stats.append({"task": label, "tool_mass": subset, "against": target,
+                                  "n": len(part), "rho": rho, "p": p})
+    front = ["task"]
+    sweep = pd.concat(sweep, ignore_index=True)
+    sweep = sweep[front + [c for c in sweep.columns if c not in front]]
+    instances = pd.concat(instances, ignore_index=True)
+    keep = ["task", "initial", "hole", "tool_mass", "x", "y", "tip", "extreme_mass",
+            "gp_std", "e_p_first", "epochs", "converged", "epochs_half_e_c",
+            "converged_half_e_c", "epochs_run"]
+    instances = instances[[c for c in keep if c in instances.columns]]
+    tips = pd.concat(tips, ignore_index=True)
+    tips = tips[front + [c for c in tips.columns if c not in front]]
+    never = instances[~instances["converged_half_e_c"]]
+    return {"sweep": sweep, "instances": instances, "tips": tips,
+            "spearman": pd.DataFrame(stats, columns=["task", "tool_mass", "against", "n",
+                                                     "rho", "p"]),
+            "never": never}
+
+
+def plot_epochs_vs_e_c(sweep: pd.DataFrame):
+    """Mean required epochs against the threshold, one panel per task, one line per
+    initial TP (all masses); a threshold that some instance never met is marked
+    with an open red circle (its mean counts those at the epochs they ran).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Each panel's lines carry the initial TP's name as label; the marks are
+        one line labelled ``not converged`` per panel.
+    """
+    from matplotlib.figure import Figure
+
+    tasks = list(dict.fromkeys(sweep["task"]))
+    fig = Figure(figsize=(5.2 * len(tasks), 4.0), layout="constrained")
+    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
+    for ax, task in zip(axes, tasks, strict=True):
+        part = sweep[(sweep["task"] == task) & (sweep["tool_mass"] == "all")]
+        for initial, rows in part.groupby("initial", sort=False):
+            color, marker = INITIAL_STYLE.get(initial, ("grey", "."))
+            ax.plot(rows["e_c_factor"], rows["epochs_mean"], color=color, marker=marker,
+                    markersize=3.5, label=initial)
+        short = part[part["converged"] < part["instances"]]
+        ax.plot(short["e_c_factor"], short["epochs_mean"], linestyle="none", marker="o",
+                markersize=9, markerfacecolor="none", markeredgecolor="red",
+                label="not converged")
+        n = int(part["instances"].max())
+        ax.set_title(f"{task}: {n} instances")
+        ax.set_xlabel("e_c / frozen e_c")
+        ax.set_ylabel("mean epochs to e_p <= e_c")
+        ax.axvline(1.0, color="grey", linewidth=0.8, linestyle=":")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return fig
+
+
+def plot_uncertainty(instances: pd.DataFrame):
+    """The GP's predictive standard deviation of each held-out instance's initial TP
+    against its first-execution e_p, one panel per task; colour: tool mass,
+    filled: interior hole, open: tip hole.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One point per GP leave-one-out instance (the ``gp_std`` rows).
+    """
+    from matplotlib.figure import Figure
+
+    gp = instances[(instances["initial"] == "gpr") & instances["gp_std"].notna()]
+    tasks = list(dict.fromkeys(gp["task"]))
+    fig = Figure(figsize=(5.2 * len(tasks), 4.0), layout="constrained")
+    axes = fig.subplots(1, len(tasks), squeeze=False)[0]
+    colors = ["tab:blue", "tab:orange", "tab:red", "tab:green", "tab:purple"]
+    for ax, task in zip(axes, tasks, strict=True):
+        part = gp[gp["task"] == task]
+        for i, (mass, rows) in enumerate(part.groupby("tool_mass")):
+            for tip, sel in rows.groupby("tip"):
+                ax.plot(sel["gp_std"], sel["e_p_first"], linestyle="none", marker="o",
+                        color=colors[i % len(colors)],
+                        markerfacecolor="none" if tip else colors[i % len(colors)],
+                        label=f"{mass:g} kg, {'tip' if tip else 'interior'}")
+        ax.set_title(f"{task}: GP leave-one-out, {len(part)} instances")
+        ax.set_xlabel("GP predictive std of the initial TP (mean over weights) [Nm]")
+        ax.set_ylabel("first-execution e_p [m]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return fig
+
+
+def sweep_markdown(t: dict[str, pd.DataFrame], out: Path) -> str:
+    """The docs section of the sweep: its tables and what they say, from ``t``."""
+    sweep, tips, stats = t["sweep"], t["tips"], t["spearman"]
+    allm = sweep[sweep["tool_mass"] == "all"]
+    e_c = float(allm.loc[allm["e_c_factor"] == 1.0, "e_c"].iloc[0])
+    show = [0.5, 0.75, 1.0, 1.5, 2.0]
+    parts = []
+    lines = ["| task | initial TP | " + " | ".join(f"{f:g} e_c" for f in show) + " |",
+             "| --- | --- |" + " ---: |" * len(show)]
+    for (task, initial), rows in allm.groupby(["task", "initial"], sort=False):
+        cells = []
+        for f in show:
+            r = rows[np.isclose(rows["e_c_factor"], f)].iloc[0]
+            mark = "" if r.converged == r.instances else f" ({r.converged}/{r.instances})"
+            cells.append(f"{r.epochs_mean:.2f}{mark}")
+        lines.append(f"| {task} | {initial} | " + " | ".join(cells) + " |")
+    parts.append(f"Mean epochs to the first e_p <= e_c, at thresholds from 0.5 to 2 x the "
+                 f"frozen e_c = {e_c:g} (`results/generalization/epochs_vs_e_c.csv`, every "
+                 f"{EC_FACTORS[1] - EC_FACTORS[0]:.2f} x e_c, and by tool mass; "
+                 f"(k/n): only k of the n instances met it):")
+    parts.append("\n".join(lines))
+    never = t["never"]
+    runs_e = int(t["instances"]["epochs_run"].max())
+    if never.empty:
+        parts.append(f"Every instance of every run met 0.5 x e_c within its {runs_e} epochs, "
+                     "so every count in the table is an exact first crossing.")
+    else:
+        listed = "; ".join(f"{r.task} {r.initial} hole {r.hole} at {r.tool_mass:g} kg"
+                           for r in never.itertuples())
+        parts.append(f"Not every instance met 0.5 x e_c within {runs_e} epochs: {listed}. "
+                     "They are counted at the epochs they ran (the mean is then a lower "
+                     "bound) and marked in the figure.")
+    parts.append("![epochs against e_c](../results/generalization/epochs_vs_e_c.png)")
+
+    lines = ["| task | initial TP | group | instances | mean e_p first | mean epochs "
+             "| mean epochs to 0.5 e_c |", "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+    for r in tips.itertuples():
+        lines.append(f"| {r.task} | {r.initial} | {r.group} | {r.instances} | "
+                     f"{r.e_p_first_mean:.2f} | {r.epochs_mean:.2f} | "
+                     f"{r.epochs_half_e_c_mean:.2f} |")
+    parts.append("The layout's tips (holes " + ", ".join(str(h) for h in _tips())
+                 + ") against its interior, and, for the payload, the extreme masses "
+                 "(0.5 and 2.5 kg, extrapolations in mass for a held-out instance) against "
+                 "the middle one (`results/generalization/tips.csv`):")
+    parts.append("\n".join(lines))
+    parts.append(_tips_verdict(tips))
+
+    lines = ["| task | tool mass [kg] | against | n | Spearman rho | p |",
+             "| --- | --- | --- | ---: | ---: | ---: |"]
+    for r in stats.itertuples():
+        lines.append(f"| {r.task} | {r.tool_mass} | {r.against} | {r.n} | {r.rho:.3f} | "
+                     f"{r.p:.3g} |")
+    parts.append("The GP's predictive standard deviation of each held-out instance's "
+                 "initial TP (`gp_std`) against that instance's first-execution e_p and "
+                 "its epochs to 0.5 x e_c (`results/generalization/uncertainty.csv`, "
+                 "`uncertainty_spearman.csv`):")
+    parts.append("\n".join(lines))
+    parts.append(_uncertainty_verdict(stats))
+    parts.append("![GP std against first-execution e_p](../results/generalization/"
+                 "uncertainty.png)")
+    return "\n\n".join(parts)
+
+
+def _tips() -> tuple[int, ...]:
+    from cmpx.analysis.generalization import TIP_HOLES
+
+    return TIP_HOLES
+
+
+def _tips_verdict(tips: pd.DataFrame) -> str:
+    said = []
+    for (task, initial), rows in tips.groupby(["task", "initial"], sort=False):
+        g = rows.set_index("group")["e_p_first_mean"]
+        text = (f"{task}, {initial}: e_p first {g['tip holes']:.2f} at the tips, "
+                f"{g['interior holes']:.2f} inside ({g['tip holes'] / g['interior holes']:.2f} x)")
+        if "extreme masses" in g:
+            text += (f"; {g['extreme masses']:.2f} at the extreme masses, "
+                     f"{g['middle masses']:.2f} at the middle one "
+                     f"({g['extreme masses'] / g['middle masses']:.2f} x)")
+        said.append(text)
+    return "Ratios of the mean first-execution e_p: " + "; ".join(said) + "."
+
+
+def _uncertainty_verdict(stats: pd.DataFrame) -> str:
+    said = []
+    for r in stats[stats["against"] == "e_p_first"].itertuples():
+        where = "all masses" if r.tool_mass == "all" else f"{r.tool_mass} kg"
+        if r.task == "one mass":
+            where = "one mass"
+        verdict = ("a significant positive rank correlation" if r.p < 0.05 and r.rho > 0
+                   else "a significant negative rank correlation" if r.p < 0.05
+                   else "no significant rank correlation")
+        said.append(f"{r.task} ({where}, n = {r.n}): rho = {r.rho:.2f}, p = {r.p:.2g}, "
+                    f"{verdict}")
+    return ("The GP's std against the first-execution e_p (at the 5 % level): "
+            + "; ".join(said) + ".")
+
+
+def write_sweep(out: Path, doc: Path = DOC) -> str:
+    """Write OUT's sweep tables and figures from its runs and the section between
+    ``doc``'s sweep markers (appended at the end when the markers are missing).
+
+    Returns
+    -------
+    str
+        The section's text ("" when the runs are missing).
+    """
+    if not (out / "runs" / "sweep_learn" / "summary.csv").exists():
+        return ""
+    t = sweep_tables(out)
+    t["sweep"].to_csv(out / "epochs_vs_e_c.csv", index=False)
+    t["instances"].to_csv(out / "uncertainty.csv", index=False)
+    t["tips"].to_csv(out / "tips.csv", index=False)
+    t["spearman"].to_csv(out / "uncertainty_spearman.csv", index=False)
+    plot_epochs_vs_e_c(t["sweep"]).savefig(out / "epochs_vs_e_c.png", dpi=110)
+    plot_uncertainty(t["instances"]).savefig(out / "uncertainty.png", dpi=110)
+    text = sweep_markdown(t, out)
+    body = doc.read_text()
+    if SWEEP_BEGIN not in body:
+        body = body.rstrip("\n") + f"\n\n{SWEEP_BEGIN}\n{SWEEP_END}\n"
+    head, rest = body.split(SWEEP_BEGIN)
+    _, tail = rest.split(SWEEP_END)
+    doc.write_text(f"{head}{SWEEP_BEGIN}\n{text}\n{SWEEP_END}{tail}")
+    return text
 
 
 if __name__ == "__main__":
