@@ -426,6 +426,8 @@ def sweep_markdown(t: dict[str, pd.DataFrame], out: Path) -> str:
         parts.append(f"Not every instance met 0.5 x e_c within {runs_e} epochs: {listed}. "
                      "They are counted at the epochs they ran (the mean is then a lower "
                      "bound) and marked in the figure.")
+    parts.append(_sweep_verdict(allm))
+    parts.append(_same_as_stopping(out))
     parts.append("![epochs against e_c](../results/generalization/epochs_vs_e_c.png)")
 
     lines = ["| task | initial TP | group | instances | mean e_p first | mean epochs "
@@ -436,8 +438,9 @@ def sweep_markdown(t: dict[str, pd.DataFrame], out: Path) -> str:
                      f"{r.epochs_half_e_c_mean:.2f} |")
     parts.append("The layout's tips (holes " + ", ".join(str(h) for h in _tips())
                  + ") against its interior, and, for the payload, the extreme masses "
-                 "(0.5 and 2.5 kg, extrapolations in mass for a held-out instance) against "
-                 "the middle one (`results/generalization/tips.csv`):")
+                 "(the ends of the mass range) against the middle one "
+                 "(`results/generalization/tips.csv`; epochs at the frozen e_c and at "
+                 "0.5 x e_c):")
     parts.append("\n".join(lines))
     parts.append(_tips_verdict(tips))
 
@@ -451,7 +454,7 @@ def sweep_markdown(t: dict[str, pd.DataFrame], out: Path) -> str:
                  "its epochs to 0.5 x e_c (`results/generalization/uncertainty.csv`, "
                  "`uncertainty_spearman.csv`):")
     parts.append("\n".join(lines))
-    parts.append(_uncertainty_verdict(stats))
+    parts.append(_uncertainty_verdict(stats, t["instances"]))
     parts.append("![GP std against first-execution e_p](../results/generalization/"
                  "uncertainty.png)")
     return "\n\n".join(parts)
@@ -477,19 +480,69 @@ def _tips_verdict(tips: pd.DataFrame) -> str:
     return "Ratios of the mean first-execution e_p: " + "; ".join(said) + "."
 
 
-def _uncertainty_verdict(stats: pd.DataFrame) -> str:
+def _uncertainty_verdict(stats: pd.DataFrame, instances: pd.DataFrame) -> str:
     said = []
     for r in stats[stats["against"] == "e_p_first"].itertuples():
-        where = "all masses" if r.tool_mass == "all" else f"{r.tool_mass} kg"
-        if r.task == "one mass":
-            where = "one mass"
+        where = f"{r.tool_mass} kg, " if r.tool_mass != "all" else ""
         verdict = ("a significant positive rank correlation" if r.p < 0.05 and r.rho > 0
                    else "a significant negative rank correlation" if r.p < 0.05
                    else "no significant rank correlation")
-        said.append(f"{r.task} ({where}, n = {r.n}): rho = {r.rho:.2f}, p = {r.p:.2g}, "
+        said.append(f"{r.task} ({where}n = {r.n}): rho = {r.rho:.2f}, p = {r.p:.2g}, "
                     f"{verdict}")
-    return ("The GP's std against the first-execution e_p (at the 5 % level): "
-            + "; ".join(said) + ".")
+    text = ("The GP's std against the first-execution e_p (at the 5 % level, each test "
+            f"on its own; {len(stats)} tests in the table): " + "; ".join(said) + ".")
+    gp = instances[(instances["initial"] == "gpr") & instances["gp_std"].notna()]
+    for task, part in gp.groupby("task", sort=False):
+        std = part.groupby("tip")["gp_std"].mean()
+        e_p = part.groupby("tip")["e_p_first"].mean()
+        text += (f" {task}: the mean gp_std is {std[True]:.3f} Nm at the tips and "
+                 f"{std[False]:.3f} Nm inside ({std[True] / std[False]:.2f} x), the mean "
+                 f"first-execution e_p {e_p[True]:.2f} and {e_p[False]:.2f} "
+                 f"({e_p[True] / e_p[False]:.2f} x).")
+    return text
+
+
+def _sweep_verdict(allm: pd.DataFrame) -> str:
+    said = []
+    for task, rows in allm.groupby("task", sort=False):
+        at = rows[np.isclose(rows["e_c_factor"], EC_FACTORS[0])].set_index("initial")
+        above = rows[rows["epochs_mean"] > 1.0].groupby("initial")["e_c_factor"].max()
+
+        def floor(name: str, above=above) -> str:
+            last = above.get(name)
+            if last is None:
+                return f"{name} everywhere"
+            if last >= EC_FACTORS[-1]:
+                return f"{name} nowhere up to {EC_FACTORS[-1]:g} x e_c"
+            return f"{name} from {EC_FACTORS[EC_FACTORS > last][0]:g} x e_c"
+
+        said.append(f"{task}: at {EC_FACTORS[0]:g} x e_c " + ", ".join(
+            f"{name} {at.loc[name, 'epochs_mean']:.2f}" for name in at.index)
+            + " epochs; the mean count is on the floor of 1 (every instance at its first "
+            "execution) " + ", ".join(floor(name) for name in at.index))
+    return "Mean epochs: " + "; ".join(said) + "."
+
+
+def _same_as_stopping(out: Path) -> str:
+    """Whether the payload runs past e_c give the stopping runs' counts and first e_p."""
+    pairs = [("sweep_learn", "learn"), *[(f"sweep_loo_{g}", f"loo_{g}") for g in GENERALIZERS]]
+    diffs, n = [], 0
+    for past, stop in pairs:
+        a, b = (out / "runs" / past / "summary.csv"), (out / "runs" / stop / "summary.csv")
+        if not (a.exists() and b.exists()):
+            return ""
+        key = ["protocol", "hole", "tool_mass"]
+        a = pd.read_csv(a).set_index(key).sort_index()
+        b = pd.read_csv(b).set_index(key).sort_index().loc[a.index]
+        n += len(a)
+        diffs.append(((a["epochs"] != b["epochs"]).sum(),
+                      float((a["e_p_first"] - b["e_p_first"]).abs().max())))
+    bad = sum(d for d, _ in diffs)
+    worst = max(e for _, e in diffs)
+    return (f"The payload runs past e_c and the runs that stop (the section above) agree "
+            f"on all {n} instances: {bad} epoch counts differ at the frozen e_c, and the "
+            f"first-execution e_p " + ("is identical." if worst == 0 else
+                                       f"differs by at most {worst:.3g}."))
 
 
 def write_sweep(out: Path, doc: Path = DOC) -> str:

@@ -1,0 +1,4 @@
+- learner.stop_at_e_c=false
+- learner.max_epochs=20
+- nthread=1
+- log.mcap=false

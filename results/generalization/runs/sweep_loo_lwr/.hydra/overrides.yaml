@@ -1,0 +1,7 @@
+- task.tool_masses=[0.5,1.5,2.5]
+- learner.stop_at_e_c=false
+- learner.max_epochs=20
+- database.generalizer=lwr
+- database.path=/work/wt/unc/results/generalization/runs/sweep_learn/database.npz
+- nthread=1
+- log.mcap=false
