@@ -146,23 +146,30 @@ class McapLog:
     """
 
     def __init__(self, path: Path, chunk_size: int = 1 << 20, scene=None, holes=None):
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
         self.path = Path(path)
-        self._file = open(self.path, "wb")  # noqa: SIM115 -- closed in close()
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="cmpx")
-        self._writer.add_metadata(VERSIONS_METADATA, library_versions())
-        self._channels: dict[str, int] = {}
+        # Its own context: the channels below reach this file and no other sink.
+        self._context = foxglove.Context()
+        # zstd on this thread (compression_threads=0): a run's cores belong to MuJoCo.
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size,
+                                   profile="", compression_threads=0)
+        self._writer = foxglove.open_mcap(self.path, allow_overwrite=True,
+                                          context=self._context, writer_options=options)
+        self._writer.write_metadata(VERSIONS_METADATA, library_versions())
+        self._channels: dict[str, Any] = {}
+
+        def channel(topic: str, encoding: str, name: str, schema_encoding: str, data: bytes):
+            self._channels[topic] = foxglove.Channel(
+                topic, message_encoding=encoding, context=self._context,
+                schema=foxglove.Schema(name=name, encoding=schema_encoding, data=data))
+
         for group in SIGNAL_GROUPS:
-            schema = self._writer.register_schema(
-                name=f"cmpx_msgs/msg/{group.name}", encoding="ros2msg",
-                data=group.schema_text.encode())
-            self._channels[group.topic] = self._writer.register_channel(
-                topic=group.topic, message_encoding="cdr", schema_id=schema)
-        schema = self._writer.register_schema(name="cmpx.EpochSummary", encoding="jsonschema",
-                                              data=json.dumps(_SUMMARY_SCHEMA).encode())
-        self._channels[SUMMARY_TOPIC] = self._writer.register_channel(
-            topic=SUMMARY_TOPIC, message_encoding="json", schema_id=schema)
+            channel(group.topic, "cdr", f"cmpx_msgs/msg/{group.name}", "ros2msg",
+                    group.schema_text.encode())
+        channel(SUMMARY_TOPIC, "json", "cmpx.EpochSummary", "jsonschema",
+                json.dumps(_SUMMARY_SCHEMA).encode())
         self._scene = scene
         self._holes = None if holes is None else np.asarray(holes, dtype=float)
         self._encoders: dict[tuple[int, ...], Any] = {}
@@ -172,11 +179,8 @@ class McapLog:
             from cmpx.output import foxglove_scene
 
             for topic, (name, data) in foxglove_scene.schemas().items():
-                schema = self._writer.register_schema(name=name, encoding="protobuf", data=data)
-                self._channels[topic] = self._writer.register_channel(
-                    topic=topic, message_encoding="protobuf", schema_id=schema)
+                channel(topic, "protobuf", name, "protobuf", data)
         self._clock_ns = 0
-        self._sequence = 0
         self.closed = False
 
     def write_execution(self, holes: np.ndarray, epochs: np.ndarray, log: dict[str, np.ndarray],
@@ -210,20 +214,15 @@ class McapLog:
                 rec[field] = np.swapaxes(log[source], 0, 1).reshape(rec[field].shape)
             raw = rec.reshape(-1).tobytes()
             size = group.dtype.itemsize
-            channel = self._channels[group.topic]
+            send = self._channels[group.topic].log
             for i in range(K * B):
-                stamp = int(stamps[i // B])
-                self._writer.add_message(channel, stamp, _CDR_LE + raw[i * size:(i + 1) * size],
-                                         stamp, self._sequence)
-                self._sequence += 1
+                send(_CDR_LE + raw[i * size:(i + 1) * size], log_time=int(stamps[i // B]))
         if self._scene is not None:
             self._write_scene(holes, log["q"], stamps)
         end = self._clock_ns + int(round(duration * 1e9))
         for row in summaries:
-            self._writer.add_message(self._channels[SUMMARY_TOPIC], end,
-                                     json.dumps(row, default=_json_default).encode(), end,
-                                     self._sequence)
-            self._sequence += 1
+            self._channels[SUMMARY_TOPIC].log(json.dumps(row, default=_json_default).encode(),
+                                              log_time=end)
         # Leave a gap after each execution so consecutive epochs never share a stamp.
         self._clock_ns = end + 1_000_000
         self._writer.flush()
@@ -250,9 +249,7 @@ class McapLog:
             encoder = self._encoders[key] = fs.TransformEncoder(
                 [fs.frame_name(h, n) for h in key for n in names])
         start = int(stamps[0]) if len(stamps) else self._clock_ns
-        self._writer.add_message(self._channels[fs.SCENE_TOPIC], start,
-                                 fs.scene_update(model, key, start), start, self._sequence)
-        self._sequence += 1
+        self._channels[fs.SCENE_TOPIC].log(fs.scene_update(model, key, start), log_time=start)
         B, K = q.shape[:2]
         pos = np.empty((K, B, model.nbody - 1, 3))
         quat = np.empty((K, B, model.nbody - 1, 4))
@@ -260,18 +257,15 @@ class McapLog:
             p, r = fs.body_poses(model, self._holes[h], q[b])
             pos[:, b], quat[:, b] = p[:, 1:], r[:, 1:]  # the world body is the root frame
         messages = encoder.encode(stamps, pos.reshape(K, -1, 3), quat.reshape(K, -1, 4))
-        channel = self._channels[fs.TF_TOPIC]
+        send = self._channels[fs.TF_TOPIC].log
         for k, data in enumerate(messages):
-            stamp = int(stamps[k])
-            self._writer.add_message(channel, stamp, data, stamp, self._sequence)
-            self._sequence += 1
+            send(data, log_time=int(stamps[k]))
 
     def close(self) -> None:
         """Finish the file (summary section and index) and close it; idempotent."""
         if not self.closed:
             self.closed = True
-            self._writer.finish()
-            self._file.close()
+            self._writer.close()
 
     def __enter__(self) -> McapLog:
         return self
