@@ -34,14 +34,15 @@ def one_blas_thread() -> bool:
     Notes
     -----
     threadpoolctl changes the thread count of the libraries already loaded
-    (numpy's and scipy's OpenBLAS), so this works after numpy is imported,
-    which setting ``OPENBLAS_NUM_THREADS`` at that point would not. The limit
+    (numpy's OpenBLAS), which setting ``OPENBLAS_NUM_THREADS`` at that point
+    would not; the variable, set here as well, reaches those loaded later
+    (scipy ships its own OpenBLAS, loaded with ``scipy.linalg``, which a
+    command may never import) and the processes a command starts. The limit
     stays for the rest of the process.
     """
     if any(os.environ.get(name) for name in THREAD_VARIABLES):
         return False
-    import numpy  # noqa: F401  loads numpy's BLAS so that the limit reaches it
-    import scipy.linalg  # noqa: F401  scipy ships its own OpenBLAS
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1, user_api="blas")

@@ -6,7 +6,9 @@ from cmpx.blas import THREAD_VARIABLES, one_blas_thread
 
 
 def test_every_blas_runs_one_thread():
-    # conftest applied it, as cmpx.cli.main does
+    # conftest applied it, as cmpx.cli.main does; scipy's own BLAS loads later
+    import scipy.linalg  # noqa: F401
+
     blas = [lib for lib in threadpool_info() if lib["user_api"] == "blas"]
     assert blas, "numpy's BLAS is not visible to threadpoolctl"
     assert all(lib["num_threads"] == 1 for lib in blas)
