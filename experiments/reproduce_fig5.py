@@ -43,9 +43,11 @@ class Run(NamedTuple):
     after: str | None
 
 
-def _forked(args: list[str], out_fd: int, err_fd: int) -> None:
-    """In the forked child: ``cmpx.cli.main(args)`` with its output to two files."""
-    from cmpx.cli import main
+def _forked(args: list[str], out_fd: int, err_fd: int, main=None) -> None:
+    """In the forked child: ``main(args)`` (default ``cmpx.cli.main``) with its
+    output to two files."""
+    if main is None:
+        from cmpx.cli import main
 
     os.dup2(out_fd, 1)  # what C code prints as well
     os.dup2(err_fd, 2)
@@ -59,14 +61,15 @@ def _forked(args: list[str], out_fd: int, err_fd: int) -> None:
 class _Started:
     """A run in progress: a forked child, or a ``cmpx`` process without fork."""
 
-    def __init__(self, run: Run, fork: bool) -> None:
+    def __init__(self, run: Run, fork: bool, main=None) -> None:
         self.run, self.start = run, time.perf_counter()
         self.out = tempfile.TemporaryFile("w+")
         self.err = tempfile.TemporaryFile("w+")
         if fork:
             ctx = multiprocessing.get_context("fork")
             self.proc = ctx.Process(target=_forked, name=run.name,
-                                    args=(run.args, self.out.fileno(), self.err.fileno()))
+                                    args=(run.args, self.out.fileno(), self.err.fileno(),
+                                          main))
             self.proc.start()
             self.sentinel = self.proc.sentinel
         else:
@@ -100,10 +103,13 @@ def _wait_any(started: list[_Started]) -> None:
             time.sleep(0.05)
 
 
-def run_all(runs: list[Run], jobs: int, timings: dict[str, float]) -> None:
+def run_all(runs: list[Run], jobs: int, timings: dict[str, float], on_idle=None) -> None:
     """Run ``runs``, each once the run it needs has ended, ``jobs`` at a time.
 
-    Each run's output is printed whole, in the order of ``runs``.
+    Each run's output is printed whole, in the order of ``runs``. ``on_idle``,
+    if given, is called once, as soon as a core is free and no run is left
+    to start (the parent's own work, e.g. its imports for the figures, then
+    costs no run any time).
 
     Raises
     ------
@@ -115,8 +121,10 @@ def run_all(runs: list[Run], jobs: int, timings: dict[str, float]) -> None:
     if fork:  # imported once here, inherited by every child
         import cmpx.cli  # noqa: F401
         import cmpx.commands.protocols  # noqa: F401
-        import cmpx.database.generalize  # noqa: F401
         import cmpx.protocols  # noqa: F401
+    # scikit-learn (a few seconds) only after the first run has started: that
+    # run (learn) does not need it, and every later one inherits it.
+    later = fork
     waiting, running, ended = list(runs), [], {}
     failed = None
     printed = 0
@@ -130,6 +138,12 @@ def run_all(runs: list[Run], jobs: int, timings: dict[str, float]) -> None:
                     ended[run.name] = (None, "", f"not run: {run.after} failed\n")
                     continue
                 running.append(_Started(run, fork))
+                if later:
+                    import cmpx.database.generalize  # noqa: F401
+                    later = False
+        if on_idle is not None and not waiting and len(running) < jobs:
+            on_idle()
+            on_idle = None
         if running:
             _wait_any(running)
         for started in [s for s in running if s.poll() is not None]:
@@ -186,18 +200,33 @@ def main(argv=None) -> int:
                             [command, *common, *extra, f"hydra.run.dir={run_dir}"],
                             None if after is None else f"{tag}{after}"))
             dirs.append(run_dir)
+    def import_figures() -> None:
+        import fig4  # noqa: F401  this script's folder is first on sys.path
+        import fig5  # noqa: F401
+
     try:
-        run_all(plan, args.jobs, timings)
+        run_all(plan, args.jobs, timings, on_idle=import_figures)
     except subprocess.CalledProcessError as exc:
         print(f"reproduce_fig5.py: {' '.join(exc.cmd)} exited {exc.returncode}", file=sys.stderr)
         return 1
-    import fig4  # this script's folder is first on sys.path
+    import fig4
     import fig5
 
-    for figure in (fig5, fig4):
-        code = figure.main([*map(str, dirs), "--out", str(args.out)])
-        if code:
-            return code
+    figure_args = [*map(str, dirs), "--out", str(args.out)]
+    fork = "fork" in multiprocessing.get_all_start_methods() and args.jobs > 1
+    # Fig. 4 beside Fig. 5 (each reads the CSVs only); its output after Fig. 5's.
+    other = _Started(Run("fig4", figure_args, None), True, fig4.main) if fork else None
+    code = fig5.main(figure_args)
+    if other is not None:
+        other.proc.join()
+        out, err = other.report()
+        sys.stdout.write(out)
+        sys.stderr.write(err)
+        code = code or other.poll()
+    else:
+        code = code or fig4.main(figure_args)
+    if code:
+        return code
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     print("wall time per run: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items())
           + f"; {time.perf_counter() - start:.1f} s of wall time in all with {args.jobs} "
