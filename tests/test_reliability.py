@@ -199,7 +199,10 @@ malformed = st.one_of(
 )
 
 
-@settings(max_examples=100, deadline=5000, derandomize=True,
+# 60 derandomized examples: each of the 12 kinds of malformed override above
+# about 5 times over the three commands, at ~0.4 s of composing each; the
+# suite's time budget (CI runs it whole) does not afford more.
+@settings(max_examples=60, deadline=5000, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(override=malformed, command=st.sampled_from(["learn", "loo", "expand"]))
 @pytest.mark.slow
@@ -234,6 +237,7 @@ def test_a_diverging_hole_is_marked_failed_and_the_others_finish(tmp_path, monke
     """A simulation that goes bad (here: NaN torques injected at one hole) is
     marked failed in both tables with its reason; the other holes learn on, and
     the command ends with a run-time error (exit 1) after writing everything."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warnings to MUJOCO_LOG.TXT in the cwd
     import numpy as np
     from hydra import compose, initialize_config_module
 
