@@ -15,7 +15,9 @@ SEEDS    ?= 1
 # The installer: uv (from PyPI into the venv, pinned here), which installs the
 # same versions as pip in a fraction of pip's time (measured on a fresh clone
 # of this repository: 42 s of wall time and 14 s of CPU against pip's 2 min of
-# CPU, the same `pip freeze`); INSTALLER=pip uses pip alone.
+# CPU, the same `pip freeze`); INSTALLER=pip uses pip alone. --compile-bytecode
+# as pip does: without it, where PYTHONDONTWRITEBYTECODE is set, every process
+# compiles scipy, scikit-learn, ... from source again.
 INSTALLER  ?= uv
 UV_VERSION := 0.13.8
 
@@ -40,19 +42,25 @@ ifeq ($(INSTALLER),pip)
 	$(BIN)/python -m pip install --disable-pip-version-check -q $(PIP_ARGS) -e '.[test]'
 else
 	@test -x $(BIN)/uv || $(BIN)/python -m pip install --disable-pip-version-check -q uv==$(UV_VERSION)
-	$(BIN)/uv pip install --python $(BIN)/python -q $(PIP_ARGS) -e '.[test]'
+	$(BIN)/uv pip install --python $(BIN)/python -q --compile-bytecode $(PIP_ARGS) -e '.[test]'
 endif
 	@rm -f $(VENV)/.installed $(VENV)/.installed-*
 	@touch $@
 
+# compileall: the checkout's own modules as bytecode once (only what changed
+# since), so that the suite's hundreds of cmpx processes do not each compile
+# them again where PYTHONDONTWRITEBYTECODE is set (measured on a fresh clone
+# with it set: the suite took 304 s without any bytecode, 223 s with it).
 # -n auto: one pytest-xdist worker per core; worksteal: an idle worker takes
 # queued tests from a busy one (a few tests run 10-40 s). The tests are
 # independent: each makes its own run directories under pytest's tmp_path.
 test: install
+	$(BIN)/python -m compileall -q cmpx tests experiments
 	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 # Everything but the tests marked slow (@pytest.mark.slow).
 test-fast: install
+	$(BIN)/python -m compileall -q cmpx tests experiments
 	$(BIN)/python -m pytest -q -n auto --dist worksteal -m "not slow"
 
 # requirements.lock from the newest versions pyproject.toml's ranges allow,

@@ -25,7 +25,12 @@ def _sh(*cmd, cwd, **kw):
 
 def test_wheel_installs_and_finds_its_configs(tmp_path):
     dist = tmp_path / "dist"
-    _sh(sys.executable, "-m", "build", "--wheel", "--outdir", str(dist), str(ROOT), cwd=tmp_path)
+    uv = Path(sys.executable).parent / "uv"  # make install's installer, where it is uv
+    if uv.exists():  # the same PEP 517 build, its isolated environment from uv's cache
+        _sh(str(uv), "build", "--wheel", "--out-dir", str(dist), str(ROOT), cwd=tmp_path)
+    else:
+        _sh(sys.executable, "-m", "build", "--wheel", "--outdir", str(dist), str(ROOT),
+            cwd=tmp_path)
     (wheel,) = dist.glob("cmpx-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     for config in ("learn.yaml", "common.yaml", "task/peg_in_hole.yaml", "controller/stiff.yaml",
