@@ -313,26 +313,10 @@ class TaskConf:
             _positive(prefix, self, name)
         for name in ("approach_height", "clearance", "chamfer", "tool_mass", "t_hold"):
             _non_negative(prefix, self, name)
-        if self.tool_masses is not None:
-            if not self.tool_masses:
-                raise ConfigError(f"{prefix}tool_masses", "is empty: give at least one mass "
-                                  "[kg], or null for [tool_mass]")
-            for k, m in enumerate(self.tool_masses):
-                if not (math.isfinite(m) and m > 0):
-                    raise ConfigError(f"{prefix}tool_masses[{k}]", f"must be > 0 kg, got {m}")
-            if len(set(self.tool_masses)) != len(self.tool_masses):
-                raise ConfigError(f"{prefix}tool_masses",
-                                  f"lists a mass twice: {self.tool_masses}")
-        if self.durations is not None:
-            if not self.durations:
-                raise ConfigError(f"{prefix}durations", "is empty: give at least one duration "
-                                  "[s], or null for the nominal t_approach + t_insert + t_hold")
-            for k, d in enumerate(self.durations):
-                if not (math.isfinite(d) and d > 0):
-                    raise ConfigError(f"{prefix}durations[{k}]", f"must be > 0 s, got {d}")
-            if len(set(self.durations)) != len(self.durations):
-                raise ConfigError(f"{prefix}durations",
-                                  f"lists a duration twice: {self.durations}")
+        _distinct_positive(f"{prefix}tool_masses", self.tool_masses, "kg", "mass",
+                           "[tool_mass]")
+        _distinct_positive(f"{prefix}durations", self.durations, "s", "duration",
+                           "the nominal t_approach + t_insert + t_hold")
         if self.insertion_depth > self.hole_depth:
             raise ConfigError(
                 f"{prefix}insertion_depth",
@@ -629,6 +613,21 @@ def _positive(prefix: str, obj: Any, name: str) -> None:
     value = getattr(obj, name)
     if not (math.isfinite(value) and value > 0):
         raise ConfigError(f"{prefix}{name}", f"must be > 0, got {value}")
+
+
+def _distinct_positive(key: str, values, unit: str, what: str, null_means: str) -> None:
+    """A list of task-instance values (null allowed): not empty, each finite and
+    > 0, none twice."""
+    if values is None:
+        return
+    if not values:
+        raise ConfigError(key, f"is empty: give at least one {what} [{unit}], or null for "
+                               f"{null_means}")
+    for k, v in enumerate(values):
+        if not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"{key}[{k}]", f"must be > 0 {unit}, got {v}")
+    if len(set(values)) != len(values):
+        raise ConfigError(key, f"lists a {what} twice: {values}")
 
 
 def _non_negative(prefix: str, obj: Any, name: str) -> None:

@@ -167,6 +167,14 @@ def order_markdown(t: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
+def collect(out: Path, named: list[tuple[str, list[str]]]) -> pd.DataFrame | None:
+    """The ``summary.csv`` rows of the runs ``named`` that exist under OUT/runs/,
+    each with its run's name in ``run``; None if there are none."""
+    frames = [pd.read_csv(path).assign(run=name) for name, _ in named
+              if (path := out / "runs" / name / "summary.csv").exists()]
+    return pd.concat(frames, ignore_index=True) if frames else None
+
+
 def write_tables(out: Path, doc: Path = DOC) -> str:
     """Write OUT's tables from its runs and the section between ``doc``'s markers.
 
@@ -175,14 +183,9 @@ def write_tables(out: Path, doc: Path = DOC) -> str:
     str
         The section's text.
     """
-    frames = []
-    for name, _ in runs(out):
-        path = out / "runs" / name / "summary.csv"
-        if path.exists():
-            frames.append(pd.read_csv(path).assign(run=name))
-    if not frames:
+    summary = collect(out, runs(out))
+    if summary is None:
         return "(the payload runs are not in OUT/runs/)"
-    summary = pd.concat(frames, ignore_index=True)
     # a loo run given a database holds only its loo rows; learn's are in run "learn"
     summary.to_csv(out / "summary.csv", index=False)
     payload = table(summary[summary["run"].isin(["learn", "loo_gpr", "loo_lwr", "loo_mean"])])
@@ -255,14 +258,9 @@ def write_duration_tables(out: Path, doc: Path = DOC) -> str:
     str
         The section's text.
     """
-    frames = []
-    for name, _ in duration_runs(out):
-        path = out / "runs" / name / "summary.csv"
-        if path.exists():
-            frames.append(pd.read_csv(path).assign(run=name))
-    if not frames:
+    summary = collect(out, duration_runs(out))
+    if summary is None:
         return "(the duration runs are not in OUT/runs/)"
-    summary = pd.concat(frames, ignore_index=True)
     summary.to_csv(out / "duration_summary.csv", index=False)
     loo = table(summary[summary["run"].isin(["dur_learn", "dur_loo_gpr", "dur_loo_lwr",
                                              "dur_loo_mean"])], by="duration")
