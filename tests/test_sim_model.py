@@ -217,7 +217,8 @@ def test_hole_geometry(model):
         # ... on the chamfer it meets the 45 deg slope ...
         for f in (0.25, 0.5, 0.75):
             r = a + f * c
-            assert ray_z(sgn_x * r, sgn_y * r) == pytest.approx(top[2] - c + f * c, abs=1e-9)
+            # abs 1e-8: MuJoCo stores mesh vertices in float32 (nanometres here)
+            assert ray_z(sgn_x * r, sgn_y * r) == pytest.approx(top[2] - c + f * c, abs=1e-8)
         # ... and beyond it the block's top.
         assert ray_z(sgn_x * (a + c + 1e-3), sgn_y * (a + c + 1e-3)) == pytest.approx(top[2])
 
@@ -268,7 +269,7 @@ def test_batch_moves_hole_per_simulation(model):
     site_xpos = batch.bind("site_xpos")
     batch.forward()
     hole_geoms = np.flatnonzero(model.geom_bodyid == hid)
-    assert len(hole_geoms) == 12
+    assert len(hole_geoms) == len(sc.WALLS)
     top_site = model.site(sc.HOLE_TOP_SITE).id
     np.testing.assert_allclose(site_xpos[:, top_site, :2], HOLES, atol=1e-12)
     np.testing.assert_allclose(site_xpos[:, top_site, 2], TASK.hole_top_z, atol=1e-12)

@@ -25,8 +25,8 @@ kg, angles in rad, time in s.  The hole body's frame sits at the hole's centre o
 table surface, so its z is :func:`table_z` and the hole's top is at ``task.hole_top_z``.
 
 Contact settings (:data:`CONTACT`), chosen by measurement with MuJoCo 4.0.1: a box peg
-in a hole of boxes (analytic box-box collision; cylinders and meshes go through the
-slower generic convex collision, and a mesh hole would be its convex hull), 1 ms
+in a hole block of four convex meshes, one per wall with its chamfer (:func:`_add_hole`
+says why not boxes; a mesh is its convex hull, so the block cannot be one mesh), 1 ms
 implicitfast, elliptic cone, Newton, zero margin (a margin would eat the 0.5 mm
 clearance), a stiff solref (time constant 2 ms; the default 20 ms lets the peg sink
 0.2-0.3 mm into a wall) and a hard solimp.  With a 2 mm 45 deg chamfer a peg offset
@@ -310,45 +310,63 @@ def block_half_widths(task: TaskConf) -> tuple[float, float]:
     return a + HOLE_WALL, a
 
 
-def _add_hole(spec: mujoco.MjSpec, task: TaskConf, xy) -> None:
-    """Four walls, each a lower box, and with a chamfer an upper box set back by the
-    chamfer width plus a square prism rotated 45 deg whose face is the chamfer."""
-    body = spec.worldbody.add_body(name=HOLE_BODY, pos=[xy[0], xy[1], table_z(task)])
+def wall_section(task: TaskConf) -> np.ndarray:
+    """The cross-section of one wall of the hole block, with its chamfer.
+
+    In the wall's own coordinates: u, the distance from the hole's axis along
+    the wall's normal, and z, the height above the table. A convex polygon,
+    counter-clockwise: the wall's foot at the opening, its outer foot and top,
+    then the top edge of the chamfer and its foot on the opening's face.
+    Without a chamfer (``task.chamfer`` 0) the wall is a rectangle.
+
+    Parameters
+    ----------
+    task : TaskConf
+        ``peg_size``, ``clearance``, ``chamfer`` and ``hole_depth`` [m].
+
+    Returns
+    -------
+    ndarray, shape (5, 2) or (4, 2)
+        (u, z) [m].
+    """
     b, a = block_half_widths(task)
-    c = task.chamfer
-    D = task.hole_depth
-    rgba = [0.2, 0.4, 0.8, 1]
+    c, D = task.chamfer, task.hole_depth
+    if c > 0:
+        return np.array([(a, 0.0), (b, 0.0), (b, D), (a + c, D), (a, D - c)])
+    return np.array([(a, 0.0), (b, 0.0), (b, D), (a, D)])
 
-    def box(name, size, pos, tilt_axis=None):
-        # tilt_axis: rotate the box by 45 deg about this body axis (the chamfer prisms).
-        quat = [1.0, 0.0, 0.0, 0.0]
-        if tilt_axis is not None:
-            quat = [np.cos(np.pi / 8), *(np.sin(np.pi / 8) * np.asarray(tilt_axis, float))]
+
+#: The four walls: their names, and the axis and sign of their normal in the hole's frame.
+WALLS = (("px", 0, 1.0), ("nx", 0, -1.0), ("py", 1, 1.0), ("ny", 1, -1.0))
+
+
+def _add_hole(spec: mujoco.MjSpec, task: TaskConf, xy) -> None:
+    """Four walls, each ONE convex mesh: :func:`wall_section` extruded over the
+    block's whole width.
+
+    One convex geom per wall, so that the chamfer and the opening's face meet in
+    an edge of the same geom.  Built of boxes (a wall box below a chamfer prism),
+    that edge was a seam where the wall box's top face, inside the solid block, met
+    a peg whose corner came down the chamfer: MuJoCo's box-box collision then took
+    that face as the contact normal and held the peg up on a ledge the block does
+    not have.  The walls overlap in the block's corners; their union is the block
+    (where two chamfers meet, the higher surface is the block's)."""
+    body = spec.worldbody.add_body(name=HOLE_BODY, pos=[xy[0], xy[1], table_z(task)])
+    b, _ = block_half_widths(task)
+    section = wall_section(task)
+    for side, axis, sgn in WALLS:
+        verts = np.zeros((2, len(section), 3))
+        verts[:, :, axis] = sgn * section[:, 0]
+        verts[:, :, 1 - axis] = np.array([-b, b])[:, None]
+        verts[:, :, 2] = section[:, 1]
+        mesh = f"hole_{side}_wall"
+        spec.add_mesh(name=mesh, uservert=verts.ravel().tolist())
         # density 0: the block is static, a mass would only confuse sums of body_mass.
-        return body.add_geom(name=f"hole_{name}", type=mujoco.mjtGeom.mjGEOM_BOX, size=size,
-                             pos=pos, quat=quat, rgba=rgba, density=0.0, contype=COLLIDE_ENV,
-                             conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
-
-    lower = D - c  # height of the full-width part of the walls
-    for side, sgn in (("py", 1), ("ny", -1)):
-        # Long walls (at +-y) span the block's whole width in x.
-        box(f"{side}_wall", [b, (b - a) / 2, lower / 2], [0, sgn * (a + b) / 2, lower / 2])
-        if c > 0:
-            box(f"{side}_top", [b, (b - a - c) / 2, c / 2],
-                [0, sgn * (a + c + b) / 2, D - c / 2])
-            # Square of side c*sqrt(2) rotated 45 deg about x, centred on the corner
-            # (y = a + c, z = D - c): its face from (a, D - c) to (a + c, D) is the chamfer.
-            box(f"{side}_chamfer", [a + c, c / np.sqrt(2), c / np.sqrt(2)],
-                [0, sgn * (a + c), D - c], tilt_axis=[1, 0, 0])
-    for side, sgn in (("px", 1), ("nx", -1)):
-        # Short walls (at +-x) fill the gap between the long ones.
-        box(f"{side}_wall", [(b - a) / 2, a, lower / 2], [sgn * (a + b) / 2, 0, lower / 2])
-        if c > 0:
-            box(f"{side}_top", [(b - a - c) / 2, a + c, c / 2],
-                [sgn * (a + c + b) / 2, 0, D - c / 2])
-            box(f"{side}_chamfer", [c / np.sqrt(2), a + c, c / np.sqrt(2)],
-                [sgn * (a + c), 0, D - c], tilt_axis=[0, 1, 0])
-    body.add_site(name=HOLE_TOP_SITE, pos=[0, 0, D], size=[0.003, 0, 0], rgba=[0, 1, 0, 1])
+        body.add_geom(name=mesh, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh,
+                      rgba=[0.2, 0.4, 0.8, 1], density=0.0, contype=COLLIDE_ENV,
+                      conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
+    body.add_site(name=HOLE_TOP_SITE, pos=[0, 0, task.hole_depth], size=[0.003, 0, 0],
+                  rgba=[0, 1, 0, 1])
 
 
 # --- hole placement -------------------------------------------------------------------
