@@ -1,6 +1,6 @@
 """The robust law (``learner=robust``) beside the paper's: stability, 50 epochs, Fig. 5.
 
-    python experiments/robust.py             # everything (~10 min here), into results/robust/
+    python experiments/robust.py             # everything (~15 min here), into results/robust/
     python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs
 
 Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
@@ -19,6 +19,17 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
    protocols (a), (b) GPR, (b) mean and (c) with the robust law;
    ``protocols.csv`` puts their epochs beside the paper's law's
    (``results/fig5/table.csv``).
+
+4. Where the peg is when it enters the hole (``entry.csv``), in-process with
+   cmpx's own learner: the robust law's 50 epochs at all 13 holes again, the
+   per-step log at 1 kHz, once as configured and once without joint friction
+   (``robot.frictionloss=0``). At the first step with the tip below the
+   hole's top, each epoch records the tip's lateral error, its orientation
+   error (the rotation vector of eq 11's orientation error: roll, pitch, yaw
+   about the world's x, y, z) and the margin of the peg's bottom corners to the
+   opening (the half-opening less the largest |x| or |y| of a corner from the
+   hole's axis; below 0 the corner is over the chamfer), with e_p and the peak
+   contact force of the epoch.
 
 The checks, fixed before the runs: after a hole's first e_p <= e_c, does any
 later epoch exceed e_c (``relapsed``)? Is e_p at epoch 50 <= 1.1 times the
@@ -128,6 +139,75 @@ def floor_model(identification: dict, timestep: float = 0.001) -> pd.DataFrame:
                          "floor_over_first_epoch": floor})
 
 
+#: The friction settings of ``entry.csv``: label -> Hydra overrides.
+FRICTION = {"configured": [], "none": ["robot.frictionloss=0"]}
+ENTRY_COLUMNS = ["friction", "hole", "epoch", "e_p", "max_contact_force_n", "entry_t",
+                 "lateral_x_mm", "lateral_y_mm", "roll_mrad", "pitch_mrad", "yaw_mrad",
+                 "corner_margin_mm"]
+
+
+def entry_rows(report, task, label: str) -> list[dict]:
+    """One row (ENTRY_COLUMNS) per simulation of one epoch: the peg at the first
+    logged step with the tip below the hole's top."""
+    from cmpx.control.impedance import OrientationError
+    from cmpx.sim.scene import PEG_DOWN_MAT
+
+    ex = report.execution
+    log = ex.log
+    half = task.peg_size / 2
+    opening = half + task.clearance
+    corners = np.array([[sx * half, sy * half, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+    rows = []
+    for b, hole in enumerate(report.holes):
+        inside = np.flatnonzero(log["depth"][b] > 0)
+        row = {"friction": label, "hole": int(hole), "epoch": int(report.epochs[b]),
+               "e_p": float(ex.e_p[b]), "max_contact_force_n": float(ex.max_contact_force[b])}
+        if inside.size == 0:  # the peg never entered
+            rows.append(row)
+            continue
+        j = int(inside[0])
+        p, centre = log["p"][b, j], np.asarray(task.holes[int(hole)], dtype=float)
+        # The tip's orientation from the logged error: R = exp(-e_rot) R_d.
+        e_rot = log["e_rot"][b, j]
+        R = _rotation(-e_rot) @ PEG_DOWN_MAT
+        assert np.allclose(OrientationError(PEG_DOWN_MAT)(R[None])[0], e_rot, atol=1e-5)
+        reach = np.abs((p + corners @ R.T)[:, :2] - centre).max()
+        row.update({"entry_t": float(log["t"][b, j]),
+                    "lateral_x_mm": 1e3 * float(p[0] - centre[0]),
+                    "lateral_y_mm": 1e3 * float(p[1] - centre[1]),
+                    "roll_mrad": 1e3 * float(e_rot[0]), "pitch_mrad": 1e3 * float(e_rot[1]),
+                    "yaw_mrad": 1e3 * float(e_rot[2]),
+                    "corner_margin_mm": 1e3 * float(opening - reach)})
+        rows.append(row)
+    return rows
+
+
+def _rotation(v: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a rotation vector (axis times angle) [rad]."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(v).as_matrix()
+
+
+def entry(out: Path) -> None:
+    """Step 4 of the module docstring: ``entry.csv``."""
+    from cmpx.analysis.compose import compose_conf
+    from cmpx.learner import Setup, learn_holes
+    from cmpx.protocols import zeros
+
+    rows: list[dict] = []
+    for label, overrides in FRICTION.items():
+        conf = compose_conf(["learner=robust", "learner.stop_at_e_c=false",
+                             f"learner.max_epochs={EPOCHS}", "log.rate_hz=1000", *overrides])
+        setup = Setup.from_conf(conf)
+        holes = list(range(len(conf.task.holes)))
+        learn_holes(setup, holes, zeros(setup, len(holes)), "zero",
+                    on_epoch=lambda r, c=conf, lb=label: rows.extend(entry_rows(r, c.task, lb)))
+    pd.DataFrame(rows, columns=ENTRY_COLUMNS).sort_values(
+        ["friction", "hole", "epoch"], kind="stable").to_csv(
+        out / "entry.csv", index=False, float_format="%.6g")
+
+
 def figure(out: Path, longs: dict[str, pd.DataFrame]) -> None:
     """``long_run.png``: e_p per epoch and hole, both laws, log scale, e_c drawn."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
@@ -144,6 +224,34 @@ def figure(out: Path, longs: dict[str, pd.DataFrame]) -> None:
     fig.tight_layout()
     fig.savefig(out / "long_run.png", dpi=110)
     plt.close(fig)
+
+
+#: Epochs of entry.csv's summary: the last 20 (31-50).
+ENTRY_TAIL = 20
+#: A peak contact force above this [N] in entry.csv's summary: the peg struck the block.
+STRIKE_N = 500.0
+
+
+def entry_summary(entry: pd.DataFrame, e_c: float) -> pd.DataFrame:
+    """Per friction setting and hole, over the last ENTRY_TAIL epochs: the median
+    orientation error and lateral error at entry, the smallest corner margin, the
+    epochs with the corners over the chamfer (margin < 0) and with a strike
+    (peak contact force > STRIKE_N), and the long-run checks on these runs' e_p."""
+    rows = []
+    for (label, hole), g in entry.groupby(["friction", "hole"], sort=False):
+        tail = g[g.epoch > g.epoch.max() - ENTRY_TAIL]
+        chk = checks(g.assign(e_c=e_c), label).iloc[0]
+        rows.append({
+            "friction": label, "hole": int(hole),
+            "roll_mrad": tail.roll_mrad.median(), "pitch_mrad": tail.pitch_mrad.median(),
+            "yaw_mrad": tail.yaw_mrad.median(),
+            "lateral_mm": np.hypot(tail.lateral_x_mm, tail.lateral_y_mm).median(),
+            "corner_margin_min_mm": tail.corner_margin_mm.min(),
+            "over_chamfer_epochs": int((tail.corner_margin_mm < 0).sum()),
+            "strike_epochs": int((tail.max_contact_force_n > STRIKE_N).sum()),
+            "relapsed": bool(chk.relapsed), "e_p_50_over_min": chk.e_p_50_over_min,
+            "within_1_1": bool(chk.within_1_1), "floor_median": chk.floor_median})
+    return pd.DataFrame(rows)
 
 
 def _fmt(v, nd=2) -> str:
@@ -230,6 +338,7 @@ def readme(out: Path) -> str:
           f"{r.ratio_configured:.3f} | {r.floor_over_first_epoch:.2g} |"
           for r in pd.read_csv(out / "floor_model.csv").itertuples()],
         "",
+        *entry_section(out, float(pd.read_csv(out / "long_run_robust.csv").e_c.iloc[0])),
         "## Fig. 5's protocols with the robust law (`fig5/`, `protocols.csv`)",
         "",
         "| protocol | paper's law: epochs, mean ± SE | robust | converged (paper's law / robust) "
@@ -242,6 +351,45 @@ def readme(out: Path) -> str:
                      f"{r.converged_paper_law} / {r.converged_robust} | ≈ {r.paper_approx} |")
     lines.append("")
     return "\n".join(lines)
+
+
+def entry_section(out: Path, e_c: float) -> list[str]:
+    """The README's section on ``entry.csv`` (empty when there is none)."""
+    if not (out / "entry.csv").exists():
+        return []
+    summary = entry_summary(pd.read_csv(out / "entry.csv"), e_c)
+    summary.to_csv(out / "entry_summary.csv", index=False, float_format="%.6g")
+    lines = [
+        "## Where the peg enters the hole (`entry.csv`, `entry_summary.csv`)",
+        "",
+        f"`learner=robust`, {EPOCHS} epochs at all 13 holes, the per-step log at 1 kHz, "
+        "with the joints' friction as configured and without it (`robot.frictionloss=0`). "
+        "At the first step with the tip below the hole's top: the orientation error "
+        "(rotation vector, world axes: roll x, pitch y, yaw z) and the lateral error, "
+        "medians over epochs "
+        f"{EPOCHS - ENTRY_TAIL + 1}–{EPOCHS}; the smallest margin of the peg's bottom "
+        "corners to the opening (below 0: a corner over the chamfer); the epochs of those "
+        f"{ENTRY_TAIL} with a corner over the chamfer and with a strike (peak contact "
+        f"force > {STRIKE_N:g} N); e_p({EPOCHS}) over the hole's minimum.",
+        ""]
+    for label, title in (("configured", "joint friction as configured"),
+                         ("none", "no joint friction")):
+        c = summary[summary.friction == label]
+        lines += [f"{title}: relapsed at {int(c.relapsed.sum())} of {len(c)} holes; "
+                  f"e_p({EPOCHS}) ≤ 1.1 × min at {int(c.within_1_1.sum())} of {len(c)}; "
+                  f"strikes in the last {ENTRY_TAIL} epochs at "
+                  f"{int((c.strike_epochs > 0).sum())} holes.", "",
+                  "| hole | roll | pitch | yaw [mrad] | lateral [mm] | min corner margin [mm] "
+                  "| over chamfer | strikes | e_p(50)/min | floor |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in c.itertuples():
+            lines.append(f"| {r.hole} | {r.roll_mrad:+.1f} | {r.pitch_mrad:+.1f} | "
+                         f"{r.yaw_mrad:+.1f} | {r.lateral_mm:.2f} | "
+                         f"{r.corner_margin_min_mm:+.2f} | {r.over_chamfer_epochs} | "
+                         f"{r.strike_epochs} | {r.e_p_50_over_min:.2f} | "
+                         f"{r.floor_median:.2f} |")
+        lines.append("")
+    return lines
 
 
 def write_outputs(out: Path) -> None:
@@ -274,6 +422,7 @@ def run(out: Path, jobs: int) -> None:
         shutil.rmtree(fig5)
     subprocess.run([sys.executable, str(HERE / "reproduce_fig5.py"), "--out", str(fig5),
                     "--jobs", str(jobs), "learner=robust"], check=True, cwd=ROOT)
+    entry(out)
     write_outputs(out)
     print(f"robust.py: {time.perf_counter() - start:.0f} s; outputs in {out}")
 
@@ -282,10 +431,15 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "robust")
     parser.add_argument("--jobs", type=int, default=1, help="reproduce_fig5.py's --jobs")
+    parser.add_argument("--entry", action="store_true",
+                        help="only step 4 (entry.csv), then rewrite the README")
     parser.add_argument("--from-csv", action="store_true",
                         help="only rewrite README.md, the checks and the figure")
     args = parser.parse_args(argv)
-    if args.from_csv:
+    if args.entry:
+        entry(args.out)
+        write_outputs(args.out)
+    elif args.from_csv:
         write_outputs(args.out)
     else:
         run(args.out, args.jobs)

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/robust/stability
+    dir: /work/wt/jam/results/robust/stability
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,15 +108,14 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/robust/stability
+    - hydra.run.dir=/work/wt/jam/results/robust/stability
     - hydra.mode=RUN
     task:
     - learner=robust
-    - nthread=1
   job:
     name: stability
     chdir: null
-    override_dirname: learner=robust,nthread=1
+    override_dirname: learner=robust
     id: ???
     num: ???
     config_name: stability
@@ -130,7 +129,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/wt/jam
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -141,9 +140,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/results/robust/stability
+    output_dir: /work/wt/jam/results/robust/stability
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: robust

@@ -1,2 +1,1 @@
 - learner=robust
-- nthread=1

@@ -1,5 +1,5 @@
 seed: 0
-nthread: 1
+nthread: 0
 engine: auto
 resume: false
 robot:

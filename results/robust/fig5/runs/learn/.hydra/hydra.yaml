@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/robust/fig5/runs/learn
+    dir: /work/wt/jam/results/robust/fig5/runs/learn
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,16 +108,15 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/robust/fig5/runs/learn
+    - hydra.run.dir=/work/wt/jam/results/robust/fig5/runs/learn
     - hydra.mode=RUN
     task:
-    - nthread=1
     - seed=0
     - learner=robust
   job:
     name: learn
     chdir: null
-    override_dirname: learner=robust,nthread=1,seed=0
+    override_dirname: learner=robust,seed=0
     id: ???
     num: ???
     config_name: learn
@@ -131,7 +130,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /work/wt/jam
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,7 +141,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/results/robust/fig5/runs/learn
+    output_dir: /work/wt/jam/results/robust/fig5/runs/learn
     choices:
       experiment: null
       rl: default

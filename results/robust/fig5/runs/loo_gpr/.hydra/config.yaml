@@ -1,5 +1,5 @@
 seed: 0
-nthread: 1
+nthread: 0
 engine: auto
 resume: false
 robot:
@@ -31,7 +31,7 @@ learner:
   q_filter_cutoff: 14.6
   q_filter_order: 2
 database:
-  path: results/robust/fig5/runs/learn/database.npz
+  path: /work/wt/jam/results/robust/fig5/runs/learn/database.npz
   generalizer: gpr
   lwr_bandwidth: 0.05
   gpr_restarts: 3

@@ -1,5 +1,4 @@
-- nthread=1
 - seed=0
 - learner=robust
-- database.path=results/robust/fig5/runs/learn/database.npz
+- database.path=/work/wt/jam/results/robust/fig5/runs/learn/database.npz
 - database.generalizer=mean
