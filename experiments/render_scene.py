@@ -127,8 +127,8 @@ def build_picture_spec(holes=None, conf: CmpxConf = CONF,
             body = spec.worldbody.add_body(name=f"hole_copy{k}", pos=[xy[0], xy[1], table])
             for g in hole.geoms:
                 body.add_geom(name=f"{g.name}_copy{k}", type=g.type, size=g.size, pos=g.pos,
-                              quat=g.quat, rgba=g.rgba, density=0.0, contype=0,
-                              conaffinity=0)
+                              quat=g.quat, meshname=g.meshname, rgba=g.rgba, density=0.0,
+                              contype=0, conaffinity=0)
         if markers:
             body.add_site(name=str(k), type=mujoco.mjtGeom.mjGEOM_SPHERE, pos=[0, 0, top],
                           size=[0.007, 0, 0], rgba=colours[k], group=MARKER_SITE_GROUP)

@@ -73,7 +73,10 @@ def _agree(out, rtol=1e-9):
         np.testing.assert_allclose(b.log[name], a.log[name], rtol=0, atol=1e-9 * scale,
                                    err_msg=name)
     if tp_a is not None:
-        np.testing.assert_allclose(tp_b.weights, tp_a.weights, rtol=0, atol=1e-9)
+        # scaled as the logs are: the peg's contact with the block's convex walls
+        # is found iteratively, so rounding grows to ~1e-9 of the torques' size
+        scale = max(1.0, float(np.abs(tp_a.weights).max()))
+        np.testing.assert_allclose(tp_b.weights, tp_a.weights, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(tp_b.covariance, tp_a.covariance, rtol=1e-12)
     assert not a.failed.any() and not b.failed.any()
 

@@ -220,7 +220,10 @@ def test_another_seed_draws_other_noise_and_friction(cmpx):
     runs = {}
     for seed in (0, 1):
         run = cmpx.cwd / f"seed{seed}"
-        done = cmpx("learn", *TINY, "learner.max_epochs=2", "log.mcap=false", f"seed={seed}",
+        # One epoch: from the second on the TPs differ too, and on this short, fast
+        # movement a peg that lands 0.1 mm beyond the chamfer under one seed sits on
+        # the block's top while the other goes in (a different task outcome).
+        done = cmpx("learn", *TINY, "learner.max_epochs=1", "log.mcap=false", f"seed={seed}",
                     f"hydra.run.dir={run}")
         assert done.returncode == 0, done.stderr
         runs[seed] = pd.read_csv(run / "epochs.csv").sort_values(["hole", "epoch"])
