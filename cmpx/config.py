@@ -155,6 +155,8 @@ class LearnerConf:
     forgetting: float = MISSING
     alpha_t: float = MISSING
     beta_t: float = MISSING
+    alpha_r: float = MISSING
+    beta_r: float = MISSING
     kernel_width: float | None = MISSING
     e_c: float = MISSING
     max_epochs: int = MISSING
@@ -177,7 +179,8 @@ class LearnerConf:
             raise ConfigError(f"{prefix}forgetting", f"must be in (0, 1], got {self.forgetting}")
         for name in ("alpha_t", "e_c"):
             _positive(prefix, self, name)
-        _non_negative(prefix, self, "beta_t")
+        for name in ("beta_t", "alpha_r", "beta_r"):
+            _non_negative(prefix, self, name)
         if self.kernel_width is not None:
             _positive(prefix, self, "kernel_width")
         if self.max_epochs < 1:

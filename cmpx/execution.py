@@ -97,10 +97,28 @@ def tracking_error(e_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class LearningGains:
-    """alpha_t, beta_t of eq 15."""
+    """The gains of the feedback error, eq 15 and its orientation extension.
+
+    ``alpha_t`` [N/m], ``beta_t`` [N s/m]: eq 15, on the position and the
+    linear-velocity error; scalars or per-simulation arrays (B, 1).
+    ``alpha_r`` [Nm/rad], ``beta_r`` [Nm s/rad]: on the orientation error of
+    eq 11 and the angular-velocity error (not in the paper; 0 and 0 is eq 15
+    as printed, and the loops then skip the rotational rows).
+    """
 
     alpha_t: float
     beta_t: float
+    alpha_r: float = 0.0
+    beta_r: float = 0.0
+
+    def values(self) -> tuple:
+        """(alpha_t, beta_t, alpha_r, beta_r), as given (not copied)."""
+        return self.alpha_t, self.beta_t, self.alpha_r, self.beta_r
+
+    @property
+    def rotational(self) -> bool:
+        """Whether the orientation channel is on (some alpha_r or beta_r nonzero)."""
+        return bool(np.any(np.asarray(self.alpha_r) != 0) or np.any(np.asarray(self.beta_r) != 0))
 
 
 @dataclass
@@ -153,8 +171,9 @@ def execute(
         The torque primitive over the batch (batch size B), whose output is
         tau_f of eq 11; None for tau_f = 0.
     learning : LearningGains, optional
-        alpha_t, beta_t of eq 15, to update ``tp`` online by eqs 13-14; None
-        to execute without learning.
+        alpha_t, beta_t of eq 15 (and alpha_r, beta_r of its orientation
+        channel), to update ``tp`` online by eqs 13-14; None to execute
+        without learning.
     log_stride : int
         Record every this many steps (1: the full 1 kHz).
     noise : tuple of ndarray, optional
@@ -249,12 +268,17 @@ def _numpy_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase
         psi_n, psi, active = phase
         tau_f_out = np.zeros((B, 1, nu))
         tp_work = np.empty_like(tp.covariance)
+    # The rows of J^T the feedback error uses: the position's, and the
+    # orientation's only when its gains are on (the paper's law skips them).
+    rows = 6 if learning is not None and learning.rotational else 3
     if learning is not None:
         alpha, beta = learning.alpha_t, learning.beta_t
-        wrench, eps = np.zeros((B, 3, 1)), np.zeros((B, nu, 1))
-        wrench_col, eps_col, e_vel = wrench[:, :, 0], eps[:, :, 0], e_dot[:, :3]
+        alpha_r, beta_r = learning.alpha_r, learning.beta_r
+        wrench, eps = np.zeros((B, rows, 1)), np.zeros((B, nu, 1))
+        wrench_col, eps_col, e_vel = wrench[:, :3, 0], eps[:, :, 0], e_dot[:, :3]
+        wrench_rot, e_omega = wrench[:, 3:, 0], e_dot[:, 3:]
     views = sim.state(copy=False)  # SceneBatch hands out the same views at every step
-    Jt_pos = np.swapaxes(views.J[:, :3], 1, 2)
+    Jt_task = np.swapaxes(views.J[:, :rows], 1, 2)
     for j in range(T):
         st = sim.state(copy=False)
         e = errors[j]
@@ -268,10 +292,15 @@ def _numpy_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase
         out = impedance_torque(gains, st.J, st.M, e, e_dot, zeros6, st.q_dot, tau_f,
                                sim.tau_limit, work=work)
         if learning is not None and active[j]:
-            # eq 15: epsilon = J_p^T (alpha_t (p_d - p) + beta_t (dp_d - dp))
+            # eq 15: epsilon = J_p^T (alpha_t (p_d - p) + beta_t (dp_d - dp)), and
+            # with the orientation channel + J_o^T (alpha_r e_o + beta_r (0 - omega))
             np.multiply(e_pos, alpha, out=wrench_col)
             wrench_col += beta * e_vel
-            np.matmul(Jt_pos if st is views else np.swapaxes(st.J[:, :3], 1, 2), wrench, out=eps)
+            if rows == 6:
+                np.multiply(e[:, 3:], alpha_r, out=wrench_rot)
+                wrench_rot += beta_r * e_omega
+            np.matmul(Jt_task if st is views else np.swapaxes(st.J[:, :rows], 1, 2), wrench,
+                      out=eps)
             if step_gains is not None:
                 tp.update_from_gain(step_gains[j], eps_col, work=tp_work)
             else:
@@ -365,6 +394,9 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phas
             # scalars or per-simulation (B, 1) gains (a gain sweep in one batch)
             L.alpha = arr(np.broadcast_to(np.asarray(learning.alpha_t, dtype=f64), (B, 3)))
             L.beta = arr(np.broadcast_to(np.asarray(learning.beta_t, dtype=f64), (B, 3)))
+            if learning.rotational:  # else NULL: loop.c skips the rotational rows
+                L.alpha_r = arr(np.broadcast_to(np.asarray(learning.alpha_r, dtype=f64), (B, 3)))
+                L.beta_r = arr(np.broadcast_to(np.asarray(learning.beta_r, dtype=f64), (B, 3)))
             L.forgetting = tp.forgetting
             L.has_cap = tp.max_covariance is not None
             L.cap = tp.max_covariance or 0.0

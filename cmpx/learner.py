@@ -239,7 +239,8 @@ class Setup:
                    reference=reference.take(hole_of),
                    gains=impedance_gains(conf.controller),
                    dmp_weights=np.array(dmp.weights_)[hole_of], friction=friction,
-                   learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t),
+                   learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t,
+                                          conf.learner.alpha_r, conf.learner.beta_r),
                    log_stride=stride, nthread=conf.nthread, engine=conf.engine,
                    hole_of=hole_of, tool_mass=tool_mass, duration=duration,
                    query_names=tuple(query_names or task_query_names(conf)),
@@ -363,8 +364,9 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     on_done : callable, optional
         Called with each hole's result as soon as it is finished.
     learning : LearningGains, optional
-        alpha_t, beta_t of eq 15, scalars or arrays of shape (n, 1), one row per
-        hole; default the config's (``setup.learning``).
+        alpha_t, beta_t of eq 15 (and alpha_r, beta_r of its orientation
+        channel), scalars or arrays of shape (n, 1), one row per hole; default
+        the config's (``setup.learning``).
 
     Returns
     -------
@@ -375,7 +377,7 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
     holes = list(holes)
     n = len(holes)
     learning = setup.learning if learning is None else learning
-    per_hole = [np.ndim(g) > 0 for g in (learning.alpha_t, learning.beta_t)]
+    per_hole = [np.ndim(g) > 0 for g in learning.values()]
     weights = np.array(initial, dtype=float, copy=True)
     covariance = np.ones_like(weights)
     e_c = setup.e_c_of(holes) if n else np.zeros(0)
@@ -437,8 +439,7 @@ def _epoch_of(setup: Setup, holes, active, epoch, duration, weights, covariance,
     if not lc.reset_covariance:
         tp.covariance = covariance[idx]
     gains = LearningGains(*(np.asarray(g)[idx] if split else g
-                            for g, split in zip((learning.alpha_t, learning.beta_t),
-                                                per_hole, strict=True)))
+                            for g, split in zip(learning.values(), per_hole, strict=True)))
     ex = execute(sim, ref, setup.gains, tp, gains, setup.log_stride,
                  noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
     # The robust law: the next epoch starts from the filtered TP, u_{i+1} = F[u_i].

@@ -64,6 +64,8 @@ BAD = [
     (["learner.e_c=0"], "learner.e_c"),
     (["learner.e_c=-2.5"], "learner.e_c"),
     (["learner.alpha_t=-1"], "learner.alpha_t"),
+    (["learner=robust", "learner.alpha_r=-1"], "learner.alpha_r"),
+    (["learner.beta_r=-0.5"], "learner.beta_r"),
     (["learner.max_epochs=0"], "learner.max_epochs"),
     (["controller.kp_pos=0"], "controller.kp_pos"),
     (["controller.kp_rot=-5"], "controller.kp_rot"),

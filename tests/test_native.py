@@ -111,6 +111,22 @@ def test_per_simulation_learning_gains(scene):
     assert not np.allclose(w[0], w[1])
 
 
+def test_the_orientation_channel_of_the_feedback_error(scene):
+    # per simulation: off (0, 0) though the batch takes the 6-row path, the
+    # rule's (1.2, 1.2), and a larger pair
+    gains = LearningGains(20.0, 20.0, np.array([[0.0], [1.2], [5.0]]),
+                          np.array([[0.0], [1.2], [2.0]]))
+    out = _both(scene, learning=gains)
+    _agree(out)
+    plain = _both(scene)["native"][1].weights
+    w = out["native"][1].weights
+    # zero gains: eq 15 as printed, up to the rounding of the longer sum
+    np.testing.assert_allclose(w[0], plain[0], rtol=0, atol=1e-9 * np.abs(plain).max())
+    # on: the orientation error changes what is learned
+    for b in (1, 2):
+        assert np.abs(w[b] - plain[b]).max() > 1e-3 * np.abs(plain[b]).max()
+
+
 def test_results_are_bit_identical_at_any_thread_count_and_batch(scene):
     model, ref, gains = scene
 

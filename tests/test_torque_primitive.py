@@ -251,6 +251,27 @@ def test_feedback_error_matches_loop(K):
     np.testing.assert_allclose(single, eps[0], rtol=1e-12)
 
 
+def test_feedback_error_orientation_channel_by_hand():
+    # one revolute joint about z at the origin, the tip at (l, 0, 0): the
+    # geometric Jacobian's linear column is z x (l, 0, 0) = (0, l, 0), its
+    # angular column z
+    l = 0.4
+    J = np.array([[0.0], [l], [0.0], [0.0], [0.0], [1.0]])
+    e_p, v_e = np.array([0.0, 0.002, 0.0]), np.array([0.0, -0.01, 0.0])
+    e_o, omega_e = np.array([0.0, 0.0, 0.015]), np.array([0.0, 0.0, -0.3])
+    eps = feedback_error(J, e_p, np.zeros(3), v_e, np.zeros(3), 20.0, 20.0, e_o=e_o,
+                         omega_e=omega_e, alpha_r=1.2, beta_r=1.2)
+    # l (20 * 0.002 + 20 * -0.01) + (1.2 * 0.015 + 1.2 * -0.3)
+    np.testing.assert_allclose(eps, [0.4 * (0.04 - 0.2) + (0.018 - 0.36)], rtol=1e-14)
+    assert abs(eps[0] - (-0.406)) < 1e-14
+    # zero rates: the position channel alone, as eq 15 prints it
+    plain = feedback_error(J[:3], e_p, np.zeros(3), v_e, np.zeros(3), 20.0, 20.0)
+    np.testing.assert_allclose(feedback_error(J, e_p, np.zeros(3), v_e, np.zeros(3), 20.0, 20.0,
+                                              e_o=e_o, omega_e=omega_e), plain, rtol=1e-15)
+    with pytest.raises(ValueError, match="omega_e"):
+        feedback_error(J, e_p, np.zeros(3), v_e, np.zeros(3), 20.0, 20.0, e_o=e_o)
+
+
 # ------------------------------------------------------------------- invalid
 @pytest.mark.parametrize(
     "kwargs, name",

@@ -9,7 +9,8 @@
  * Jacobian and inertia from MuJoCo's own cdof / subtree_com / sparse M, the
  * pose and velocity errors (with the sensor noise), the torque primitive's
  * tau_f (eq 12), the impedance law (eq 11) in the same algebra as
- * cmpx.control.impedance.impedance_torque, the online update of eqs 13-15,
+ * cmpx.control.impedance.impedance_torque, the online update of eqs 13-15
+ * (with the optional orientation channel of eq 15's feedback error),
  * the torque limits, and the per-step records; it writes d->ctrl.
  *
  * Why here and not in numpy: numpy's per-call cost (a few microseconds, about
@@ -59,6 +60,8 @@ typedef struct {
   double forgetting, cap; /* eq 14 and max_covariance */
   const double* alpha;    /* (B, 3) alpha_t of eq 15, per simulation and axis */
   const double* beta;     /* (B, 3) beta_t */
+  const double* alpha_r;  /* (B, 3) alpha_r on the orientation error, or NULL: position only */
+  const double* beta_r;   /* (B, 3) beta_r on the angular-velocity error (with alpha_r) */
   const double* ref_p;    /* (T, B, 3) desired position */
   const double* ref_v;    /* (T, B, 3) desired linear velocity */
   const double* noise_p;  /* (T, B, 3) or NULL */
@@ -398,13 +401,21 @@ void cmpx_control(const mjModel* m, mjData* d) {
   for (int i = 0; i < n; i++) d->ctrl[i] = isfinite(tau_u[i]) ? tau_u[i] : 0.0;
 
   /* Eqs 13-15: epsilon = J_p^T (alpha_t (p_d - p) + beta_t (dp_d - dp)), from
-   * the measured errors; w += psi P epsilon. */
+   * the measured errors, plus J_o^T (alpha_r e_o + beta_r (0 - omega)) when
+   * the orientation channel is on; w += psi P epsilon. */
   if (L->learn && L->active[j]) {
     double wrench[3], eps[NMAX];
     const double *alpha = L->alpha + 3 * b, *beta = L->beta + 3 * b;
     for (int k = 0; k < 3; k++) wrench[k] = e[k] * alpha[k] + beta[k] * e_dot[k];
     for (int i = 0; i < n; i++)
       eps[i] = Jt[i][0] * wrench[0] + Jt[i][1] * wrench[1] + Jt[i][2] * wrench[2];
+    if (L->alpha_r) {
+      double wr[3];
+      const double *ar = L->alpha_r + 3 * b, *br = L->beta_r + 3 * b;
+      for (int k = 0; k < 3; k++) wr[k] = e[3 + k] * ar[k] + br[k] * e_dot[3 + k];
+      for (int i = 0; i < n; i++)
+        eps[i] += Jt[i][3] * wr[0] + Jt[i][4] * wr[1] + Jt[i][5] * wr[2];
+    }
     if (L->gain) {
       const double* g = L->gain + (size_t)j * K;
       for (int k = 0; k < K; k++)

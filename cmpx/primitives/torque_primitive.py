@@ -48,21 +48,36 @@ def _remember(key: tuple, value: tuple) -> tuple:
     return value
 
 
-def feedback_error(J, p_d, p, pd_dot, p_dot, alpha_t, beta_t):
+def feedback_error(J, p_d, p, pd_dot, p_dot, alpha_t, beta_t, *, e_o=None, omega_e=None,
+                   alpha_r=0.0, beta_r=0.0):
     """Feedback error of eq 15, ``epsilon = J^T (alpha_t (p_d - p) + beta_t (dp_d - dp))``.
+
+    With ``e_o`` given, also the orientation channel (an extension, not in
+    the paper): ``epsilon = J^T [alpha_t e_p + beta_t e_p_dot ; alpha_r e_o +
+    beta_r omega_e]`` with the 6 x M geometric Jacobian, position rows first.
 
     Parameters
     ----------
     J : ndarray, shape (..., K, M)
-        Task Jacobian (K = 3 for positions, 6 with orientations) [m/rad].
+        Task Jacobian (K = 3 for positions, 6 with orientations) [m/rad, 1];
+        with ``e_o``, K = 6: rows 0-2 the linear, rows 3-5 the angular
+        Jacobian (world axes).
     p_d, p : ndarray, shape (..., K)
         Desired and actual task-space position [m]. For 6-vectors with an
         orientation part, pass the pose error as ``p_d`` and zeros as ``p``
-        (an orientation difference is not a plain subtraction).
+        (an orientation difference is not a plain subtraction). With ``e_o``,
+        K = 3.
     pd_dot, p_dot : ndarray, shape (..., K)
         Desired and actual task-space velocity [m/s, rad/s].
     alpha_t, beta_t : float or ndarray broadcastable to (..., K)
         Update rates [N/m, N s/m] (paper: 20 and 20).
+    e_o : ndarray, shape (..., 3), optional
+        The orientation error of eq 11 (:class:`cmpx.control.impedance.OrientationError`,
+        a rotation vector in world axes, desired relative to actual) [rad].
+    omega_e : ndarray, shape (..., 3), optional
+        The angular-velocity error, desired minus actual [rad/s] (with ``e_o``).
+    alpha_r, beta_r : float or ndarray broadcastable to (..., 3)
+        Its rates [Nm/rad, Nm s/rad] (with ``e_o``).
 
     Returns
     -------
@@ -70,6 +85,11 @@ def feedback_error(J, p_d, p, pd_dot, p_dot, alpha_t, beta_t):
         Feedback error per joint [Nm].
     """
     wrench = alpha_t * (np.asarray(p_d) - p) + beta_t * (np.asarray(pd_dot) - p_dot)
+    if e_o is not None:
+        if omega_e is None:
+            raise ValueError("e_o needs omega_e")
+        wrench = np.concatenate([wrench, alpha_r * np.asarray(e_o) + beta_r * np.asarray(omega_e)],
+                                axis=-1)
     return np.einsum("...km,...k->...m", J, wrench)
 
 

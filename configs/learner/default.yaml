@@ -3,6 +3,11 @@ n_kernels: 25          # N of eq 12, kernels on the phase s
 forgetting: 0.995      # lambda of eq 14, in (0, 1]
 alpha_t: 20.0          # eq 15, gain on the position error (1/s^2)
 beta_t: 20.0           # eq 15, gain on the velocity error (1/s)
+# Gains on the orientation error in the feedback error (an extension of eq 15,
+# not in the paper; docs/learner.md): 0 and 0 is eq 15 as printed, the position
+# error only.
+alpha_r: 0.0           # Nm/rad, on the orientation error e_o of eq 11
+beta_r: 0.0            # Nm s/rad, on the angular-velocity error
 # Kernel width d of eq 5. null: widths tied to the centre spacing,
 # h_i = 1/(c_{i+1} - c_i)^2; the paper's printed d = 1 makes every kernel
 # nearly flat on s in [exp(-alpha_s), 1] (a deviation from the paper).
