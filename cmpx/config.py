@@ -40,7 +40,9 @@ CONFIG_MODULE = "cmpx.configs"
 GENERALIZERS = ("gpr", "lwr", "mean")
 #: The implementations of the 1 kHz loop (cmpx.execution.execute's ``engine``).
 ENGINES = ("auto", "native", "numpy")
-STABILITY_AXES = ("x", "y", "z")
+#: The 1-DOF loop's axis: the tip's position along x, y, z, or its rotation
+#: about them (rx, ry, rz: the orientation channel of the feedback error).
+STABILITY_AXES = ("x", "y", "z", "rx", "ry", "rz")
 #: The black-box optimisers of ``cmpx rl`` and where their search starts.
 RL_METHODS = ("cmaes", "pibb")
 RL_INITS = ("zero", "database")
@@ -438,6 +440,7 @@ class StabilityConf:
     band_high: float = MISSING
     axis: str = MISSING
     amplitude: float = MISSING
+    amplitude_rot: float = MISSING
     chirp_duration: float = MISSING
     chirp_f0: float = MISSING
     chirp_f1: float = MISSING
@@ -445,7 +448,8 @@ class StabilityConf:
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range."""
-        for name in ("band_low", "band_high", "amplitude", "chirp_duration", "chirp_f0",
+        for name in ("band_low", "band_high", "amplitude", "amplitude_rot", "chirp_duration",
+                     "chirp_f0",
                      "chirp_f1", "bandwidth"):
             _positive(prefix, self, name)
         if self.band_high <= self.band_low:

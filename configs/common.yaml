@@ -34,8 +34,11 @@ bench:                 # `cmpx bench` (cmpx/commands/bench.py)
 stability:             # `cmpx stability` (Section III-C, eqs 18-20)
   band_low: 0.1        # rad/s, the band Omega of eq 19
   band_high: 50.0      # rad/s
-  axis: z              # Cartesian axis of the 1-DOF loop (x, y, z)
-  amplitude: 20.0      # N, chirp force at the tip that identifies P
+  axis: z              # axis of the 1-DOF loop: position x, y, z or rotation rx, ry, rz
+  amplitude: 20.0      # N, chirp force at the tip that identifies P (x, y, z)
+  # Nm, chirp torque about rx, ry, rz: the same static displacement relative
+  # to the controller's stiffness, 20 N x kp_rot / kp_pos = 20 x 30 / 500
+  amplitude_rot: 1.2
   chirp_duration: 12.0 # s
   chirp_f0: 0.05       # Hz
   chirp_f1: 12.0       # Hz

@@ -2,6 +2,7 @@
 
     python experiments/robust.py             # everything (~15 min here), into results/robust/
     python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs
+    python experiments/robust.py --stability # only step 1, then README.md from the CSVs
 
 Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
 ``configs/learner/default.yaml``, no recalibration):
@@ -10,7 +11,9 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
    the configured (Q-filtered) law over omega (``stability.csv``, column
    ``ratio_configured``), its peak (``identification.json``,
    ``gamma_configured``) and the cutoff the design rule gives
-   (``q_filter_design``).
+   (``q_filter_design``), on the insertion axis z; the same for the
+   orientation channel about each of x, y, z (``stability.axis=rx`` ... ``rz``)
+   into ``<out>/stability_rx/`` ... ``stability_rz/``.
 2. ``cmpx learn learner.stop_at_e_c=false learner.max_epochs=50`` at all 13
    holes, once with ``learner=robust`` and once with the paper's law; their
    epochs (e_p and the contact columns) go to ``long_run_robust.csv`` and
@@ -288,6 +291,7 @@ def readme(out: Path) -> str:
         f"| robust: {g['law']} | **{g['gamma']:.3f}** | {g['omega_peak']:.1f} rad/s | "
         f"{g['gamma_measured_T']:.3f} |",
         "",
+        *rotation_section(out, robust),
         f"On the CSV's grid the band's maximum of `ratio_configured` is "
         f"{inb.ratio_configured.max():.3f} at {inb.omega[inb.ratio_configured.idxmax()]:.1f} "
         "rad/s (`stability/stability.csv`).",
@@ -353,6 +357,42 @@ def readme(out: Path) -> str:
     return "\n".join(lines)
 
 
+def rotation_section(out: Path, z: dict) -> list[str]:
+    """The README's lines on the orientation channel's criterion (``stability_r*/``)."""
+    runs = {axis: json.loads((out / f"stability_{axis}" / "identification.json").read_text())
+            for axis in ROT_AXES if (out / f"stability_{axis}" / "identification.json").exists()}
+    if not runs:
+        return []
+    lc = next(iter(runs.values()))
+    lines = [
+        "The orientation channel of the robust law's feedback error "
+        f"(alpha_r = {lc['alpha_r']:g} Nm/rad, beta_r = {lc['beta_r']:g} Nm s/rad), the same "
+        "check about each rotation axis (`cmpx stability learner=robust stability.axis=r…`, "
+        "`stability_rx/` … `stability_rz/`; P identified with a torque about the axis, "
+        "C = kp_rot + K_d s, K = alpha_r + beta_r s, the same Q and filter):",
+        "",
+        "| axis | max of `ratio_configured` | at ω | same with T measured (Welch) | at ω | "
+        "eq 18's ratio without the filter (ours, capped) | T's fit, held out [%] |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    rows = {"z": z, **runs}
+    for axis, r in rows.items():
+        g = r["gamma_configured"]
+        lines.append(f"| {axis} | {g['gamma']:.3f} | {g['omega_peak']:.1f} rad/s | "
+                     f"{g['gamma_measured_T']:.3f} | {g['omega_peak_measured_T']:.1f} rad/s | "
+                     f"{r['gamma']['ours_capped']['gamma']:.3f} | "
+                     f"{r['plant']['closed_loop']['fit_validation']:.1f} |")
+    worst = max(rows, key=lambda a: rows[a]["gamma_configured"]["gamma"])
+    worst_t = max(rows, key=lambda a: rows[a]["gamma_configured"]["gamma_measured_T"])
+    lines += ["", f"The maximum over the four checked axes is "
+              f"{rows[worst]['gamma_configured']['gamma']:.3f} ({worst}, at "
+              f"{rows[worst]['gamma_configured']['omega_peak']:.1f} rad/s); with T measured "
+              f"{rows[worst_t]['gamma_configured']['gamma_measured_T']:.3f} ({worst_t}). "
+              "The translational channel is checked on z only (x and y are not identified).",
+              ""]
+    return lines
+
+
 def entry_section(out: Path, e_c: float) -> list[str]:
     """The README's section on ``entry.csv`` (empty when there is none)."""
     if not (out / "entry.csv").exists():
@@ -405,11 +445,24 @@ def write_outputs(out: Path) -> None:
     (out / "README.md").write_text(readme(out))
 
 
+#: The rotation axes of step 1 (the orientation channel's check).
+ROT_AXES = ("rx", "ry", "rz")
+
+
+def stability_runs(out: Path) -> None:
+    """Step 1: ``cmpx stability learner=robust`` on z and on each rotation axis."""
+    out.mkdir(parents=True, exist_ok=True)
+    cmpx("stability", "learner=robust", f"hydra.run.dir={out / 'stability'}")
+    for axis in ROT_AXES:
+        cmpx("stability", "learner=robust", f"stability.axis={axis}",
+             f"hydra.run.dir={out / f'stability_{axis}'}")
+
+
 def run(out: Path, jobs: int) -> None:
     """Every step of the module docstring, then :func:`write_outputs`."""
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    cmpx("stability", "learner=robust", f"hydra.run.dir={out / 'stability'}")
+    stability_runs(out)
     with tempfile.TemporaryDirectory() as tmp:
         for law, overrides in LAWS.items():
             run_dir = Path(tmp) / law
@@ -435,9 +488,14 @@ def main(argv=None) -> int:
                         help="only step 4 (entry.csv), then rewrite the README")
     parser.add_argument("--from-csv", action="store_true",
                         help="only rewrite README.md, the checks and the figure")
+    parser.add_argument("--stability", action="store_true",
+                        help="only step 1 (cmpx stability), then rewrite the README")
     args = parser.parse_args(argv)
     if args.entry:
         entry(args.out)
+        write_outputs(args.out)
+    elif args.stability:
+        stability_runs(args.out)
         write_outputs(args.out)
     elif args.from_csv:
         write_outputs(args.out)

@@ -197,6 +197,7 @@ def test_keys_name_what_the_models_depend_on():
     (dict(band_low=0.0), "stability.band_low"),
     (dict(band_low=10.0, band_high=5.0), "stability.band_high"),
     (dict(axis="w"), "stability.axis"),
+    (dict(amplitude_rot=0.0), "stability.amplitude_rot"),
     (dict(chirp_f0=5.0, chirp_f1=1.0), "stability.chirp_f1"),
     (dict(amplitude=-1.0), "stability.amplitude"),
 ])
@@ -416,3 +417,21 @@ def test_the_check_is_of_the_configured_law_and_the_robust_one_does_not_warn(cac
     assert met.getMessage().endswith("the criterion is met")
     assert warned.levelno == logging.WARNING
     assert warned.getMessage().startswith("stability (eq 19): gamma = ")
+
+
+def test_a_rotation_axis_checks_the_orientation_channel(cache, monkeypatch, caplog):
+    # stability.axis=rz: K = alpha_r + beta_r s, named so in the check's line
+    conf = default_conf(["learner=robust", "stability.axis=rz"])
+    assert st.channel_gains(conf) == (1.2, 1.2, ("alpha_r", "beta_r"))
+    assert st.channel_gains(default_conf(["learner=robust"]))[2] == ("alpha_t", "beta_t")
+    assert st.plant_fingerprint(conf) != st.plant_fingerprint(default_conf(["learner=robust"]))
+    _identify_as_known(monkeypatch)
+    found = st.check(conf)
+    P = st.plant_from_closed_loop(T_KNOWN, C_KNOWN)
+    assert found.margin == st.gamma(P, C_KNOWN, st.learning_gain(1.2, 1.2), Q_KNOWN, (0.1, 50.0),
+                                    filter_gain=st.filter_gain(conf))
+    assert found.margin != st.check(default_conf(["learner=robust"])).margin
+    with caplog.at_level(logging.INFO, logger="cmpx"):
+        st.log_cached_check(conf, logging.getLogger("cmpx"))
+    (line,) = caplog.records
+    assert "rotation rz" in line.getMessage() and "alpha_r = 1.2, beta_r = 1.2" in line.getMessage()

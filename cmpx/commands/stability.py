@@ -87,14 +87,18 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     sc = conf.stability
     band = (sc.band_low, sc.band_high)
     lc = conf.learner
-    K = st.learning_gain(lc.alpha_t, lc.beta_t)
+    alpha, beta, (a_name, b_name) = st.channel_gains(conf)
+    K = st.learning_gain(alpha, beta)
+    rotational = st.is_rotational(sc.axis)
+    unit = ("rad/Nm", "kg m^2", "Nm/rad") if rotational else ("m/N", "kg", "N/m")
 
     plant = st.identify_plant(conf)
     cached = [st.store_plant(plant)]
     P, C, T = plant.plant, plant.controller, plant.closed_loop
-    print(f"P identified on the simulated robot along {plant.axis} at the start pose "
-          f"({plant.seconds:.1f} s): Lambda_{plant.axis}{plant.axis} = "
-          f"{plant.task_inertia:.3f} kg, C = {C.num[1]:g} + {C.num[0]:.2f} s")
+    print(f"P identified on the simulated robot {'about' if rotational else 'along'} "
+          f"{plant.axis} at the start pose ({plant.seconds:.1f} s): "
+          f"Lambda_{plant.axis}{plant.axis} = {plant.task_inertia:.4g} {unit[1]}, "
+          f"C = {C.num[1]:g} + {C.num[0]:.3g} s [{unit[2]}]")
     print(f"  T = P/(1+PC) = {T.tf}   fit {T.fit_estimation:.1f} % (estimation), "
           f"{T.fit_validation:.1f} % (held out)")
     print(f"  P = {P}   poles {_roots(P.poles)}")
@@ -145,8 +149,8 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     measured = {name: np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q))
                 for name, (_, _, Q) in qs.items()}
 
-    print(f"\ngamma of eq 19 over {band[0]:g}-{band[1]:g} rad/s for alpha_t = {lc.alpha_t:g}, "
-          f"beta_t = {lc.beta_t:g} (K = {lc.alpha_t:g} + {lc.beta_t:g} s); last column: the "
+    print(f"\ngamma of eq 19 over {band[0]:g}-{band[1]:g} rad/s for {a_name} = {alpha:g}, "
+          f"{b_name} = {beta:g} (K = {alpha:g} + {beta:g} s); last column: the "
           "same with T measured (Welch), no model:")
     for name, (label, _, _) in qs.items():
         m = margins[name]
@@ -171,13 +175,15 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     atomic_write(out_dir / "stability.csv", pd.DataFrame(
         {"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()},
          "ratio_configured": ratio_configured}).to_csv(index=False, float_format="%.6g"))
-    _fig1(out_dir / "fig1.png", w_plot, ratios, margins, qs, band, lc,
+    _fig1(out_dir / "fig1.png", w_plot, ratios, margins, qs, band, (a_name, alpha, b_name, beta),
           (w_meas, measured), None if F is None else (ratio_configured, configured, law))
     _q_bode(out_dir, qs)
     _plant_figure(out_dir / "plant.png", plant)
 
     record = {
         "band": list(band), "alpha_t": lc.alpha_t, "beta_t": lc.beta_t,
+        "alpha_r": lc.alpha_r, "beta_r": lc.beta_r, "axis": sc.axis,
+        "channel_gains": {a_name: alpha, b_name: beta},
         "plant": plant.to_dict(),
         "q": {name: {"label": label, **(fit.to_dict() if fit is not None else {
             **Q.to_dict(), "fit_estimation": PAPER_Q_FIT, "dc_gain": Q.dc_gain})}
@@ -240,8 +246,9 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured, configured=None) -> 
         name -> (label, Fit or None, Q), as in :func:`run`.
     band : (float, float)
         The band Omega [rad/s], shaded.
-    lc : LearnerConf
-        For alpha_t and beta_t in the title.
+    lc : (str, float, str, float)
+        The names and values of the axis' two gains (alpha_t, beta_t or
+        alpha_r, beta_r), for the title.
     measured : (ndarray, dict of str to ndarray)
         Frequencies [rad/s] and the ratio's magnitude with T measured (no model).
     configured : (ndarray, Margin, str) or None
@@ -272,8 +279,9 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured, configured=None) -> 
     ax.axvspan(band[0], band[1], color="0.92", zorder=0, label=r"band $\Omega$")
     ax.set_xlabel(r"$\omega$ [rad/s]")
     ax.set_ylabel(r"$|(1 + PC)/(1 + PC + PKQ)|$ [dB]")
+    (a_name, alpha, b_name, beta) = lc
     ax.set_title(f"Eq 19 with P identified in simulation, "
-                 f"$\\alpha_t$ = {lc.alpha_t:g}, $\\beta_t$ = {lc.beta_t:g}")
+                 f"$\\{a_name}$ = {alpha:g}, $\\{b_name}$ = {beta:g}")
     ax.set_xlim(w[0], w[-1])
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2,
@@ -333,7 +341,7 @@ def _plant_figure(path, plant: st.PlantIdentification) -> None:
     w = np.logspace(-1, 2.5, 400)
     axes[0].loglog(w_meas, np.abs(h), "k.", ms=3, label="measured (Welch)")
     axes[0].loglog(w, np.abs(T.freqresp(w)), "C0", label="fitted T, third order")
-    axes[0].set_ylabel("|T| [m/N]")
+    axes[0].set_ylabel("|T| [rad/Nm]" if st.is_rotational(plant.axis) else "|T| [m/N]")
     axes[0].legend(fontsize=8)
     axes[0].set_title(f"T = Y/U' = P/(1+PC) along {plant.axis}: fit "
                       f"{plant.closed_loop.fit_estimation:.1f} % / "
@@ -347,7 +355,7 @@ def _plant_figure(path, plant: st.PlantIdentification) -> None:
     axes[2].plot(plant.t[:n], 1e3 * T.simulate(plant.u[:, 2], dt)[:n], "C0--", lw=1,
                  label="model")
     axes[2].set_xlabel("t [s]")
-    axes[2].set_ylabel("Y [mm]")
+    axes[2].set_ylabel("Y [mrad]" if st.is_rotational(plant.axis) else "Y [mm]")
     axes[2].legend(fontsize=8)
     axes[2].set_title("held-out random force")
     for a in axes:

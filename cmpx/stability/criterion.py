@@ -31,6 +31,7 @@ from cmpx.stability.identify import (
     RegressionSettings,
     identify_plant,
     identify_regression,
+    is_rotational,
     plant_fingerprint,
     regression_key,
 )
@@ -176,7 +177,8 @@ class Check:
     margin : Margin
         gamma of eq 19 and where it is reached.
     alpha_t, beta_t : float
-        The gains of eq 15 [N/m, N s/m].
+        The gains of the checked channel: eq 15's [N/m, N s/m], or for a
+        rotation axis alpha_r, beta_r [Nm/rad, Nm s/rad] (``names``).
     band : (float, float)
         The band Omega [rad/s].
     source : str
@@ -184,6 +186,10 @@ class Check:
     law : str
         The learning law checked when it is not the paper's (:func:`law_name`;
         empty for the paper's): the robust law's Q-filtered form.
+    names : (str, str)
+        The names of the two gains (:func:`channel_gains`).
+    axis : str
+        ``stability.axis``.
     """
 
     margin: Margin
@@ -192,9 +198,15 @@ class Check:
     band: tuple[float, float]
     source: str
     law: str = ""
+    names: tuple[str, str] = ("alpha_t", "beta_t")
+    axis: str = "z"
 
     def _law(self) -> str:
-        return f", {self.law}" if self.law else ""
+        axis = f", rotation {self.axis}" if is_rotational(self.axis) else ""
+        return axis + (f", {self.law}" if self.law else "")
+
+    def _gains(self) -> str:
+        return (f"{self.names[0]} = {self.alpha_t:g}, {self.names[1]} = {self.beta_t:g}")
 
     def warning(self, threshold: float = 1.0) -> str | None:
         """A one-line warning when the criterion is not met, else None.
@@ -209,17 +221,35 @@ class Check:
             return None
         loop = "" if self.margin.epoch_loop_stable else "; the loop within an epoch is unstable"
         return (f"stability (eq 19{self._law()}): gamma = {self.margin.gamma:.3f} >= "
-                f"{threshold:g} at {self.margin.omega_peak:.1f} rad/s for alpha_t = "
-                f"{self.alpha_t:g}, beta_t = {self.beta_t:g} (band {self.band[0]:g}-"
+                f"{threshold:g} at {self.margin.omega_peak:.1f} rad/s for "
+                f"{self._gains()} (band {self.band[0]:g}-"
                 f"{self.band[1]:g} rad/s{loop}): the error is not guaranteed to decrease "
                 "epoch to epoch")
 
     def summary(self) -> str:
         """One line: gamma, where, for which gains, and that the criterion is met."""
         return (f"stability (eq 19{self._law()}): gamma = {self.margin.gamma:.3f} < 1 at "
-                f"{self.margin.omega_peak:.1f} rad/s for alpha_t = {self.alpha_t:g}, "
-                f"beta_t = {self.beta_t:g} (band {self.band[0]:g}-{self.band[1]:g} rad/s): "
+                f"{self.margin.omega_peak:.1f} rad/s for {self._gains()} "
+                f"(band {self.band[0]:g}-{self.band[1]:g} rad/s): "
                 "the criterion is met")
+
+
+def channel_gains(conf: CmpxConf) -> tuple[float, float, tuple[str, str]]:
+    """The gains of the feedback error on ``stability.axis``, and their names.
+
+    Returns
+    -------
+    alpha, beta : float
+        ``learner.alpha_t``, ``beta_t`` [N/m, N s/m] for a position axis (eq
+        15), ``learner.alpha_r``, ``beta_r`` [Nm/rad, Nm s/rad] for a rotation
+        axis (the orientation channel); ``K = alpha + beta s``.
+    names : (str, str)
+        Their names, for the lines that print them.
+    """
+    lc = conf.learner
+    if is_rotational(conf.stability.axis):
+        return lc.alpha_r, lc.beta_r, ("alpha_r", "beta_r")
+    return lc.alpha_t, lc.beta_t, ("alpha_t", "beta_t")
 
 
 def filter_gain(conf: CmpxConf) -> Callable[[np.ndarray], np.ndarray] | None:
@@ -247,10 +277,11 @@ def law_name(conf: CmpxConf) -> str:
 def _check(conf: CmpxConf, P: TransferFunction, C: TransferFunction, Q: TransferFunction,
            source: str) -> Check:
     st = conf.stability
-    K = learning_gain(conf.learner.alpha_t, conf.learner.beta_t)
+    alpha, beta, names = channel_gains(conf)
+    K = learning_gain(alpha, beta)
     band = (st.band_low, st.band_high)
     return Check(gamma(P, C, K, Q, band, filter_gain=filter_gain(conf)),
-                 conf.learner.alpha_t, conf.learner.beta_t, band, source, law_name(conf))
+                 alpha, beta, band, source, law_name(conf), names, st.axis)
 
 
 def check(conf: CmpxConf) -> Check:

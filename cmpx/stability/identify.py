@@ -54,7 +54,14 @@ from cmpx.stability.lti import (
 if TYPE_CHECKING:
     from cmpx.config import CmpxConf
 
-AXES = {"x": 0, "y": 1, "z": 2}
+#: The 1-DOF loop's axis -> its row of the task space [position; orientation]:
+#: the tip's position along x, y, z, or its rotation about them (rx, ry, rz).
+AXES = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
+
+
+def is_rotational(axis: str) -> bool:
+    """Whether ``axis`` (a key of :data:`AXES`) is one of the orientation's."""
+    return AXES[axis] >= 3
 #: Seed of the identification's random excitations (fixed: they are test
 #: signals of the nominal model, not the run's randomness, so one identified
 #: P and Q serve every ``seed``).
@@ -325,7 +332,8 @@ def plant_fingerprint(conf: CmpxConf, model=None) -> str:
     mujoco.mj_saveModel(model, None, buf)
     st = conf.stability
     keys = {"controller": asdict(conf.controller), "tool_mass": conf.task.tool_mass,
-            "hole": _hole(conf).tolist(), "axis": st.axis, "amplitude": st.amplitude,
+            "hole": _hole(conf).tolist(), "axis": st.axis,
+            "amplitude": st.amplitude_rot if is_rotational(st.axis) else st.amplitude,
             "bandwidth": st.bandwidth,
             "chirp": [st.chirp_duration, st.chirp_f0, st.chirp_f1],
             **dict(_versions()), "code": _source_digest(_PLANT_MODULES)}
@@ -375,16 +383,16 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
     start = time.perf_counter()
     st_conf = conf.stability
     axis = AXES[st_conf.axis]
+    rotational = is_rotational(st_conf.axis)
+    amplitude = st_conf.amplitude_rot if rotational else st_conf.amplitude
     model = compile_scene(conf.robot, conf.task)
     gains = impedance_gains(conf.controller)
     dt = float(model.opt.timestep)
     n0, n = int(round(settle / dt)), int(round(st_conf.chirp_duration / dt))
     t = np.arange(n) * dt
-    chirp = st_conf.amplitude * signal.chirp(t, f0=st_conf.chirp_f0, t1=t[-1],
-                                             f1=st_conf.chirp_f1, method="logarithmic",
-                                             phi=-90.0)
-    noise = 0.5 * st_conf.amplitude * band_limited_noise(n, st_conf.bandwidth, dt, 2,
-                                                         SIGNAL_SEED)
+    chirp = amplitude * signal.chirp(t, f0=st_conf.chirp_f0, t1=t[-1], f1=st_conf.chirp_f1,
+                                     method="logarithmic", phi=-90.0)
+    noise = 0.5 * amplitude * band_limited_noise(n, st_conf.bandwidth, dt, 2, SIGNAL_SEED)
     u = np.column_stack([chirp, noise])
     B = u.shape[1]
     sim = SceneBatch(model, np.tile(_hole(conf), (B, 1)), nthread=conf.nthread)
@@ -393,7 +401,10 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
     p_d = st.p.copy()
     Lambda, _ = task_inertia(st.J, st.M)
     kd = float(critical_damping(Lambda, gains.stiffness, gains.damping_ratio)[0, axis, axis])
-    weight = np.zeros((B, 3))
+    # The feed-forward wrench: the tool's weight, plus U' on the axis (a force
+    # [N] or, about a rotational axis, a torque [Nm]).
+    rows = 6 if rotational else 3
+    weight = np.zeros((B, rows))
     weight[:, 2] = 9.81 * conf.task.tool_mass
     zeros6 = np.zeros((B, 6))
     y = np.zeros((n, B))
@@ -403,15 +414,17 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
         force = weight.copy()
         if j >= n0:
             force[:, axis] += u[j - n0]
-            y[j - n0] = st.p[:, axis]
-        tau_f = np.einsum("bki,bk->bi", st.J[:, :3], force)
+            # about a rotational axis Y is the tip's rotation angle: the
+            # orientation error is the rotation taking the tip back, so minus it
+            y[j - n0] = -e[:, axis] if rotational else st.p[:, axis]
+        tau_f = np.einsum("bki,bk->bi", st.J[:, :rows], force)
         out = impedance_torque(gains, st.J, st.M, e, -st.v, zeros6, st.q_dot, tau_f,
                                sim.tau_limit)
         sim.step(out.tau_u)
     if sim.failed.any():
         raise RuntimeError(f"the identification simulation diverged: {sim.reason}")
     y = y - y[0]
-    C = pd_controller(gains.kp_pos, kd)
+    C = pd_controller(gains.kp_rot if rotational else gains.kp_pos, kd)
     m = float(Lambda[0, axis, axis])
     # Start: the rigid body under the PD, 1/(Lambda s^2 + K_d s + K_p), with a 300 rad/s lag.
     rigid = closed_loop(TransferFunction((1.0,), (m, 0.0, 0.0)), C)
