@@ -372,8 +372,9 @@ def rotation_section(out: Path, z: dict) -> list[str]:
         "C = kp_rot + K_d s, K = alpha_r + beta_r s, the same Q and filter):",
         "",
         "| axis | max of `ratio_configured` | at ω | same with T measured (Welch) | at ω | "
-        "eq 18's ratio without the filter (ours, capped) | T's fit, held out [%] |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "eq 18's ratio without the filter (ours, capped) | T(0) × K_p of the axis | "
+        "T's fit, held out [%] | the design rule's cutoff [rad/s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     rows = {"z": z, **runs}
     for axis, r in rows.items():
@@ -381,16 +382,28 @@ def rotation_section(out: Path, z: dict) -> list[str]:
         lines.append(f"| {axis} | {g['gamma']:.3f} | {g['omega_peak']:.1f} rad/s | "
                      f"{g['gamma_measured_T']:.3f} | {g['omega_peak_measured_T']:.1f} rad/s | "
                      f"{r['gamma']['ours_capped']['gamma']:.3f} | "
-                     f"{r['plant']['closed_loop']['fit_validation']:.1f} |")
+                     f"{_static_compliance(r):.2f} | "
+                     f"{r['plant']['closed_loop']['fit_validation']:.1f} | "
+                     f"{r['q_filter_design']['cutoff']:.2f} |")
     worst = max(rows, key=lambda a: rows[a]["gamma_configured"]["gamma"])
     worst_t = max(rows, key=lambda a: rows[a]["gamma_configured"]["gamma_measured_T"])
-    lines += ["", f"The maximum over the four checked axes is "
+    lines += ["", "T(0) × K_p: the identified closed loop's static compliance over the "
+              "controller's, 1 for a frictionless rigid body held by the PD; the joints' "
+              "Coulomb friction holds back part of the excitation, the more so about the "
+              "rotation axes (1.2 Nm of chirp against 0.5 Nm of friction per joint).",
+              "", f"The maximum over the four checked axes is "
               f"{rows[worst]['gamma_configured']['gamma']:.3f} ({worst}, at "
               f"{rows[worst]['gamma_configured']['omega_peak']:.1f} rad/s); with T measured "
               f"{rows[worst_t]['gamma_configured']['gamma_measured_T']:.3f} ({worst_t}). "
               "The translational channel is checked on z only (x and y are not identified).",
               ""]
     return lines
+
+
+def _static_compliance(record: dict) -> float:
+    """T(0) times the axis' stiffness K_p (C(0)) of an identification.json."""
+    T, C = record["plant"]["closed_loop"], record["plant"]["controller"]
+    return (T["num"][-1] / T["den"][-1]) * (C["num"][-1] / C["den"][-1])
 
 
 def entry_section(out: Path, e_c: float) -> list[str]:

@@ -98,7 +98,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     print(f"P identified on the simulated robot {'about' if rotational else 'along'} "
           f"{plant.axis} at the start pose ({plant.seconds:.1f} s): "
           f"Lambda_{plant.axis}{plant.axis} = {plant.task_inertia:.4g} {unit[1]}, "
-          f"C = {C.num[1]:g} + {C.num[0]:.3g} s [{unit[2]}]")
+          f"C = {C.num[1]:g} + {C.num[0]:.2f} s [{unit[2]}]")
     print(f"  T = P/(1+PC) = {T.tf}   fit {T.fit_estimation:.1f} % (estimation), "
           f"{T.fit_validation:.1f} % (held out)")
     print(f"  P = {P}   poles {_roots(P.poles)}")

@@ -246,7 +246,8 @@ class PlantIdentification:
     Attributes
     ----------
     axis : str
-        The Cartesian axis of the 1-DOF loop.
+        The axis of the 1-DOF loop (:data:`AXES`); about a rotation axis every
+        unit below reads rad for m and Nm for N.
     closed_loop : Fit
         ``T = Y/U' = P/(1 + PC)``, fitted [m/N].
     plant : TransferFunction
@@ -254,7 +255,7 @@ class PlantIdentification:
     controller : TransferFunction
         C, the controller's PD on the axis [N/m].
     task_inertia : float
-        Lambda of the axis at the start pose [kg].
+        Lambda of the axis at the start pose [kg; kg m^2 about a rotation axis].
     t : ndarray, shape (n,)
         Time from the excitation's start [s].
     u, y : ndarray, shape (n, 3)
@@ -349,7 +350,9 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
     the hole) are held at the start pose by the compliant controller of eq
     11, with the tool's weight fed forward; after ``settle`` s a feed-forward
     force U' along ``stability.axis`` is applied at the tip as
-    ``tau_f = J^T U'`` (as the TP's torque acts): a logarithmic chirp
+    ``tau_f = J^T U'`` (as the TP's torque acts; about a rotation axis a
+    torque through the angular rows of J, amplitude ``amplitude_rot`` Nm,
+    Y the tip's rotation angle and C = kp_rot + K_d s): a logarithmic chirp
     (``chirp_f0`` .. ``chirp_f1`` Hz over ``chirp_duration`` s, amplitude
     ``amplitude`` N) and two band-limited Gaussian forces (``bandwidth``
     rad/s, standard deviation amplitude/2, seed :data:`SIGNAL_SEED`). Y is
