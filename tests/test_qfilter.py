@@ -146,10 +146,13 @@ def test_the_robust_configs_cutoff_is_the_committed_design():
 
 
 def test_the_default_law_has_no_filter_and_the_robust_one_differs_only_by_it():
+    # ... and by the orientation channel of its feedback error
     default, robust = (yaml.safe_load((ROOT / f"configs/learner/{n}.yaml").read_text())
                        for n in ("default", "robust"))
     assert default["q_filter_cutoff"] is None
-    assert set(robust) - {"defaults"} == {"q_filter_cutoff", "q_filter_order"}
+    assert default["alpha_r"] == default["beta_r"] == 0.0
+    assert set(robust) - {"defaults"} == {"q_filter_cutoff", "q_filter_order", "alpha_r",
+                                          "beta_r"}
     assert st.filter_gain(default_conf()) is None and st.law_name(default_conf()) == ""
     assert "Q-filtered" in st.law_name(default_conf(["learner=robust"]))
 
