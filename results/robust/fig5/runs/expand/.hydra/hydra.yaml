@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/jam/results/robust/fig5/runs/expand
+    dir: /work/wt/orient/results/robust/fig5/runs/expand
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,7 +108,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/jam/results/robust/fig5/runs/expand
+    - hydra.run.dir=/work/wt/orient/results/robust/fig5/runs/expand
     - hydra.mode=RUN
     task:
     - seed=0
@@ -130,7 +130,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/jam
+    cwd: /work/wt/orient
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -141,7 +141,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/jam/results/robust/fig5/runs/expand
+    output_dir: /work/wt/orient/results/robust/fig5/runs/expand
     choices:
       experiment: null
       rl: default

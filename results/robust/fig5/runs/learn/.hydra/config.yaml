@@ -22,6 +22,8 @@ learner:
   forgetting: 0.995
   alpha_t: 20.0
   beta_t: 20.0
+  alpha_r: 1.2
+  beta_r: 1.2
   kernel_width: null
   e_c: 23.59
   max_epochs: 20
@@ -82,6 +84,7 @@ task:
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0
@@ -124,6 +127,7 @@ stability:
   band_high: 50.0
   axis: z
   amplitude: 20.0
+  amplitude_rot: 1.2
   chirp_duration: 12.0
   chirp_f0: 0.05
   chirp_f1: 12.0

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/jam/results/robust/fig5/runs/loo_gpr
+    dir: /work/wt/orient/results/robust/fig5/runs/loo_gpr
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,16 +108,16 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/jam/results/robust/fig5/runs/loo_gpr
+    - hydra.run.dir=/work/wt/orient/results/robust/fig5/runs/loo_gpr
     - hydra.mode=RUN
     task:
     - seed=0
     - learner=robust
-    - database.path=/work/wt/jam/results/robust/fig5/runs/learn/database.npz
+    - database.path=/work/wt/orient/results/robust/fig5/runs/learn/database.npz
   job:
     name: loo
     chdir: null
-    override_dirname: database.path=/work/wt/jam/results/robust/fig5/runs/learn/database.npz,learner=robust,seed=0
+    override_dirname: database.path=/work/wt/orient/results/robust/fig5/runs/learn/database.npz,learner=robust,seed=0
     id: ???
     num: ???
     config_name: loo
@@ -131,7 +131,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/jam
+    cwd: /work/wt/orient
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,7 +142,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/jam/results/robust/fig5/runs/loo_gpr
+    output_dir: /work/wt/orient/results/robust/fig5/runs/loo_gpr
     choices:
       experiment: null
       rl: default

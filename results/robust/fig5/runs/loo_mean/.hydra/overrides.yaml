@@ -1,4 +1,4 @@
 - seed=0
 - learner=robust
-- database.path=/work/wt/jam/results/robust/fig5/runs/learn/database.npz
+- database.path=/work/wt/orient/results/robust/fig5/runs/learn/database.npz
 - database.generalizer=mean

@@ -1,0 +1,2 @@
+- learner=robust
+- stability.axis=rx
