@@ -13,7 +13,8 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
    ``gamma_configured``) and the cutoff the design rule gives
    (``q_filter_design``), on the insertion axis z; the same for the
    orientation channel about each of x, y, z (``stability.axis=rx`` ... ``rz``)
-   into ``<out>/stability_rx/`` ... ``stability_rz/``.
+   into ``<out>/stability_rx/`` ... ``stability_rz/``, and again without the
+   joints' friction (``robot.frictionloss=0``) into ``stability_r*_nofriction/``.
 2. ``cmpx learn learner.stop_at_e_c=false learner.max_epochs=50`` at all 13
    holes, once with ``learner=robust`` and once with the paper's law; their
    epochs (e_p and the contact columns) go to ``long_run_robust.csv`` and
@@ -377,7 +378,11 @@ def rotation_section(out: Path, z: dict) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     rows = {"z": z, **runs}
-    for axis, r in rows.items():
+    bare = {f"{axis} without joint friction": json.loads(
+        (out / f"stability_{axis}_nofriction" / "identification.json").read_text())
+        for axis in ROT_AXES
+        if (out / f"stability_{axis}_nofriction" / "identification.json").exists()}
+    for axis, r in {**rows, **bare}.items():
         g = r["gamma_configured"]
         lines.append(f"| {axis} | {g['gamma']:.3f} | {g['omega_peak']:.1f} rad/s | "
                      f"{g['gamma_measured_T']:.3f} | {g['omega_peak_measured_T']:.1f} rad/s | "
@@ -388,9 +393,12 @@ def rotation_section(out: Path, z: dict) -> list[str]:
     worst = max(rows, key=lambda a: rows[a]["gamma_configured"]["gamma"])
     worst_t = max(rows, key=lambda a: rows[a]["gamma_configured"]["gamma_measured_T"])
     lines += ["", "T(0) × K_p: the identified closed loop's static compliance over the "
-              "controller's, 1 for a frictionless rigid body held by the PD; the joints' "
+              "controller's stiffness, about 1 for the arm held by the PD alone; the joints' "
               "Coulomb friction holds back part of the excitation, the more so about the "
-              "rotation axes (1.2 Nm of chirp against 0.5 Nm of friction per joint).",
+              "rotation axes (1.2 Nm of chirp against 0.5 Nm of friction per joint): the rows "
+              "without joint friction (`robot.frictionloss=0`, `stability_r*_nofriction/`) "
+              "are the same check on the frictionless arm, for comparison only (the robot "
+              "has the friction).",
               "", f"The maximum over the four checked axes is "
               f"{rows[worst]['gamma_configured']['gamma']:.3f} ({worst}, at "
               f"{rows[worst]['gamma_configured']['omega_peak']:.1f} rad/s); with T measured "
@@ -469,6 +477,10 @@ def stability_runs(out: Path) -> None:
     for axis in ROT_AXES:
         cmpx("stability", "learner=robust", f"stability.axis={axis}",
              f"hydra.run.dir={out / f'stability_{axis}'}")
+    # the same without the joints' friction, to see what it does to the rotation loop
+    for axis in ROT_AXES:
+        cmpx("stability", "learner=robust", f"stability.axis={axis}", "robot.frictionloss=0",
+             f"hydra.run.dir={out / f'stability_{axis}_nofriction'}")
 
 
 def run(out: Path, jobs: int) -> None:

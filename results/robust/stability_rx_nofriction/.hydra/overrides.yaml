@@ -1,0 +1,3 @@
+- learner=robust
+- stability.axis=rx
+- robot.frictionloss=0

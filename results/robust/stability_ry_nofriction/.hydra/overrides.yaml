@@ -1,0 +1,3 @@
+- learner=robust
+- stability.axis=ry
+- robot.frictionloss=0

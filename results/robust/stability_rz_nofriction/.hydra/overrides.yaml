@@ -1,0 +1,3 @@
+- learner=robust
+- stability.axis=rz
+- robot.frictionloss=0
