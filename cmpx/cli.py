@@ -21,7 +21,7 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from cmpx.blas import one_blas_thread
 from cmpx.commands import COMMANDS, InputError
@@ -95,10 +95,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     one_blas_thread()
     if not any(flag in rest for flag in _INFO_FLAGS):
         try:
-            preflight(command, rest)
+            composed = preflight(command, rest)
         except BadInput as exc:
             print(f"cmpx {command}: {exc}", file=sys.stderr)
             return 2
+        if composed is not None:
+            return _run_composed(command, composed)
     return _run_hydra_app(command, rest)
 
 
@@ -206,7 +208,15 @@ def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
     return jobs
 
 
-def preflight(command: str, args: Sequence[str]) -> None:
+class Composed(NamedTuple):
+    """One run's config, composed and validated by :func:`preflight`."""
+
+    cfg: Any  # DictConfig with its ``hydra`` node, as Hydra's run composes it
+    conf: Any  # cmpx.config.CmpxConf of ``cfg``
+    config_loader: Any  # the Hydra config loader that composed it
+
+
+def preflight(command: str, args: Sequence[str]) -> Composed | None:
     """Compose and validate the config of every job of this command line.
 
     Parameters
@@ -216,6 +226,14 @@ def preflight(command: str, args: Sequence[str]) -> None:
     args : sequence of str
         The command line after the command's name.
 
+    Returns
+    -------
+    Composed or None
+        For a single run given by overrides alone (no Hydra flag), its config
+        composed as Hydra's run would compose it, so that :func:`_run_composed`
+        runs it without composing again; None otherwise (multirun, ``--cfg``,
+        ``--config-dir``, ...: Hydra's app handles those).
+
     Raises
     ------
     BadInput
@@ -223,6 +241,7 @@ def preflight(command: str, args: Sequence[str]) -> None:
         output directory.
     """
     from hydra import compose, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
 
     from cmpx.config import register, to_conf
 
@@ -235,12 +254,21 @@ def preflight(command: str, args: Sequence[str]) -> None:
         if not path.is_dir():
             raise BadInput(f"--config-dir {line.config_dir}: not a directory")
         overrides = [*overrides, f"hydra.searchpath=[file://{path}]"]
+    # Only overrides (or --run): one run, which Hydra would compose with
+    # hydra.mode=RUN appended (hydra/_internal/utils.py _run_app).
+    direct = all(a in ("--run", "-r") or not a.startswith(("-", "hydra.mode=")) for a in args)
     register()
+    composed = None
     with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
         for k, job in enumerate(expand_sweeps(overrides, line.multirun)):
             try:
+                if direct:
+                    job = [*job, "hydra.mode=RUN"]
                 cfg = compose(command, overrides=job, return_hydra_config=True)
-                check_inputs(command, to_conf(cfg))
+                conf = to_conf(cfg)
+                check_inputs(command, conf)
+                if direct:
+                    composed = Composed(cfg, conf, GlobalHydra.instance().config_loader())
                 if k == 0 and line.cfg is None:  # --cfg prints and writes nothing
                     key = "hydra.sweep.dir" if line.multirun else "hydra.run.dir"
                     check_output_dir(key, str(cfg.hydra.sweep.dir if line.multirun
@@ -251,6 +279,7 @@ def preflight(command: str, args: Sequence[str]) -> None:
                 if os.environ.get("HYDRA_FULL_ERROR") == "1":
                     raise
                 raise BadInput(_one_line(exc)) from exc
+    return composed
 
 
 def check_output_dir(key: str, directory: str) -> None:
@@ -391,8 +420,87 @@ def _one_line(exc: BaseException) -> str:
     return message
 
 
+def _task(command: str, conf=None):
+    """The task function of a command's Hydra app.
+
+    Parameters
+    ----------
+    command : str
+        A key of :data:`cmpx.commands.COMMANDS`.
+    conf : cmpx.config.CmpxConf, optional
+        The job's validated config, when :func:`preflight` has made it from the
+        same composition; otherwise the task makes it from Hydra's config.
+    """
+    from hydra.core.hydra_config import HydraConfig
+
+    from cmpx.config import to_conf
+
+    spec = COMMANDS[command]
+
+    def task(cfg) -> None:
+        out_dir = Path(HydraConfig.get().runtime.output_dir)
+        # First line of every run's log: what its numbers depend on besides the config.
+        versions = ", ".join(f"{name} {v or 'absent'}" for name, v in library_versions().items())
+        logging.getLogger("cmpx").info("%s: library versions: %s", command, versions)
+        try:
+            spec.run(to_conf(cfg) if conf is None else conf, out_dir)
+        except InputError as exc:
+            _fail(command, exc, 2)
+        except KeyboardInterrupt:
+            # The writers' context managers have closed their files on the way out.
+            _fail(command, f"interrupted; every finished epoch is kept in {out_dir}", 1)
+        except Exception as exc:  # a run-time fault: exit 1, the reason on stderr
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            _fail(command, exc, 1)
+
+    return task
+
+
+def _run_composed(command: str, composed: Composed) -> int:
+    """Run one job from the config :func:`preflight` composed, as Hydra's run does.
+
+    The steps of ``hydra._internal.hydra.Hydra.run`` (Hydra's logging, the
+    callbacks, ``hydra.core.utils.run_job``: the run directory, ``.hydra/``,
+    the job's log) on that config, instead of composing it twice more (Hydra's
+    app composes once to find the mode and once to run): about 1 s less of
+    every ``cmpx`` start.
+
+    Parameters
+    ----------
+    command : str
+        A key of :data:`cmpx.commands.COMMANDS`.
+    composed : Composed
+        The single run's config from :func:`preflight`.
+
+    Returns
+    -------
+    int
+        The exit code: 0, or that of :func:`_fail`.
+    """
+    from hydra._internal.callbacks import Callbacks
+    from hydra.core.utils import configure_log, run_job
+    from hydra.types import HydraContext
+
+    cfg = composed.cfg
+    configure_log(cfg.hydra.hydra_logging, cfg.hydra.verbose)
+    callbacks = Callbacks(cfg)
+    callbacks.on_run_start(config=cfg, config_name=command)
+    signal.signal(signal.SIGTERM, _raise_interrupt)  # as in _run_hydra_app
+    try:
+        ret = run_job(hydra_context=HydraContext(config_loader=composed.config_loader,
+                                                 callbacks=callbacks),
+                      task_function=_task(command, composed.conf), config=cfg,
+                      job_dir_key="hydra.run.dir", job_subdir_key=None)
+        callbacks.on_run_end(config=cfg, config_name=command, job_return=ret)
+        _ = ret.return_value  # raises what the task raised (HYDRA_FULL_ERROR=1)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 1
+    return 0
+
+
 def _run_hydra_app(command: str, rest: list[str]) -> int:
-    """Run the command's Hydra app on its argv.
+    """Run the command's Hydra app on its argv (multirun, --cfg, --help, ...).
 
     Parameters
     ----------
@@ -407,32 +515,10 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
         The exit code (Hydra's own, or that of :func:`_fail`).
     """
     import hydra
-    from hydra.core.hydra_config import HydraConfig
-    from omegaconf import DictConfig
 
-    from cmpx.config import register, to_conf
+    from cmpx.config import register
 
     register()
-    spec = COMMANDS[command]
-
-    def task(cfg: DictConfig) -> None:
-        out_dir = Path(HydraConfig.get().runtime.output_dir)
-        # First line of every run's log: what its numbers depend on besides the config.
-        versions = ", ".join(f"{name} {v or 'absent'}" for name, v in library_versions().items())
-        logging.getLogger("cmpx").info("%s: library versions: %s", command, versions)
-        try:
-            conf = to_conf(cfg)
-            spec.run(conf, out_dir)
-        except InputError as exc:
-            _fail(command, exc, 2)
-        except KeyboardInterrupt:
-            # The writers' context managers have closed their files on the way out.
-            _fail(command, f"interrupted; every finished epoch is kept in {out_dir}", 1)
-        except Exception as exc:  # a run-time fault: exit 1, the reason on stderr
-            if os.environ.get("HYDRA_FULL_ERROR") == "1":
-                raise
-            _fail(command, exc, 1)
-
     saved = sys.argv
     sys.argv = [f"cmpx {command}", *rest]
     # SIGTERM (a cluster's scheduler, `kill`) stops a run as Ctrl-C does: files
@@ -440,7 +526,7 @@ def _run_hydra_app(command: str, rest: list[str]) -> int:
     signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         hydra.main(version_base="1.3", config_path=f"pkg://{CONFIG_MODULE}", config_name=command)(
-            task
+            _task(command)
         )()
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 1

@@ -205,3 +205,31 @@ def test_cfg_job_writes_nothing_so_any_run_dir_will_do(cmpx):
     out = cmpx("learn", "hydra.run.dir=/proc/x", "--cfg", "job")
     assert out.returncode == 0, out.stderr
     assert yaml.safe_load(out.stdout)["seed"] == 0
+
+
+def test_a_single_run_writes_what_hydras_app_writes(tmp_path, monkeypatch):
+    """One run from overrides alone is composed once, in preflight, and run from
+    that config: its .hydra/ files, tables and log lines are those of the same
+    run through Hydra's app (multirun, --cfg, ... still go that way)."""
+    from cmpx.cli import _run_hydra_app
+
+    monkeypatch.chdir(tmp_path)
+    tiny = ["task.only=[0]", "task.t_approach=0.3", "task.t_insert=0.2", "task.t_hold=0.1",
+            "learner.max_epochs=1", "log.mcap=false", "nthread=1"]
+    runs = {}
+    for way, run in (("direct", main), ("hydra", lambda argv: _run_hydra_app(argv[0], argv[1:]))):
+        out = tmp_path / way
+        assert run(["learn", *tiny, f"hydra.run.dir={out}"]) == 0
+        runs[way] = out
+
+    def text(way, name):
+        return (runs[way] / name).read_text().replace(str(runs[way]), "RUN")
+
+    for name in (".hydra/config.yaml", ".hydra/hydra.yaml", ".hydra/overrides.yaml",
+                 "epochs.csv", "summary.csv"):
+        assert text("direct", name) == text("hydra", name), name
+
+    def messages(way):  # the log without its time stamps
+        return [line.split(" - ", 1)[-1] for line in text(way, "learn.log").splitlines()]
+
+    assert messages("direct") == messages("hydra")
