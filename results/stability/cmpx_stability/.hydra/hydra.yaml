@@ -110,12 +110,11 @@ hydra:
     hydra:
     - hydra.run.dir=results/stability/cmpx_stability
     - hydra.mode=RUN
-    task:
-    - nthread=1
+    task: []
   job:
     name: stability
     chdir: null
-    override_dirname: nthread=1
+    override_dirname: ''
     id: ???
     num: ???
     config_name: stability
@@ -143,6 +142,7 @@ hydra:
     output_dir: /work/main/results/stability/cmpx_stability
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default
