@@ -145,11 +145,11 @@ def test_a_new_run_into_an_old_run_directory_sets_the_old_files_aside(cmpx):
     assert len(read_log(run / "run.mcap")["/epoch_summary"]) == 6
 
 
-@pytest.mark.slow
 def test_resume_without_a_run_is_bad_input(cmpx):
     done = cmpx("learn", *TINY, "resume=true", f"hydra.run.dir={cmpx.cwd / 'nothing'}")
     assert done.returncode == 2
     assert "resume" in done.stderr and done.stderr.strip().count("\n") == 0
+    assert not (cmpx.cwd / "nothing").exists()  # found before Hydra makes the run directory
 
 
 @pytest.mark.slow
