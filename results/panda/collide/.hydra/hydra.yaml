@@ -129,7 +129,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/panda
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -140,9 +140,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/panda/results/panda/collide
+    output_dir: /work/main/results/panda/collide
     choices:
       experiment: panda
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -1,5 +1,5 @@
 seed: 0
-nthread: 1
+nthread: 0
 engine: auto
 resume: false
 robot:
@@ -78,9 +78,11 @@ task:
   chamfer: 0.002
   peg_size: 0.02
   tool_mass: 1.5
+  tool_masses: null
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0
@@ -89,6 +91,7 @@ task:
 log:
   rate_hz: 100.0
   mcap: true
+  scene: true
   progress: true
 noise:
   position_std: 5.0e-05
@@ -134,3 +137,24 @@ bench:
   steps: null
   naive_steps: 400
   repeats: 5
+render:
+  run: null
+  hole: 0
+  epoch: last
+  format: mp4
+  fps: 25.0
+  width: 640
+  height: 480
+  azimuth: 90.0
+  elevation: -10.0
+  distance: 0.9
+rl:
+  method: cmaes
+  init: zero
+  budget: 400
+  population: 16
+  sigma0: 1.0
+  stop_at_e_c: true
+  pibb_eliteness: 10.0
+  pibb_covariance_rate: 1.0
+  pibb_min_relative_variance: 0.01

@@ -112,11 +112,10 @@ hydra:
     - hydra.mode=RUN
     task:
     - experiment=panda
-    - nthread=1
   job:
     name: stability
     chdir: null
-    override_dirname: experiment=panda,nthread=1
+    override_dirname: experiment=panda
     id: ???
     num: ???
     config_name: stability
@@ -144,6 +143,7 @@ hydra:
     output_dir: /work/main/results/panda/stability
     choices:
       experiment: panda
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -1,2 +1,1 @@
 - experiment=panda
-- nthread=1

@@ -111,13 +111,12 @@ hydra:
     - hydra.run.dir=results/panda/fig5/runs/expand
     - hydra.mode=RUN
     task:
-    - nthread=1
     - seed=0
     - experiment=panda
   job:
     name: expand
     chdir: null
-    override_dirname: experiment=panda,nthread=1,seed=0
+    override_dirname: experiment=panda,seed=0
     id: ???
     num: ???
     config_name: expand

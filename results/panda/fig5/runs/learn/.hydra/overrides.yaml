@@ -1,3 +1,2 @@
-- nthread=1
 - seed=0
 - experiment=panda

@@ -1,4 +1,3 @@
-- nthread=1
 - seed=0
 - experiment=panda
 - database.path=results/panda/fig5/runs/learn/database.npz

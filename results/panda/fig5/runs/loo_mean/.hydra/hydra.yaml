@@ -111,7 +111,6 @@ hydra:
     - hydra.run.dir=results/panda/fig5/runs/loo_mean
     - hydra.mode=RUN
     task:
-    - nthread=1
     - seed=0
     - experiment=panda
     - database.path=results/panda/fig5/runs/learn/database.npz
@@ -119,7 +118,7 @@ hydra:
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=mean,database.path=results/panda/fig5/runs/learn/database.npz,experiment=panda,nthread=1,seed=0
+    override_dirname: database.generalizer=mean,database.path=results/panda/fig5/runs/learn/database.npz,experiment=panda,seed=0
     id: ???
     num: ???
     config_name: loo
