@@ -30,10 +30,10 @@ def block_with_peg(peg_pos) -> tuple[mujoco.MjModel, mujoco.MjData]:
     spec.option.gravity = [0.0, 0.0, 0.0]
     sc._add_hole(spec, TASK, (0.0, 0.0))
     spec.body(sc.HOLE_BODY).pos = [0.0, 0.0, 0.0]
-    peg = spec.worldbody.add_body(name="probe", pos=list(peg_pos))
+    peg = spec.worldbody.add_body(name="feeler", pos=list(peg_pos))
     peg.add_freejoint()
     half = TASK.peg_size / 2
-    peg.add_geom(name="probe", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, 0.02],
+    peg.add_geom(name="feeler", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, 0.02],
                  contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
     model = spec.compile()
     data = mujoco.MjData(model)
@@ -42,13 +42,13 @@ def block_with_peg(peg_pos) -> tuple[mujoco.MjModel, mujoco.MjData]:
 
 
 def wall_contacts(model, data):
-    """(geom name, normal from peg to wall) of every contact of the probe."""
-    probe = model.geom("probe").id
+    """(geom name, normal from peg to wall) of every contact of the feeler."""
+    feeler = model.geom("feeler").id
     out = []
     for con in data.contact[: data.ncon]:
-        if probe in con.geom:
-            other = con.geom[1] if con.geom[0] == probe else con.geom[0]
-            sign = 1.0 if con.geom[0] == probe else -1.0
+        if feeler in con.geom:
+            other = con.geom[1] if con.geom[0] == feeler else con.geom[0]
+            sign = 1.0 if con.geom[0] == feeler else -1.0
             out.append((model.geom(other).name, sign * np.array(con.frame[:3])))
     return out
 
