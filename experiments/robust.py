@@ -1,6 +1,6 @@
 """The robust law (``learner=robust``) beside the paper's: stability, 50 epochs, Fig. 5.
 
-    python experiments/robust.py             # everything (~15 min here), into results/robust/
+    python experiments/robust.py             # everything (~7 min here), into results/robust/
     python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs
     python experiments/robust.py --stability # only step 1, then README.md from the CSVs
 
