@@ -1,5 +1,5 @@
 - task.durations=[4.0]
 - database.generalizer=mean
-- database.path=/work/wt/dur/results/generalization/runs/dur_seed/database.npz
+- database.path=/work/main/results/generalization/runs/dur_seed/database.npz
 - nthread=1
 - log.mcap=false

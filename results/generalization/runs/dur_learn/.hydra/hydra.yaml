@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/dur/results/generalization/runs/dur_learn
+    dir: /work/main/results/generalization/runs/dur_learn
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,7 +108,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/dur/results/generalization/runs/dur_learn
+    - hydra.run.dir=/work/main/results/generalization/runs/dur_learn
     - hydra.mode=RUN
     task:
     - task.durations=[3.0,4.0,5.0]
@@ -131,7 +131,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/dur
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,7 +142,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/dur/results/generalization/runs/dur_learn
+    output_dir: /work/main/results/generalization/runs/dur_learn
     choices:
       experiment: null
       rl: default

@@ -31,7 +31,7 @@ learner:
   q_filter_cutoff: null
   q_filter_order: 2
 database:
-  path: /work/wt/dur/results/generalization/runs/dur_learn/database.npz
+  path: /work/main/results/generalization/runs/dur_learn/database.npz
   generalizer: lwr
   lwr_bandwidth: 0.05
   gpr_restarts: 3

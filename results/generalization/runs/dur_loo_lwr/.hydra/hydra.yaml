@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/dur/results/generalization/runs/dur_loo_lwr
+    dir: /work/main/results/generalization/runs/dur_loo_lwr
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,18 +108,18 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/dur/results/generalization/runs/dur_loo_lwr
+    - hydra.run.dir=/work/main/results/generalization/runs/dur_loo_lwr
     - hydra.mode=RUN
     task:
     - task.durations=[3.0,4.0,5.0]
     - database.generalizer=lwr
-    - database.path=/work/wt/dur/results/generalization/runs/dur_learn/database.npz
+    - database.path=/work/main/results/generalization/runs/dur_learn/database.npz
     - nthread=1
     - log.mcap=false
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=lwr,database.path=/work/wt/dur/results/generalization/runs/dur_learn/database.npz,log.mcap=false,nthread=1,task.durations=[3.0,4.0,5.0]
+    override_dirname: database.generalizer=lwr,database.path=/work/main/results/generalization/runs/dur_learn/database.npz,log.mcap=false,nthread=1,task.durations=[3.0,4.0,5.0]
     id: ???
     num: ???
     config_name: loo
@@ -133,7 +133,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/dur
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -144,7 +144,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/dur/results/generalization/runs/dur_loo_lwr
+    output_dir: /work/main/results/generalization/runs/dur_loo_lwr
     choices:
       experiment: null
       rl: default

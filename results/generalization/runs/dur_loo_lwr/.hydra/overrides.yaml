@@ -1,5 +1,5 @@
 - task.durations=[3.0,4.0,5.0]
 - database.generalizer=lwr
-- database.path=/work/wt/dur/results/generalization/runs/dur_learn/database.npz
+- database.path=/work/main/results/generalization/runs/dur_learn/database.npz
 - nthread=1
 - log.mcap=false

@@ -1,5 +1,5 @@
 - task.tool_masses=[1.5]
 - database.generalizer=gpr
-- database.path=results/generalization/runs/seed/database.npz
+- database.path=/work/main/results/generalization/runs/seed/database.npz
 - nthread=1
 - log.mcap=false

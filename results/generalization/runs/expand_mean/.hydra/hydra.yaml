@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/generalization/runs/expand_mean
+    dir: /work/main/results/generalization/runs/expand_mean
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,18 +108,18 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/generalization/runs/expand_mean
+    - hydra.run.dir=/work/main/results/generalization/runs/expand_mean
     - hydra.mode=RUN
     task:
     - task.tool_masses=[1.5]
     - database.generalizer=mean
-    - database.path=results/generalization/runs/seed/database.npz
+    - database.path=/work/main/results/generalization/runs/seed/database.npz
     - nthread=1
     - log.mcap=false
   job:
     name: expand
     chdir: null
-    override_dirname: database.generalizer=mean,database.path=results/generalization/runs/seed/database.npz,log.mcap=false,nthread=1,task.tool_masses=[1.5]
+    override_dirname: database.generalizer=mean,database.path=/work/main/results/generalization/runs/seed/database.npz,log.mcap=false,nthread=1,task.tool_masses=[1.5]
     id: ???
     num: ???
     config_name: expand
@@ -133,7 +133,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/gen
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -144,9 +144,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/gen/results/generalization/runs/expand_mean
+    output_dir: /work/main/results/generalization/runs/expand_mean
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -4,6 +4,7 @@ engine: auto
 resume: false
 robot:
   name: lwr4
+  module: cmpx.sim.lwr4
   joint_damping: 0.5
   frictionloss: 0.5
   armature: 0.1
@@ -30,7 +31,7 @@ learner:
   q_filter_cutoff: null
   q_filter_order: 2
 database:
-  path: results/generalization/runs/learn/database.npz
+  path: /work/main/results/generalization/runs/learn/database.npz
   generalizer: gpr
   lwr_bandwidth: 0.05
   gpr_restarts: 3
@@ -84,6 +85,7 @@ task:
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0
@@ -92,6 +94,7 @@ task:
 log:
   rate_hz: 100.0
   mcap: false
+  scene: true
   progress: true
 noise:
   position_std: 5.0e-05
@@ -137,3 +140,24 @@ bench:
   steps: null
   naive_steps: 400
   repeats: 5
+render:
+  run: null
+  hole: 0
+  epoch: last
+  format: mp4
+  fps: 25.0
+  width: 640
+  height: 480
+  azimuth: 90.0
+  elevation: -10.0
+  distance: 0.9
+rl:
+  method: cmaes
+  init: zero
+  budget: 400
+  population: 16
+  sigma0: 1.0
+  stop_at_e_c: true
+  pibb_eliteness: 10.0
+  pibb_covariance_rate: 1.0
+  pibb_min_relative_variance: 0.01

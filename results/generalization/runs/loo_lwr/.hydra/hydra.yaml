@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/generalization/runs/loo_lwr
+    dir: /work/main/results/generalization/runs/loo_lwr
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,18 +108,18 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/generalization/runs/loo_lwr
+    - hydra.run.dir=/work/main/results/generalization/runs/loo_lwr
     - hydra.mode=RUN
     task:
     - task.tool_masses=[0.5,1.5,2.5]
     - database.generalizer=lwr
-    - database.path=results/generalization/runs/learn/database.npz
+    - database.path=/work/main/results/generalization/runs/learn/database.npz
     - nthread=1
     - log.mcap=false
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=lwr,database.path=results/generalization/runs/learn/database.npz,log.mcap=false,nthread=1,task.tool_masses=[0.5,1.5,2.5]
+    override_dirname: database.generalizer=lwr,database.path=/work/main/results/generalization/runs/learn/database.npz,log.mcap=false,nthread=1,task.tool_masses=[0.5,1.5,2.5]
     id: ???
     num: ???
     config_name: loo
@@ -133,7 +133,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/gen
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -144,9 +144,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/gen/results/generalization/runs/loo_lwr
+    output_dir: /work/main/results/generalization/runs/loo_lwr
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -1,5 +1,5 @@
 - task.tool_masses=[0.5,1.5,2.5]
 - database.generalizer=mean
-- database.path=results/generalization/runs/learn/database.npz
+- database.path=/work/main/results/generalization/runs/learn/database.npz
 - nthread=1
 - log.mcap=false

@@ -82,6 +82,7 @@ task:
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0
@@ -147,3 +148,13 @@ render:
   azimuth: 90.0
   elevation: -10.0
   distance: 0.9
+rl:
+  method: cmaes
+  init: zero
+  budget: 400
+  population: 16
+  sigma0: 1.0
+  stop_at_e_c: true
+  pibb_eliteness: 10.0
+  pibb_covariance_rate: 1.0
+  pibb_min_relative_variance: 0.01

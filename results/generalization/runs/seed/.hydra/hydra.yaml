@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: results/generalization/runs/seed
+    dir: /work/main/results/generalization/runs/seed
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,7 +108,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=results/generalization/runs/seed
+    - hydra.run.dir=/work/main/results/generalization/runs/seed
     - hydra.mode=RUN
     task:
     - task.tool_masses=[0.5,2.5]
@@ -131,7 +131,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/gen
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,9 +142,10 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/gen/results/generalization/runs/seed
+    output_dir: /work/main/results/generalization/runs/seed
     choices:
       experiment: null
+      rl: default
       task: peg_in_hole
       database: default
       learner: default

@@ -31,7 +31,7 @@ learner:
   q_filter_cutoff: null
   q_filter_order: 2
 database:
-  path: /work/wt/unc/results/generalization/runs/sweep1_learn/database.npz
+  path: /work/main/results/generalization/runs/sweep1_learn/database.npz
   generalizer: mean
   lwr_bandwidth: 0.05
   gpr_restarts: 3
@@ -82,6 +82,7 @@ task:
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0

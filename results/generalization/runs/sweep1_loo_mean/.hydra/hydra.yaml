@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/unc/results/generalization/runs/sweep1_loo_mean
+    dir: /work/main/results/generalization/runs/sweep1_loo_mean
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,19 +108,19 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/unc/results/generalization/runs/sweep1_loo_mean
+    - hydra.run.dir=/work/main/results/generalization/runs/sweep1_loo_mean
     - hydra.mode=RUN
     task:
     - learner.stop_at_e_c=false
     - learner.max_epochs=20
     - database.generalizer=mean
-    - database.path=/work/wt/unc/results/generalization/runs/sweep1_learn/database.npz
+    - database.path=/work/main/results/generalization/runs/sweep1_learn/database.npz
     - nthread=1
     - log.mcap=false
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=mean,database.path=/work/wt/unc/results/generalization/runs/sweep1_learn/database.npz,learner.max_epochs=20,learner.stop_at_e_c=false,log.mcap=false,nthread=1
+    override_dirname: database.generalizer=mean,database.path=/work/main/results/generalization/runs/sweep1_learn/database.npz,learner.max_epochs=20,learner.stop_at_e_c=false,log.mcap=false,nthread=1
     id: ???
     num: ???
     config_name: loo
@@ -134,7 +134,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/unc
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -145,7 +145,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/unc/results/generalization/runs/sweep1_loo_mean
+    output_dir: /work/main/results/generalization/runs/sweep1_loo_mean
     choices:
       experiment: null
       rl: default

@@ -1,6 +1,6 @@
 - learner.stop_at_e_c=false
 - learner.max_epochs=20
 - database.generalizer=mean
-- database.path=/work/wt/unc/results/generalization/runs/sweep1_learn/database.npz
+- database.path=/work/main/results/generalization/runs/sweep1_learn/database.npz
 - nthread=1
 - log.mcap=false

@@ -85,6 +85,7 @@ task:
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0

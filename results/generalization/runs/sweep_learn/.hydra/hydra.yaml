@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/unc/results/generalization/runs/sweep_learn
+    dir: /work/main/results/generalization/runs/sweep_learn
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,7 +108,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/unc/results/generalization/runs/sweep_learn
+    - hydra.run.dir=/work/main/results/generalization/runs/sweep_learn
     - hydra.mode=RUN
     task:
     - task.tool_masses=[0.5,1.5,2.5]
@@ -133,7 +133,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/unc
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -144,7 +144,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/unc/results/generalization/runs/sweep_learn
+    output_dir: /work/main/results/generalization/runs/sweep_learn
     choices:
       experiment: null
       rl: default

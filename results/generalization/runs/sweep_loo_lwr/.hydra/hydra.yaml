@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/unc/results/generalization/runs/sweep_loo_lwr
+    dir: /work/main/results/generalization/runs/sweep_loo_lwr
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,20 +108,20 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/unc/results/generalization/runs/sweep_loo_lwr
+    - hydra.run.dir=/work/main/results/generalization/runs/sweep_loo_lwr
     - hydra.mode=RUN
     task:
     - task.tool_masses=[0.5,1.5,2.5]
     - learner.stop_at_e_c=false
     - learner.max_epochs=20
     - database.generalizer=lwr
-    - database.path=/work/wt/unc/results/generalization/runs/sweep_learn/database.npz
+    - database.path=/work/main/results/generalization/runs/sweep_learn/database.npz
     - nthread=1
     - log.mcap=false
   job:
     name: loo
     chdir: null
-    override_dirname: database.generalizer=lwr,database.path=/work/wt/unc/results/generalization/runs/sweep_learn/database.npz,learner.max_epochs=20,learner.stop_at_e_c=false,log.mcap=false,nthread=1,task.tool_masses=[0.5,1.5,2.5]
+    override_dirname: database.generalizer=lwr,database.path=/work/main/results/generalization/runs/sweep_learn/database.npz,learner.max_epochs=20,learner.stop_at_e_c=false,log.mcap=false,nthread=1,task.tool_masses=[0.5,1.5,2.5]
     id: ???
     num: ???
     config_name: loo
@@ -135,7 +135,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/unc
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -146,7 +146,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/unc/results/generalization/runs/sweep_loo_lwr
+    output_dir: /work/main/results/generalization/runs/sweep_loo_lwr
     choices:
       experiment: null
       rl: default
