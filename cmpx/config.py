@@ -352,11 +352,13 @@ RENDER_FORMATS = ("mp4", "gif")
 class RenderConf:
     """``cmpx render``: one execution of a run drawn offscreen to a video
     (cmpx/commands/render.py; ``render`` in ``configs/common.yaml``). Whether
-    ``run``, ``hole`` and ``epoch`` exist in that run is checked where the run
-    is read (cmpx/cli.py)."""
+    ``run``, ``hole``, ``tool_mass`` [kg], ``duration`` [s] and ``epoch`` exist
+    in that run is checked where the run is read (cmpx/cli.py)."""
 
     run: str | None = MISSING
     hole: int = MISSING
+    tool_mass: float | None = MISSING
+    duration: float | None = MISSING
     epoch: str = MISSING
     format: str = MISSING
     fps: float = MISSING
@@ -370,6 +372,10 @@ class RenderConf:
         """Raise :class:`ConfigError` for a value out of range."""
         if self.hole < 0:
             raise ConfigError(f"{prefix}hole", f"must be >= 0, got {self.hole}")
+        for name in ("tool_mass", "duration"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{prefix}{name}", f"must be > 0 or null, got {value}")
         if self.epoch != "last" and not (self.epoch.isdigit() and int(self.epoch) >= 1):
             raise ConfigError(f"{prefix}epoch", f"must be an epoch >= 1 or 'last', "
                               f"got {self.epoch!r}")

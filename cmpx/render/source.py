@@ -3,8 +3,9 @@
 A run directory holds its composed config (``.hydra/config.yaml``), its
 ``epochs.csv`` and, with ``log.mcap``, its per-step log. :func:`open_run`
 reads the first two (YAML parsed as data, nothing executed or unpickled) and
-checks that the hole and the epoch asked for are in the run;
-:func:`load_execution` takes the execution from the MCAP log (the joint
+checks that the task instance (the hole, and the tool mass and the duration
+when the run has several, :meth:`Run.instance`) and the epoch asked for are in
+the run; :func:`load_execution` takes the execution from the MCAP log (the joint
 positions, the desired and the actual tip path at ``log.rate_hz``) or, when
 the log lacks it (``log.mcap=false``, a log cut short), simulates it again
 (:func:`resimulate`).
@@ -12,8 +13,14 @@ the log lacks it (``log.mcap=false``, a log cut short), simulates it again
 Protocol. A ``loo`` run without ``database.path`` holds the ``learn`` epochs it
 ran first and then its own; the protocol drawn is the last one in
 ``epochs.csv`` (the run's own), and in the MCAP log, whose messages carry the
-hole and the epoch but not the protocol, the last execution of that hole and
-epoch.
+instance and the epoch but not the protocol, the last execution of that
+instance and epoch.
+
+Instances. A run of several tool masses (``task.tool_masses``) or durations
+(``task.durations``) learns every hole once per mass and duration; the MCAP
+log's ``hole`` field is then the instance's index into the run's instances
+(:meth:`Run.index_of`, the layout of :class:`cmpx.learner.Setup`), which is
+the hole's index into ``task.holes`` when the run has one of each.
 """
 
 from __future__ import annotations
@@ -31,6 +38,26 @@ from cmpx.config import CmpxConf, default_conf, to_conf
 
 CONFIG_FILE = Path(".hydra") / "config.yaml"
 EPOCHS_FILE = "epochs.csv"
+SUMMARY_FILE = "summary.csv"
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One task instance of a run: a hole at one tool mass and one duration.
+
+    Attributes
+    ----------
+    hole : int
+        Index into the run's ``task.holes``.
+    tool_mass : float
+        [kg], one of the run's ``task.masses``.
+    duration : float
+        [s], the movement's total, one of the run's ``task.duration_list``.
+    """
+
+    hole: int
+    tool_mass: float
+    duration: float
 
 
 @dataclass
@@ -45,33 +72,111 @@ class Run:
         Its composed config (keys it predates at their current defaults).
     protocol : str
         The protocol drawn: the last in ``epochs.csv``.
-    epochs : dict of int to dict of int to float
-        That protocol's hole -> epoch -> e_p (eq 21) [m, summed over steps].
+    epochs : dict of Instance to dict of int to float
+        That protocol's instance -> epoch -> e_p (eq 21) [m, summed over steps].
     """
 
     path: Path
     conf: CmpxConf
     protocol: str
-    epochs: dict[int, dict[int, float]]
+    epochs: dict[Instance, dict[int, float]]
 
-    def pick(self, hole: int, epoch: str) -> int:
-        """The epoch number of ``epoch`` (``"last"`` or a number) for ``hole``.
+    @property
+    def tool_masses(self) -> list[float]:
+        """The run's tool masses [kg] (``task.masses``)."""
+        return self.conf.task.masses
+
+    @property
+    def durations(self) -> list[float]:
+        """The run's movement durations [s] (``task.duration_list``)."""
+        return self.conf.task.duration_list
+
+    def instance(self, hole: int, tool_mass: float | None = None,
+                 duration: float | None = None) -> Instance:
+        """The instance ``render.hole``, ``render.tool_mass``, ``render.duration`` name.
+
+        Parameters
+        ----------
+        hole : int
+            Index into ``task.holes``.
+        tool_mass : float, optional
+            [kg]; None: the run's only mass.
+        duration : float, optional
+            [s]; None: the run's only duration.
 
         Raises
         ------
         cmpx.commands.InputError
-            The hole or the epoch is not in the run.
+            A mass or a duration not among the run's, or None where the run
+            has several; the hole is checked by :meth:`pick`.
         """
-        if hole not in self.epochs:
-            ran = ", ".join(str(h) for h in sorted(self.epochs))
+        return Instance(hole=hole,
+                        tool_mass=_one_of("render.tool_mass", tool_mass, self.tool_masses,
+                                          "kg", self.path),
+                        duration=_one_of("render.duration", duration, self.durations, "s",
+                                         self.path))
+
+    def index_of(self, instance: Instance) -> int:
+        """The instance's index into the run's instances, i = (d M + m) H + h, as
+        :class:`cmpx.learner.Setup` lays them out (hole h of the H of
+        ``task.holes``, the m-th of the M masses, the d-th duration): the
+        ``hole`` field of the run's MCAP log."""
+        H, M = len(self.conf.task.holes), len(self.tool_masses)
+        m = self.tool_masses.index(instance.tool_mass)
+        d = self.durations.index(instance.duration)
+        return (d * M + m) * H + instance.hole
+
+    @property
+    def several(self) -> tuple[bool, bool]:
+        """Whether the run has several tool masses, and several durations."""
+        return len(self.tool_masses) > 1, len(self.durations) > 1
+
+    def pick(self, instance: Instance, epoch: str) -> int:
+        """The epoch number of ``epoch`` (``"last"``: that instance's last, or a
+        number) for ``instance``.
+
+        Raises
+        ------
+        cmpx.commands.InputError
+            The hole (at that mass and duration) or the epoch is not in the run.
+        """
+        hole = instance.hole
+        if instance not in self.epochs:
+            holes = sorted({i.hole for i in self.epochs})
+            if hole in holes:  # the hole ran, but not at that mass or duration
+                raise InputError(f"render.hole={hole}: not run{describe(self, instance)} in "
+                                 f"{self.path}")
             raise InputError(f"render.hole={hole}: not in the run {self.path} "
-                             f"(its {self.protocol} holes: {ran})")
-        ran_epochs = self.epochs[hole]
+                             f"(its {self.protocol} holes: {', '.join(map(str, holes))})")
+        ran_epochs = self.epochs[instance]
         n = max(ran_epochs) if epoch == "last" else int(epoch)
         if n not in ran_epochs:
-            raise InputError(f"render.epoch={epoch}: hole {hole} ran epochs "
-                             f"{min(ran_epochs)}..{max(ran_epochs)} in {self.path}")
+            raise InputError(f"render.epoch={epoch}: hole {hole}{describe(self, instance)} "
+                             f"ran epochs {min(ran_epochs)}..{max(ran_epochs)} in {self.path}")
         return n
+
+
+def describe(run: Run, instance: Instance) -> str:
+    """`` at 2.5 kg``, `` of 1.2 s``, both, or nothing: the parts of the instance
+    that tell it from the run's other instances of its hole."""
+    masses, durations = run.several
+    return ((f" at {instance.tool_mass:g} kg" if masses else "")
+            + (f" of {instance.duration:g} s" if durations else ""))
+
+
+def _one_of(key: str, value: float | None, values: list[float], unit: str,
+            path: Path) -> float:
+    """The run's own value (exactly as its config has it) that ``value`` names."""
+    listed = ", ".join(f"{v:g}" for v in values)
+    if value is None:
+        if len(values) == 1:
+            return values[0]
+        raise InputError(f"{key}: the run {path} has several ({listed} {unit}); give one")
+    # A typed 0.6 names a duration summed to 0.6000000000000001.
+    match = [v for v in values if np.isclose(v, value, rtol=1e-9, atol=0.0)]
+    if not match:
+        raise InputError(f"{key}={value:g}: not one of the run's ({listed} {unit}) in {path}")
+    return match[0]
 
 
 def open_run(path: str | Path | None) -> Run:
@@ -106,20 +211,34 @@ def open_run(path: str | Path | None) -> Run:
     except Exception as exc:  # a YAML or schema error: name the file
         raise InputError(f"render.run={path}: cannot read {CONFIG_FILE}: "
                          f"{str(exc).splitlines()[0]}") from None
-    rows_by_protocol: dict[str, dict[int, dict[int, float]]] = {}
+    rows_by_protocol: dict[str, dict[Instance, dict[int, float]]] = {}
     last = None
+    masses, durations = conf.task.masses, conf.task.duration_list
     with open(run / EPOCHS_FILE, newline="") as f:
         for row in csv.DictReader(f):
             try:
                 hole, epoch, e_p = int(row["hole"]), int(row["epoch"]), float(row["e_p"])
+                # A table older than these columns: the run's one mass and duration.
+                instance = Instance(hole, _as_run_value(row.get("tool_mass"), masses),
+                                    _as_run_value(row.get("duration"), durations))
             except (KeyError, TypeError, ValueError):
                 raise InputError(f"render.run={path}: {EPOCHS_FILE} has a bad row: "
                                  f"{dict(row)}") from None
             last = row["protocol"]
-            rows_by_protocol.setdefault(last, {}).setdefault(hole, {})[epoch] = e_p
+            rows_by_protocol.setdefault(last, {}).setdefault(instance, {})[epoch] = e_p
     if last is None:
         raise InputError(f"render.run={path}: {EPOCHS_FILE} has no epoch yet")
     return Run(path=run, conf=conf, protocol=last, epochs=rows_by_protocol[last])
+
+
+def _as_run_value(text: str | None, values: list[float]) -> float:
+    """A ``tool_mass`` or ``duration`` cell as the run's own value it was written
+    from (the table's text may round it); the first value for an empty cell."""
+    if text is None or text == "":
+        return values[0]
+    value = float(text)
+    match = [v for v in values if np.isclose(v, value, rtol=1e-9, atol=0.0)]
+    return match[0] if match else value
 
 
 def run_config(path: Path) -> CmpxConf:
@@ -167,15 +286,15 @@ class Trajectory:
     source: str
 
 
-def load_execution(run: Run, hole: int, epoch: int) -> Trajectory:
-    """The execution of ``hole`` at ``epoch``: from the MCAP log if it is there, else
-    simulated again (:func:`resimulate`).
+def load_execution(run: Run, instance: Instance, epoch: int) -> Trajectory:
+    """The execution of ``instance`` at ``epoch``: from the MCAP log if it is there,
+    else simulated again (:func:`resimulate`).
 
     Parameters
     ----------
     run : Run
-    hole : int
-        Index into the run's ``task.holes``.
+    instance : Instance
+        :meth:`Run.instance`.
     epoch : int
         1, 2, ...
 
@@ -183,8 +302,8 @@ def load_execution(run: Run, hole: int, epoch: int) -> Trajectory:
     -------
     Trajectory
     """
-    found = from_mcap(run, hole, epoch)
-    return found if found is not None else resimulate(run, hole, epoch)
+    found = from_mcap(run, instance, epoch)
+    return found if found is not None else resimulate(run, instance, epoch)
 
 
 def _mcap_files(run: Path) -> list[Path]:
@@ -195,19 +314,22 @@ def _mcap_files(run: Path) -> list[Path]:
     return [p for p in [run / "run.mcap", *resumed] if p.is_file()]
 
 
-def from_mcap(run: Run, hole: int, epoch: int) -> Trajectory | None:
+def from_mcap(run: Run, instance: Instance, epoch: int) -> Trajectory | None:
     """The execution from the run's MCAP log, or None if no log holds all of it.
 
-    All of it: as many logged steps as an execution has at the run's
-    ``log.rate_hz``, in both ``/joint_state`` and ``/task_space``.
+    All of it: as many logged steps as an execution of the instance's
+    duration has at the run's ``log.rate_hz``, in both ``/joint_state`` and
+    ``/task_space``, under the instance's index (:meth:`Run.index_of`).
     """
+    from cmpx.learner import steps_of
     from cmpx.output.mcap_log import read_log
 
     conf = run.conf
     dt = conf.robot.timestep
-    steps = int(round((conf.task.t_approach + conf.task.t_insert + conf.task.t_hold) / dt)) + 1
+    steps = steps_of(instance.duration, dt)
     stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
     expected = (steps + stride - 1) // stride
+    index = run.index_of(instance)
     best = None
     for path in _mcap_files(run.path):
         try:
@@ -218,11 +340,11 @@ def from_mcap(run: Run, hole: int, epoch: int) -> Trajectory | None:
             except Exception:
                 continue
         js, ts = log["/joint_state"], log["/task_space"]
-        pick_j = np.flatnonzero((js["hole"] == hole) & (js["epoch"] == epoch))
-        pick_t = np.flatnonzero((ts["hole"] == hole) & (ts["epoch"] == epoch))
+        pick_j = np.flatnonzero((js["hole"] == index) & (js["epoch"] == epoch))
+        pick_t = np.flatnonzero((ts["hole"] == index) & (ts["epoch"] == epoch))
         if len(pick_j) < expected or len(pick_t) < expected:
             continue
-        # The last execution of this hole and epoch (a loo run logs learn's first).
+        # The last execution of this instance and epoch (a loo run logs learn's first).
         j, k = pick_j[-expected:], pick_t[-expected:]
         if not (np.all(np.diff(js["t"][j]) > 0) and np.array_equal(js["t"][j], ts["t"][k])):
             continue
@@ -232,19 +354,20 @@ def from_mcap(run: Run, hole: int, epoch: int) -> Trajectory | None:
     return best
 
 
-def resimulate(run: Run, hole: int, epoch: int) -> Trajectory:
-    """Simulate the hole's learning again, epochs 1 to ``epoch``, and keep the last.
+def resimulate(run: Run, instance: Instance, epoch: int) -> Trajectory:
+    """Simulate the instance's learning again, epochs 1 to ``epoch``, and keep the last.
 
-    Each execution depends only on the config (seed, noise) and on the TP it
-    starts from: zero for ``learn``; for ``loo`` and ``expand`` the estimate
-    (eq 23) from the run's database (``database.npz``, or ``database.path``)
-    the protocol used: the other holes' entries (loo), the entries learned
-    before this hole in the learning order (expand).
+    Each execution depends only on the config (seed, noise; the instance's
+    tool mass and duration) and on the TP it starts from: zero for
+    ``learn``; for ``loo`` and ``expand`` the estimate (eq 23) from the run's
+    database (``database.npz``, or ``database.path``) at the query the
+    protocol used: the other instances' entries (loo), the entries the
+    database held when this instance's turn came (expand).
 
     Parameters
     ----------
     run : Run
-    hole : int
+    instance : Instance
     epoch : int
 
     Returns
@@ -258,44 +381,85 @@ def resimulate(run: Run, hole: int, epoch: int) -> Trajectory:
         The run's database is needed and cannot be read.
     """
     from cmpx import protocols
+    from cmpx.commands.protocols import load_database, run_query_names
     from cmpx.learner import Setup, learn_holes
 
     conf = dataclasses.replace(run.conf, learner=dataclasses.replace(
         run.conf.learner, max_epochs=epoch))
-    setup = Setup.from_conf(conf)
+    # The setup the protocol built: every instance, the scene compiled at the
+    # first mass, and the query widened to a given database's.
+    given = (load_database(conf) if run.protocol in ("loo", "expand") and conf.database.path
+             else None)
+    setup = Setup.from_conf(conf, query_names=run_query_names(conf, given))
+    k = setup.instance_of(instance.hole, instance.tool_mass, instance.duration)
     initial, name = protocols.zeros(setup, 1), "zero"
     if run.protocol in ("loo", "expand"):
-        initial, name = _initial_from_database(run, setup, hole)
+        initial, name = _initial_from_database(run, setup, k, given)
     reports = []
-    learn_holes(setup, [hole], initial, name, on_epoch=reports.append)
+    learn_holes(setup, [k], initial, name, on_epoch=reports.append)
     last = reports[-1]
     if int(last.epochs[0]) != epoch:
-        raise RuntimeError(f"hole {hole} stopped at epoch {int(last.epochs[0])} when simulated "
-                           f"again, not at {epoch}")
+        raise RuntimeError(f"hole {instance.hole}{describe(run, instance)} stopped at epoch "
+                           f"{int(last.epochs[0])} when simulated again, not at {epoch}")
     log = last.execution.log
     return Trajectory(t=log["t"][0], q=log["q"][0], desired=log["p_d"][0], actual=log["p"][0],
                       source="simulated")
 
 
-def _initial_from_database(run: Run, setup, hole: int) -> tuple[np.ndarray, str]:
-    """The initial TP (1, N, M) the run's protocol gave ``hole``, and its source."""
+def _initial_from_database(run: Run, setup, k: int, given) -> tuple[np.ndarray, str]:
+    """The initial TP (1, N, M) the run's protocol gave instance ``k`` (an index
+    into ``setup``'s instances), and its source.
+
+    ``loo``: :func:`cmpx.protocols.leave_one_out_initial` on the database it
+    used (``given``, else the run's own, which its ``learn`` rows wrote).
+    ``expand``: the run's ``database.npz`` holds ``given``'s entries first,
+    then the converged instances' in learning order (``summary.csv``'s
+    ``order``); the instance started from the estimate of those before it.
+    """
     from cmpx import protocols
     from cmpx.commands.protocols import load_database
     from cmpx.database.generalize import estimate_initial
 
     conf = run.conf
-    if run.protocol == "loo" and conf.database.path is not None:
-        db = load_database(conf)
+    if run.protocol == "loo" and given is not None:
+        db = given
     else:
         db = load_database(dataclasses.replace(conf, database=dataclasses.replace(
             conf.database, path=str(run.path / "database.npz"))))
     if run.protocol == "loo":
-        keep = [j for j in range(len(db)) if not np.allclose(db.queries[j], setup.holes[hole])]
-    else:  # expand: the entries of the holes learned before this one
-        order = protocols.expansion_order(setup)
-        before = set(order[:order.index(hole)]) if hole in order else set()
-        keep = [j for j, meta in enumerate(db.entry_meta) if meta.get("hole") in before]
+        return (protocols.leave_one_out_initial(setup, db, [k]),
+                conf.database.generalizer if len(db) > 1 else "zero")
+    keep = list(range(min(len(db), (len(given) if given is not None else 0)
+                          + _learned_before(run, setup, k))))
     if not keep:
         return protocols.zeros(setup, 1), "zero"
-    estimate = estimate_initial(db.subset(keep), setup.holes[hole], protocols.generalizer(setup))
+    before = db.subset(keep)
+    estimate = estimate_initial(before, setup.queries[k], protocols.generalizer(setup, before),
+                                parts=("w_tau",))
     return estimate.w_tau[None], conf.database.generalizer
+
+
+def _learned_before(run: Run, setup, k: int) -> int:
+    """How many instances ``expand`` learned, and added to its database, before
+    instance ``k``: the converged rows of ``summary.csv`` earlier in ``order``
+    (all of them when ``k`` has no row, e.g. a run stopped during it)."""
+    path = run.path / SUMMARY_FILE
+    rows = []
+    if path.is_file():
+        with open(path, newline="") as f:
+            rows = [r for r in csv.DictReader(f) if r.get("protocol") == "expand"]
+    added, position = [], None
+    for r in rows:
+        try:
+            mass = _as_run_value(r.get("tool_mass"), run.tool_masses)
+            duration = _as_run_value(r.get("duration"), run.durations)
+            order = int(r["order"])
+            mine = setup.instance_of(int(r["hole"]), mass, duration) == k
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"render.run={run.path}: {SUMMARY_FILE} has a bad row: "
+                             f"{dict(r)}") from None
+        if mine:
+            position = order
+        if r.get("converged") == "True" and r.get("failed") != "True":
+            added.append(order)
+    return len(added) if position is None else sum(1 for o in added if o < position)
