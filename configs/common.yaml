@@ -60,7 +60,7 @@ render:                # `cmpx render`: one execution of a run as a video (cmpx/
   hole: 0              # index into the run's task.holes
   tool_mass: null      # kg, one of the run's task.tool_masses; null: the run's only tool mass
   duration: null       # s, the movement's total, one of the run's task.durations; null: the run's only duration
-  epoch: last          # 1, 2, ... or last (that hole's last epoch in the run)
+  epoch: last          # 1, 2, ... or last (that instance's last epoch in the run)
   format: mp4          # mp4 or gif
   fps: 25.0            # frames per second of the video, at the execution's own speed
   width: 640           # px

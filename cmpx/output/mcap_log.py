@@ -28,8 +28,9 @@ A metadata record, :data:`VERSIONS_METADATA` (``library_versions``), holds the
 versions of the libraries that decide the numbers
 (:func:`cmpx.provenance.library_versions`); :func:`read_metadata` reads it back.
 
-``hole`` is the index into ``task.holes``; ``t`` the time within the execution
-[s]. ``log_time`` is a run clock in ns: executions are laid end to end, so a
+``hole`` is the task instance's index (:class:`cmpx.learner.Setup`'s layout:
+the index into ``task.holes`` when the run has one tool mass and one
+duration); ``t`` the time within the execution [s]. ``log_time`` is a run clock in ns: executions are laid end to end, so a
 hole's epochs follow each other in Foxglove's timeline. Every field is
 little-endian and fixed-size (int32, int32, then float64), so the CDR payload
 is a 4-byte encapsulation header followed by the packed record, and numpy
@@ -193,7 +194,8 @@ class McapLog:
         Parameters
         ----------
         holes : numpy.ndarray, shape (B,), int
-            Index of each simulation's hole into ``task.holes``.
+            Each simulation's task instance (its index into ``task.holes``
+            when the run has one tool mass and one duration).
         epochs : numpy.ndarray, shape (B,), int
             Each simulation's epoch.
         log : dict of str to numpy.ndarray
