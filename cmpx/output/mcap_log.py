@@ -30,8 +30,9 @@ versions of the libraries that decide the numbers
 
 ``hole`` is the task instance's index (:class:`cmpx.learner.Setup`'s layout:
 the index into ``task.holes`` when the run has one tool mass and one
-duration); ``t`` the time within the execution [s]. ``log_time`` is a run clock in ns: executions are laid end to end, so a
-hole's epochs follow each other in Foxglove's timeline. Every field is
+duration); ``t`` the time within the execution [s]. ``log_time`` is a run
+clock in ns: executions are laid end to end, so a hole's epochs follow each
+other in Foxglove's timeline. Every field is
 little-endian and fixed-size (int32, int32, then float64), so the CDR payload
 is a 4-byte encapsulation header followed by the packed record, and numpy
 builds all of an epoch's messages at once. Foxglove decodes the schemas; in

@@ -172,11 +172,16 @@ def _one_of(key: str, value: float | None, values: list[float], unit: str,
         if len(values) == 1:
             return values[0]
         raise InputError(f"{key}: the run {path} has several ({listed} {unit}); give one")
-    # A typed 0.6 names a duration summed to 0.6000000000000001.
-    match = [v for v in values if np.isclose(v, value, rtol=1e-9, atol=0.0)]
-    if not match:
+    match = _matching(value, values)
+    if match is None:
         raise InputError(f"{key}={value:g}: not one of the run's ({listed} {unit}) in {path}")
-    return match[0]
+    return match
+
+
+def _matching(value: float, values: list[float]) -> float | None:
+    """The one of ``values`` equal to ``value`` up to rounding, or None: a typed (or
+    tabled) 0.6 names a duration summed to 0.6000000000000001."""
+    return next((v for v in values if np.isclose(v, value, rtol=1e-9, atol=0.0)), None)
 
 
 def open_run(path: str | Path | None) -> Run:
@@ -237,8 +242,8 @@ def _as_run_value(text: str | None, values: list[float]) -> float:
     if text is None or text == "":
         return values[0]
     value = float(text)
-    match = [v for v in values if np.isclose(v, value, rtol=1e-9, atol=0.0)]
-    return match[0] if match else value
+    match = _matching(value, values)
+    return value if match is None else match
 
 
 def run_config(path: Path) -> CmpxConf:
