@@ -32,4 +32,6 @@ def headless_backend() -> str:
     return "egl"
 
 
-os.environ.setdefault("MUJOCO_GL", headless_backend())
+# An empty MUJOCO_GL counts as unset: MuJoCo would find no GL context with it.
+if not os.environ.get("MUJOCO_GL"):
+    os.environ["MUJOCO_GL"] = headless_backend()
