@@ -3,7 +3,7 @@
     python experiments/robust.py             # everything (~11 min here), into results/robust/
     python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs
     python experiments/robust.py --stability # only step 1, then README.md from the CSVs
-    python experiments/robust.py --seeds     # only step 5, then README.md from the CSVs
+    python experiments/robust.py --variants  # only step 5, then README.md from the CSVs
 
 Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
 ``configs/learner/default.yaml``, no recalibration):
@@ -36,9 +36,10 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
    hole's axis; below 0 the corner is over the chamfer), with e_p and the peak
    contact force of the epoch.
 
-5. The robust law's 50 epochs again with the other seeds of ``OTHER_SEEDS``
-   (other sensor noise and joint friction draws): ``long_run_robust_seeds.csv``
-   and their checks ``seeds_checks.csv`` (``--seeds``: this step alone).
+5. The robust law's 50 epochs again in the variants of ``VARIANTS``: other
+   seeds (other sensor noise and joint friction draws) and seed 0 without the
+   sensor noise: ``long_run_robust_variants.csv`` and the checks
+   ``variants_checks.csv`` (``--variants``: this step alone).
 
 The checks, fixed before the runs: after a hole's first e_p <= e_c, does any
 later epoch exceed e_c (``relapsed``)? Is e_p at epoch 50 <= 1.1 times the
@@ -77,8 +78,9 @@ CHECK_COLUMNS = ["law", "hole", "converged_at", "relapsed", "first_above", "min_
                  "max_after_convergence"]
 
 
-#: The seeds of step 5, beside seed 0 (steps 1-4).
-OTHER_SEEDS = (1, 2)
+#: The variants of step 5 (the robust law's long run), beside seed 0 as configured.
+VARIANTS = {"seed 1": ["seed=1"], "seed 2": ["seed=2"],
+            "seed 0, no sensor noise": ["noise.position_std=0", "noise.velocity_std=0"]}
 
 
 def cmpx(*args: str) -> None:
@@ -333,7 +335,7 @@ def readme(out: Path) -> str:
                          f"{'yes' if r.within_1_1 else 'no'} | "
                          f"{_fmt(r.max_after_convergence)} | {_fmt(r.floor_median)} |")
         lines.append("")
-    lines += seeds_section(out)
+    lines += variants_section(out)
     rb, df = chk[chk.law == "robust"], chk[chk.law == "default"]
     lines += [
         "The residual error the filter leaves (the price of F < 1): the robust law's floor is "
@@ -463,50 +465,54 @@ def entry_section(out: Path, e_c: float) -> list[str]:
     return lines
 
 
-def seed_runs(out: Path) -> None:
-    """Step 5: the robust law's long run with each seed of :data:`OTHER_SEEDS`."""
+def variant_runs(out: Path) -> None:
+    """Step 5: the robust law's long run in each variant of :data:`VARIANTS`."""
     frames = []
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in OTHER_SEEDS:
-            run_dir = Path(tmp) / f"seed{seed}"
+        for k, (name, overrides) in enumerate(VARIANTS.items()):
+            run_dir = Path(tmp) / f"variant{k}"
             cmpx("learn", *LAWS["robust"], "learner.stop_at_e_c=false",
-                 f"learner.max_epochs={EPOCHS}", "log.mcap=false", f"seed={seed}",
+                 f"learner.max_epochs={EPOCHS}", "log.mcap=false", *overrides,
                  f"hydra.run.dir={run_dir}")
-            frames.append(pd.read_csv(run_dir / "epochs.csv")[LONG_COLUMNS].assign(seed=seed))
-    pd.concat(frames).to_csv(out / "long_run_robust_seeds.csv", index=False)
+            frames.append(pd.read_csv(run_dir / "epochs.csv")[LONG_COLUMNS].assign(variant=name))
+    pd.concat(frames).to_csv(out / "long_run_robust_variants.csv", index=False)
 
 
-def seed_checks(out: Path) -> pd.DataFrame | None:
-    """The checks of every seed's robust long run (seed 0's from step 2), or None
-    without step 5's CSV."""
-    path = out / "long_run_robust_seeds.csv"
+def variant_checks(out: Path) -> pd.DataFrame | None:
+    """The checks of the robust long run as configured (seed 0, step 2) and in
+    every variant, or None without step 5's CSV."""
+    path = out / "long_run_robust_variants.csv"
     if not path.exists():
         return None
-    runs = {0: pd.read_csv(out / "long_run_robust.csv")}
-    runs.update({int(seed): g for seed, g in pd.read_csv(path).groupby("seed")})
-    return pd.concat([checks(g, "robust").assign(seed=seed) for seed, g in runs.items()])
+    runs = {"seed 0 (as configured)": pd.read_csv(out / "long_run_robust.csv")}
+    variants = pd.read_csv(path)
+    runs.update({name: variants[variants.variant == name] for name in VARIANTS})
+    return pd.concat([checks(g, "robust").assign(variant=name) for name, g in runs.items()])
 
 
-def seeds_section(out: Path) -> list[str]:
+def variants_section(out: Path) -> list[str]:
     """The README's lines on step 5 (none without its CSV)."""
-    chk = seed_checks(out)
+    chk = variant_checks(out)
     if chk is None:
         return []
-    lines = [f"### The robust law with other seeds (`long_run_robust_seeds.csv`, "
-             "`seeds_checks.csv`)", "",
-             "The same 50 epochs with other draws of the sensor noise and the joints' "
-             "friction (`seed=`):", "",
-             f"| seed | relapsed | e_p({EPOCHS}) ≤ 1.1 × min | largest ratio (hole) | floor |",
+    lines = ["### The robust law with other seeds and without sensor noise "
+             "(`long_run_robust_variants.csv`, `variants_checks.csv`)", "",
+             "The same 50 epochs with other draws of the sensor noise and the joints' friction "
+             "(`seed=`), and at seed 0 without the sensor noise "
+             "(`noise.position_std=0 noise.velocity_std=0`):", "",
+             f"| run | relapsed | e_p({EPOCHS}) ≤ 1.1 × min | largest ratio (hole) | floor |",
              "| --- | --- | --- | --- | --- |"]
-    for seed, c in chk.groupby("seed"):
+    for name, c in chk.groupby("variant", sort=False):
         worst = c.loc[c.e_p_50_over_min.idxmax()]
-        lines.append(f"| {seed} | {int(c.relapsed.sum())} of {len(c)} | "
+        lines.append(f"| {name} | {int(c.relapsed.sum())} of {len(c)} | "
                      f"{int(c.within_1_1.sum())} of {len(c)} | "
                      f"{worst.e_p_50_over_min:.3f} ({int(worst.hole)}) | "
                      f"{c.floor_median.min():.2f}–{c.floor_median.max():.2f} |")
-    lines += ["", f"Over the {len(chk)} hole-seed pairs: {int(chk.relapsed.sum())} relapsed, "
-              f"{int(chk.within_1_1.sum())} met e_p({EPOCHS}) ≤ 1.1 × min; the ratio's median is "
-              f"{chk.e_p_50_over_min.median():.3f}.", ""]
+    noisy = chk[chk.variant.str.startswith("seed") & ~chk.variant.str.contains("no sensor")]
+    lines += ["", f"With the sensor noise, over the {len(noisy)} hole-seed pairs: "
+              f"{int(noisy.relapsed.sum())} relapsed, {int(noisy.within_1_1.sum())} met "
+              f"e_p({EPOCHS}) ≤ 1.1 × min; the ratio's median is "
+              f"{noisy.e_p_50_over_min.median():.3f}.", ""]
     return lines
 
 
@@ -515,9 +521,9 @@ def write_outputs(out: Path) -> None:
     longs = {law: pd.read_csv(out / f"long_run_{law}.csv") for law in LAWS}
     pd.concat([checks(long, law) for law, long in longs.items()]).to_csv(
         out / "long_run_checks.csv", index=False, float_format="%.6g")
-    seeds = seed_checks(out)
-    if seeds is not None:
-        seeds.to_csv(out / "seeds_checks.csv", index=False, float_format="%.6g")
+    variants = variant_checks(out)
+    if variants is not None:
+        variants.to_csv(out / "variants_checks.csv", index=False, float_format="%.6g")
     protocols_table(out / "fig5" / "table.csv", ROOT / "results/fig5/table.csv").to_csv(
         out / "protocols.csv", index=False, float_format="%.6g")
     floor_model(json.loads((out / "stability" / "identification.json").read_text())).to_csv(
@@ -561,7 +567,7 @@ def run(out: Path, jobs: int) -> None:
     subprocess.run([sys.executable, str(HERE / "reproduce_fig5.py"), "--out", str(fig5),
                     "--jobs", str(jobs), "learner=robust"], check=True, cwd=ROOT)
     entry(out)
-    seed_runs(out)
+    variant_runs(out)
     write_outputs(out)
     print(f"robust.py: {time.perf_counter() - start:.0f} s; outputs in {out}")
 
@@ -576,11 +582,11 @@ def main(argv=None) -> int:
                         help="only rewrite README.md, the checks and the figure")
     parser.add_argument("--stability", action="store_true",
                         help="only step 1 (cmpx stability), then rewrite the README")
-    parser.add_argument("--seeds", action="store_true",
-                        help="only step 5 (the other seeds), then rewrite the README")
+    parser.add_argument("--variants", action="store_true",
+                        help="only step 5 (other seeds, no sensor noise), then rewrite the README")
     args = parser.parse_args(argv)
-    if args.seeds:
-        seed_runs(args.out)
+    if args.variants:
+        variant_runs(args.out)
         write_outputs(args.out)
     elif args.entry:
         entry(args.out)
