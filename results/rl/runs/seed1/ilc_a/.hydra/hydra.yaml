@@ -131,7 +131,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/rl
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -142,7 +142,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/rl/results/rl/runs/seed1/ilc_a
+    output_dir: /work/main/results/rl/runs/seed1/ilc_a
     choices:
       experiment: null
       rl: default

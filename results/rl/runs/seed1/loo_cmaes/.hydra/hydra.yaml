@@ -133,7 +133,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/rl
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -144,7 +144,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/rl/results/rl/runs/seed1/loo_cmaes
+    output_dir: /work/main/results/rl/runs/seed1/loo_cmaes
     choices:
       experiment: null
       rl: default

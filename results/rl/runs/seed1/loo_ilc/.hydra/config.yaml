@@ -4,6 +4,7 @@ engine: auto
 resume: false
 robot:
   name: lwr4
+  module: cmpx.sim.lwr4
   joint_damping: 0.5
   frictionloss: 0.5
   armature: 0.1
@@ -21,12 +22,16 @@ learner:
   forgetting: 0.995
   alpha_t: 20.0
   beta_t: 20.0
+  alpha_r: 0.0
+  beta_r: 0.0
   kernel_width: null
   e_c: 23.59
   max_epochs: 20
   stop_at_e_c: true
   reset_covariance: true
   max_covariance: 1.0
+  q_filter_cutoff: null
+  q_filter_order: 2
 database:
   path: results/rl/runs/seed1/ilc_subset.npz
   generalizer: gpr
@@ -78,9 +83,11 @@ task:
   chamfer: 0.002
   peg_size: 0.02
   tool_mass: 1.5
+  tool_masses: null
   t_approach: 2.0
   t_insert: 1.5
   t_hold: 0.5
+  durations: null
   dmp:
     n_kernels: 25
     alpha_z: 48.0
@@ -89,6 +96,7 @@ task:
 log:
   rate_hz: 100.0
   mcap: false
+  scene: true
   progress: true
 noise:
   position_std: 5.0e-05
@@ -122,6 +130,7 @@ stability:
   band_high: 50.0
   axis: z
   amplitude: 20.0
+  amplitude_rot: 1.2
   chirp_duration: 12.0
   chirp_f0: 0.05
   chirp_f1: 12.0
@@ -134,6 +143,19 @@ bench:
   steps: null
   naive_steps: 400
   repeats: 5
+render:
+  run: null
+  hole: 0
+  tool_mass: null
+  duration: null
+  epoch: last
+  format: mp4
+  fps: 25.0
+  width: 640
+  height: 480
+  azimuth: 90.0
+  elevation: -10.0
+  distance: 0.9
 rl:
   method: cmaes
   init: zero

@@ -137,7 +137,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/rl
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -148,7 +148,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/rl/results/rl/runs/seed1/pibb_database
+    output_dir: /work/main/results/rl/runs/seed1/pibb_database
     choices:
       experiment: null
       rl: default
