@@ -170,44 +170,45 @@ INT_KEYS = ["learner.n_kernels", "learner.max_epochs", "seed", "nthread"]
 GROUPS = ["controller", "robot", "learner", "database", "task", "experiment"]
 word = st.text(alphabet="abcdefghijklmnopqrstuvwxyz_", min_size=1, max_size=12)
 
-malformed = st.one_of(
-    # an unknown key, at the top or inside a group
-    st.builds(lambda g, k, v: f"{g}{k}zz={v}", st.sampled_from(["", "learner.", "task.", "+"]),
-              word, st.integers()),
-    # letters where a number belongs
-    st.builds(lambda k, v: f"{k}={v}", st.sampled_from(FLOAT_KEYS + INT_KEYS),
-              word.filter(lambda w: w not in ("inf", "nan", "null", "true", "false"))),
-    # a float where an integer belongs
-    st.builds(lambda k, v: f"{k}={v}", st.sampled_from(INT_KEYS),
-              st.floats(allow_nan=False, allow_infinity=False).filter(
-                  lambda x: x != int(x)).map(repr)),
-    # out of range
-    st.builds(lambda k, v: f"{k}={v}",
-              st.sampled_from(["learner.alpha_t", "learner.e_c", "controller.kp_pos",
-                               "controller.kp_rot", "learner.kernel_width"]),
-              st.floats(max_value=0.0, allow_nan=False, allow_infinity=False)),
-    st.builds(lambda v: f"learner.forgetting={v!r}",
-              st.floats(min_value=1.0, exclude_min=True, allow_infinity=False)),
-    st.builds(lambda v: f"learner.n_kernels={v}", st.integers(max_value=1)),
-    st.builds(lambda v: f"task.only=[{v}]", st.integers(min_value=13) | st.integers(max_value=-1)),
-    # an unknown group option
-    st.builds(lambda g, o: f"{g}={o}zz", st.sampled_from(GROUPS), word),
-    # broken syntax
-    st.builds(lambda k, v: f"{k}=[{v}", st.sampled_from(FLOAT_KEYS), st.integers()),
-    st.builds(lambda k: f"{k}=", st.sampled_from(["task.holes", "learner"])).map(
-        lambda s: s + "]["),
-)
+#: The kinds of malformed override, each a strategy of override strings.
+MALFORMED = {
+    "unknown key": st.builds(lambda g, k, v: f"{g}{k}zz={v}",
+                             st.sampled_from(["", "learner.", "task.", "+"]), word, st.integers()),
+    "letters for a number": st.builds(
+        lambda k, v: f"{k}={v}", st.sampled_from(FLOAT_KEYS + INT_KEYS),
+        word.filter(lambda w: w not in ("inf", "nan", "null", "true", "false"))),
+    "float for an integer": st.builds(
+        lambda k, v: f"{k}={v}", st.sampled_from(INT_KEYS),
+        st.floats(allow_nan=False, allow_infinity=False).filter(lambda x: x != int(x)).map(repr)),
+    "not above 0": st.builds(
+        lambda k, v: f"{k}={v}",
+        st.sampled_from(["learner.alpha_t", "learner.e_c", "controller.kp_pos",
+                         "controller.kp_rot", "learner.kernel_width"]),
+        st.floats(max_value=0.0, allow_nan=False, allow_infinity=False)),
+    "forgetting above 1": st.builds(lambda v: f"learner.forgetting={v!r}",
+                                    st.floats(min_value=1.0, exclude_min=True,
+                                              allow_infinity=False)),
+    "too few kernels": st.builds(lambda v: f"learner.n_kernels={v}", st.integers(max_value=1)),
+    "hole index out of range": st.builds(lambda v: f"task.only=[{v}]",
+                                         st.integers(min_value=13) | st.integers(max_value=-1)),
+    "unknown group option": st.builds(lambda g, o: f"{g}={o}zz", st.sampled_from(GROUPS), word),
+    "unclosed list": st.builds(lambda k, v: f"{k}=[{v}", st.sampled_from(FLOAT_KEYS),
+                               st.integers()),
+    "stray brackets": st.builds(lambda k: f"{k}=][", st.sampled_from(["task.holes", "learner"])),
+}
 
 
-# 60 derandomized examples: each of the 12 kinds of malformed override above
-# about 5 times over the three commands, at ~0.4 s of composing each; the
-# suite's time budget (CI runs it whole) does not afford more.
-@settings(max_examples=60, deadline=5000, derandomize=True,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(override=malformed, command=st.sampled_from(["learn", "loo", "expand"]))
+# 3 derandomized examples of each kind over the three commands, at ~0.4 s of
+# CPU each (Hydra's composition): the suite's time budget (CI runs it whole)
+# does not afford more.
 @pytest.mark.slow
-def test_fuzzed_malformed_overrides_exit_2_with_one_line(override, command, capsys, tmp_path,
+@pytest.mark.parametrize("kind", MALFORMED)
+@settings(max_examples=3, deadline=5000, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data(), command=st.sampled_from(["learn", "loo", "expand"]))
+def test_fuzzed_malformed_overrides_exit_2_with_one_line(kind, data, command, capsys, tmp_path,
                                                          monkeypatch):
+    override = data.draw(MALFORMED[kind], label="override")
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("HYDRA_FULL_ERROR", raising=False)
     code = main([command, override, "--cfg", "job"])
