@@ -69,26 +69,41 @@ def uninterrupted_long(tmp_path_factory):
     return _expand_run(tmp_path_factory, "expand_long", STOPPABLE)
 
 
+def wait_for_rows(path, rows, timeout=120.0):
+    """Until the CSV at ``path`` has ``rows`` rows below its header."""
+    deadline = time.monotonic() + timeout
+    while not path.exists() or len(path.read_text().splitlines()) < 1 + rows:
+        assert time.monotonic() < deadline, f"{path} never had {rows} rows"
+        time.sleep(0.05)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterrupted_long,
-                                                                       tmp_path, sig):
+                                                                       tmp_path):
+    """Ctrl-C (SIGINT) once the first hole is done, resume; SIGTERM (a scheduler's
+    kill) once the second is done, resume again: each stop exits 1 with what it
+    finished intact, and the twice-resumed run ends with the uninterrupted numbers."""
     uninterrupted = uninterrupted_long
     run = tmp_path / "run"
-    proc = start(["expand", *STOPPABLE, f"hydra.run.dir={run}"], tmp_path)
-    wait_for(run / "summary.csv")  # the first hole is finished
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    if proc.returncode == 0:
-        pytest.skip("the run finished before the signal arrived")
-    assert proc.returncode == 1
-    assert "interrupted" in err and "Traceback" not in err
-    # what it finished is there and readable: the MCAP is a complete file
-    rows = pd.read_csv(run / "epochs.csv")
-    log = read_log(run / "run.mcap")
-    assert len(log["/joint_state"]) == len(rows) * LOGGED
-    finished = pd.read_csv(run / "summary.csv")
-    assert 1 <= len(finished) < 3
+    kept: set[int] = set()  # the holes finished before the current run started
+    for k, sig in enumerate((signal.SIGINT, signal.SIGTERM)):
+        proc = start(["expand", *STOPPABLE, f"hydra.run.dir={run}", *(["resume=true"] * k)],
+                     tmp_path)
+        wait_for_rows(run / "summary.csv", k + 1)  # hole k is finished
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        if proc.returncode == 0:
+            pytest.skip(f"the run finished before {sig.name} arrived")
+        assert proc.returncode == 1, (sig.name, err)
+        assert "interrupted" in err and "Traceback" not in err
+        # what it finished is there and readable: the MCAP is a complete file
+        mcap = run / ("run.mcap" if k == 0 else f"run.resume-{k}.mcap")
+        rows = pd.read_csv(run / "epochs.csv")
+        new_rows = rows[~rows.hole.isin(kept)]  # the rows this run executed
+        assert len(read_log(mcap)["/joint_state"]) == len(new_rows) * LOGGED, sig.name
+        finished = pd.read_csv(run / "summary.csv")
+        assert k + 1 <= len(finished) < 3, sig.name
+        kept = set(finished.hole)
 
     done = subprocess.run([sys.executable, "-m", "cmpx.cli", "expand", *STOPPABLE,
                            f"hydra.run.dir={run}", "resume=true"], cwd=tmp_path,
@@ -98,7 +113,8 @@ def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterru
                                   sorted_rows(uninterrupted / "epochs.csv"))
     pd.testing.assert_frame_equal(pd.read_csv(run / "summary.csv"),
                                   pd.read_csv(uninterrupted / "summary.csv"))
-    assert (run / "epochs.before-resume-1.csv").exists()  # nothing thrown away
+    for n in (1, 2):  # nothing thrown away
+        assert (run / f"epochs.before-resume-{n}.csv").exists(), n
 
 
 @pytest.mark.slow
