@@ -54,14 +54,20 @@ endif
 # -n auto: one pytest-xdist worker per core; worksteal: an idle worker takes
 # queued tests from a busy one (a few tests run 10-40 s). The tests are
 # independent: each makes its own run directories under pytest's tmp_path.
+# The plugins are named, not found by their entry points: pytest rewrites the
+# asserts of every module of a distribution that provides one, and Hydra's and
+# Hypothesis's do (about 130 modules rewritten again in each worker, 3 s of
+# its collection, where bytecode is not written).
+PYTEST := PYTEST_DISABLE_PLUGIN_AUTOLOAD=1 $(BIN)/python -m pytest -p xdist.plugin \
+          -p _hypothesis_pytestplugin
 test: install
 	$(BIN)/python -m compileall -q cmpx tests experiments
-	$(BIN)/python -m pytest -q -n auto --dist worksteal
+	$(PYTEST) -q -n auto --dist worksteal
 
 # Everything but the tests marked slow (@pytest.mark.slow).
 test-fast: install
 	$(BIN)/python -m compileall -q cmpx tests experiments
-	$(BIN)/python -m pytest -q -n auto --dist worksteal -m "not slow"
+	$(PYTEST) -q -n auto --dist worksteal -m "not slow"
 
 # requirements.lock from the newest versions pyproject.toml's ranges allow,
 # installed into a throw-away venv (not .venv). Commit it with results made

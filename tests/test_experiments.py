@@ -171,6 +171,7 @@ def test_stability_grid_learns_each_gain_as_the_learner_does(tmp_path, capsys):
     assert (tmp_path / "grid.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, capsys):
     import subprocess
 

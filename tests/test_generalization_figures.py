@@ -243,6 +243,7 @@ def _write_run(root, name, protocol, curves, initial, gp_std=None):
     pd.DataFrame(rows).to_csv(run / "summary.csv", index=False)
 
 
+@pytest.mark.slow
 def test_sweep_tables_and_section_read_back(tmp_path):
     rng = np.random.default_rng(3)
     curves = {(h, m): list(np.sort(rng.uniform(3, 40, 5))[::-1] * (1 + m))

@@ -35,6 +35,7 @@ def smooth_learner(monkeypatch):
     monkeypatch.setattr(protocols, "learn_holes", learn_holes)
 
 
+@pytest.mark.slow
 def test_random_order_is_a_seeded_permutation():
     from cmpx.protocols import expansion_order
 
@@ -45,6 +46,7 @@ def test_random_order_is_a_seeded_permutation():
     assert expansion_order(setup_for("task.order=spanning")) == expansion_order(setup_for())
 
 
+@pytest.mark.slow
 def test_uncertainty_picks_the_largest_gp_std_of_the_holes_left(smooth_learner):
     from cmpx import protocols
     from cmpx.database.generalize import GPRGeneralizer

@@ -62,6 +62,7 @@ def gl():
                     f"libegl-mesa0 or libosmesa6): {exc}")
 
 
+@pytest.mark.slow
 def test_the_mp4_has_a_frame_per_tick_of_the_execution(run, gl, tmp_path, capsys):
     import imageio.v3 as iio
 
@@ -212,6 +213,7 @@ def test_last_is_the_instances_own_last_epoch(run):
     assert [source.index_of(i) for i in (light, heavy)] == [0, len(conf.task.holes)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["loo", "expand"])
 def test_a_database_protocols_instance_simulated_again(command, tmp_path):
     """loo and expand at two masses: the initial TP comes from the run's database at
@@ -231,6 +233,7 @@ def test_a_database_protocols_instance_simulated_again(command, tmp_path):
         np.testing.assert_array_equal(again.actual, logged.actual)
 
 
+@pytest.mark.slow
 def test_the_video_of_one_instance(instances_run, gl, tmp_path):
     """The file is named after the instance and holds a frame per tick of its own
     duration (0.8 s at 10 fps: 9 frames)."""

@@ -91,6 +91,7 @@ def test_search_stops_at_e_c_on_the_first_rollout_that_meets_it(setup):
     assert [r.rollouts_to_e_c for r in results] == [1, 1]
 
 
+@pytest.mark.slow
 def test_cmpx_rl_writes_both_csvs_and_a_database_and_stops_at_its_budget(cmpx, tmp_path):
     budget, population = 8, 3  # 1 + 2 generations of 3 = 7; a third would make 10
     # e_c = 1: never met, so the budget is what stops the search
