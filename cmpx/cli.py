@@ -274,7 +274,11 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
                     check_output_dir(key, str(cfg.hydra.sweep.dir if line.multirun
                                               else cfg.hydra.run.dir))
                     if conf.resume and command in ("learn", "loo", "expand") and not line.multirun:
-                        check_resumable(Path(str(cfg.hydra.run.dir)))
+                        from cmpx.output.previous import no_run_to_resume
+
+                        missing = no_run_to_resume(Path(str(cfg.hydra.run.dir)))
+                        if missing is not None:
+                            raise BadInput(missing)
             except BadInput:
                 raise
             except Exception as exc:
@@ -282,24 +286,6 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
                     raise
                 raise BadInput(_one_line(exc)) from exc
     return composed
-
-
-def check_resumable(directory: Path) -> None:
-    """Bad input, before Hydra makes ``directory``, if there is no run to resume in it.
-
-    Parameters
-    ----------
-    directory : Path
-        ``hydra.run.dir`` as composed.
-
-    Raises
-    ------
-    BadInput
-        Neither ``epochs.csv`` nor ``summary.csv`` is there.
-    """
-    if not (directory / "epochs.csv").exists() and not (directory / "summary.csv").exists():
-        raise BadInput(f"resume: no interrupted run in {directory} (no epochs.csv or "
-                       "summary.csv); give its directory with hydra.run.dir=...")
 
 
 def check_output_dir(key: str, directory: str) -> None:

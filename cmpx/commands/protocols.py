@@ -14,7 +14,7 @@ from cmpx.commands import InputError
 from cmpx.config import CmpxConf
 from cmpx.database import Database, DatabaseError
 from cmpx.learner import HoleResult, Setup, task_query_names
-from cmpx.output.previous import Previous
+from cmpx.output.previous import Previous, no_run_to_resume
 from cmpx.output.recorder import RunRecorder
 
 log = logging.getLogger("cmpx")
@@ -115,9 +115,9 @@ def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
 
 
 def _previous(out_dir: Path, setup: Setup) -> Previous:
-    if not (out_dir / "epochs.csv").exists() and not (out_dir / "summary.csv").exists():
-        raise InputError(f"resume: no interrupted run in {out_dir} (no epochs.csv or "
-                         "summary.csv); give its directory with hydra.run.dir=...")
+    missing = no_run_to_resume(out_dir)
+    if missing is not None:
+        raise InputError(missing)
     try:
         return Previous.load(out_dir)
     except (DatabaseError, KeyError, ValueError) as exc:

@@ -20,6 +20,25 @@ from cmpx.learner import HoleResult
 from cmpx.output.tables import EPOCH_COLUMNS
 
 
+def no_run_to_resume(directory: Path) -> str | None:
+    """Why ``directory`` holds no run to resume, or None if it holds one.
+
+    Parameters
+    ----------
+    directory : Path
+        The run directory given with ``resume=true``.
+
+    Returns
+    -------
+    str or None
+        The one-line reason (neither ``epochs.csv`` nor ``summary.csv`` is there).
+    """
+    if (directory / "epochs.csv").exists() or (directory / "summary.csv").exists():
+        return None
+    return (f"resume: no interrupted run in {directory} (no epochs.csv or summary.csv); "
+            "give its directory with hydra.run.dir=...")
+
+
 def _bool(text: str) -> bool:
     return text == "True"
 
