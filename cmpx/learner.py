@@ -310,6 +310,28 @@ class Setup:
                        dt=self.conf.robot.timestep, features=np.asarray(features))
 
 
+def instance_index(hole: int, mass: int, duration: int, n_holes: int, n_masses: int) -> int:
+    """The index of a task instance in :class:`Setup`'s layout, i = (d M + m) H + h.
+
+    Parameters
+    ----------
+    hole : int
+        h, the index into ``task.holes`` (of H = ``n_holes``).
+    mass : int
+        m, the index into ``task.masses`` (of M = ``n_masses``).
+    duration : int
+        d, the index into ``task.duration_list``.
+    n_holes, n_masses : int
+        H and M.
+
+    Returns
+    -------
+    int
+        i, also the ``hole`` field of a run's MCAP log.
+    """
+    return (duration * n_masses + mass) * n_holes + hole
+
+
 def task_query_names(conf: CmpxConf) -> tuple[str, ...]:
     """The database query of the task alone: (x, y), plus ``tool_mass`` when
     ``task.masses`` has more than one value, plus ``duration`` when

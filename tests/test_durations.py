@@ -36,6 +36,12 @@ def test_instances_are_holes_times_durations(durations):
     np.testing.assert_array_equal(s.duration, [0.8] * n + [1.0] * n + [1.5] * n)
     np.testing.assert_array_equal(s.queries[n + 3], [*s.conf.task.holes[3], 1.0])
     assert s.instance_of(3, None, 1.0) == n + 3
+    from cmpx.learner import instance_index
+
+    task = s.conf.task
+    assert [instance_index(int(s.hole_of[i]), task.masses.index(s.tool_mass[i]),
+                           task.duration_list.index(s.duration[i]), n, len(task.masses))
+            for i in range(len(s.holes))] == list(range(len(s.holes)))
     from cmpx.protocols import selected_holes
 
     assert selected_holes(s) == [0, n, 2 * n]

@@ -121,10 +121,11 @@ class Run:
         :class:`cmpx.learner.Setup` lays them out (hole h of the H of
         ``task.holes``, the m-th of the M masses, the d-th duration): the
         ``hole`` field of the run's MCAP log."""
-        H, M = len(self.conf.task.holes), len(self.tool_masses)
-        m = self.tool_masses.index(instance.tool_mass)
-        d = self.durations.index(instance.duration)
-        return (d * M + m) * H + instance.hole
+        from cmpx.learner import instance_index
+
+        return instance_index(instance.hole, self.tool_masses.index(instance.tool_mass),
+                              self.durations.index(instance.duration),
+                              len(self.conf.task.holes), len(self.tool_masses))
 
     @property
     def several(self) -> tuple[bool, bool]:
