@@ -65,6 +65,10 @@ class HoleResult:
         Where the initial TP came from.
     failed, reason
         The simulation diverged, and why.
+    last_weights : ndarray, shape (N, M), or None
+        The TP [Nm] after the last execution run (Q-filtered with the robust
+        law), the one a further epoch would start from; None for a result
+        read back from a run's tables.
     """
 
     hole: int
@@ -75,6 +79,7 @@ class HoleResult:
     initial: str
     failed: bool = False
     reason: str = ""
+    last_weights: np.ndarray | None = None
 
 
 @dataclass
@@ -436,7 +441,8 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
             results[k] = HoleResult(
                 hole=holes[k], epochs=int(count), converged=bool(ok),
                 e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
-                initial=initial_name, failed=failed[k], reason=reasons[k])
+                initial=initial_name, failed=failed[k], reason=reasons[k],
+                last_weights=weights[k].copy())
             if on_done is not None:
                 on_done(results[k])
         active = still

@@ -1,9 +1,10 @@
 """The robust law (``learner=robust``) beside the paper's: stability, 50 epochs, Fig. 5.
 
-    python experiments/robust.py             # everything (~11 min here), into results/robust/
+    python experiments/robust.py             # everything (~15 min here), into results/robust/
     python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs
     python experiments/robust.py --stability # only step 1, then README.md from the CSVs
     python experiments/robust.py --variants  # only step 5, then README.md from the CSVs
+    python experiments/robust.py --held      # only step 6, then README.md from the CSVs
 
 Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
 ``configs/learner/default.yaml``, no recalibration):
@@ -40,6 +41,15 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
    seeds (other sensor noise and joint friction draws) and seed 0 without the
    sensor noise: ``long_run_robust_variants.csv`` and the checks
    ``variants_checks.csv`` (``--variants``: this step alone).
+
+6. What the sensor noise alone does at the floor, in-process: at each seed of
+   ``HELD_SEEDS`` the robust law learns its 50 epochs again, and then its TP
+   after epoch 50 is held fixed (no learning, no filter) and executed 50 more
+   times, epochs 51-100, each with that epoch's fresh draw of the sensor noise:
+   ``held_fixed.csv`` (both phases' e_p per hole and epoch) and the same
+   checks on each phase, ``held_fixed_checks.csv`` (``--held``: this step
+   alone). A TP that does not change is stationary by construction, so what
+   the checks find there is the noise's, not a law's.
 
 The checks, fixed before the runs: after a hole's first e_p <= e_c, does any
 later epoch exceed e_c (``relapsed``)? Is e_p at epoch 50 <= 1.1 times the
@@ -83,6 +93,11 @@ VARIANTS = {"seed 1": ["seed=1"], "seed 2": ["seed=2"],
             "seed 0, no sensor noise": ["noise.position_std=0", "noise.velocity_std=0"]}
 
 
+#: The seeds of step 6 (the TP held fixed after the robust law's 50 epochs).
+HELD_SEEDS = (0, 1, 2)
+HELD_COLUMNS = ["seed", "phase", "hole", "epoch", "e_p", "e_c"]
+
+
 def cmpx(*args: str) -> None:
     """Run a cmpx command (the installed entry point of this interpreter)."""
     subprocess.run([sys.executable, "-m", "cmpx.cli", *args], check=True, cwd=ROOT)
@@ -92,18 +107,19 @@ def checks(long: pd.DataFrame, law: str) -> pd.DataFrame:
     """The per-hole checks of the module docstring, one row per hole."""
     rows = []
     for hole, g in long.groupby("hole"):
-        e = g.sort_values("epoch")["e_p"].to_numpy()
+        g = g.sort_values("epoch")
+        e, epoch = g["e_p"].to_numpy(), g["epoch"].to_numpy()
         e_c = float(g["e_c"].iloc[0])
         met = np.flatnonzero(e <= e_c)
-        conv = int(met[0]) + 1 if met.size else 0
-        after = e[conv:] if conv else np.array([])
+        conv = int(epoch[met[0]]) if met.size else 0
+        after = e[met[0] + 1:] if met.size else np.array([])
         above = np.flatnonzero(after > e_c)
         k = int(np.argmin(e))
         rows.append({
             "law": law, "hole": int(hole), "converged_at": conv,
             "relapsed": bool(above.size) if conv else True,
-            "first_above": int(conv + above[0] + 1) if above.size else 0,
-            "min_e_p": float(e[k]), "epoch_of_min": k + 1, "e_p_50": float(e[-1]),
+            "first_above": int(epoch[met[0] + 1 + above[0]]) if above.size else 0,
+            "min_e_p": float(e[k]), "epoch_of_min": int(epoch[k]), "e_p_50": float(e[-1]),
             "e_p_50_over_min": float(e[-1] / e[k]), "within_1_1": bool(e[-1] <= 1.1 * e[k]),
             "floor_median": float(np.median(e[-TAIL:])),
             "max_after_convergence": float(after.max()) if after.size else float("nan")})
@@ -336,6 +352,7 @@ def readme(out: Path) -> str:
                          f"{_fmt(r.max_after_convergence)} | {_fmt(r.floor_median)} |")
         lines.append("")
     lines += variants_section(out)
+    lines += held_section(out)
     rb, df = chk[chk.law == "robust"], chk[chk.law == "default"]
     lines += [
         "The residual error the filter leaves (the price of F < 1): the robust law's floor is "
@@ -516,6 +533,102 @@ def variants_section(out: Path) -> list[str]:
     return lines
 
 
+def held_runs(out: Path) -> None:
+    """Step 6 of the module docstring: ``held_fixed.csv``."""
+    from cmpx.analysis.compose import compose_conf
+    from cmpx.execution import LearningGains
+    from cmpx.learner import Setup, learn_holes
+    from cmpx.protocols import zeros
+
+    frames = []
+    for seed in HELD_SEEDS:
+        common = ["learner=robust", "learner.stop_at_e_c=false", f"learner.max_epochs={EPOCHS}",
+                  f"seed={seed}"]
+        setup = Setup.from_conf(compose_conf(common))
+        holes = list(range(len(setup.holes)))
+        learned = learn_holes(setup, holes, zeros(setup, len(holes)), "zero")
+        held = Setup.from_conf(compose_conf([*common, "learner.q_filter_cutoff=null"]))
+        # Epochs 51-100 of the seed's noise stream: draws the learning never saw.
+        draw = held.sensor_noise
+        held.sensor_noise = lambda h, epoch, draw=draw: draw(h, epoch + EPOCHS)
+        fixed = learn_holes(held, holes, np.stack([r.last_weights for r in learned]),
+                            "robust law, epoch 50", learning=LearningGains(0.0, 0.0, 0.0, 0.0))
+        e_c = setup.e_c_of(holes)
+        for phase, results, first in (("learning", learned, 1), ("held fixed", fixed, EPOCHS + 1)):
+            for r in results:
+                frames.append(pd.DataFrame({
+                    "seed": seed, "phase": phase, "hole": r.hole,
+                    "epoch": np.arange(first, first + len(r.e_p)), "e_p": r.e_p,
+                    "e_c": e_c[r.hole]}))
+    pd.concat(frames)[HELD_COLUMNS].to_csv(out / "held_fixed.csv", index=False,
+                                           float_format="%.9g")
+
+
+def held_checks(out: Path) -> pd.DataFrame | None:
+    """The checks of each phase and seed of step 6, with the scatter of the last
+    :data:`TAIL` epochs (their standard deviation over their mean) and the
+    largest e_p over the smallest; None without step 6's CSV."""
+    path = out / "held_fixed.csv"
+    if not path.exists():
+        return None
+    rows = []
+    for (seed, phase), g in pd.read_csv(path).groupby(["seed", "phase"], sort=False):
+        c = checks(g, "robust" if phase == "learning" else "robust, TP held fixed").assign(
+            seed=seed, phase=phase)
+        tail = g.sort_values("epoch").groupby("hole")["e_p"]
+        c["tail_scatter"] = tail.apply(lambda e: e.iloc[-TAIL:].std(ddof=0)
+                                       / e.iloc[-TAIL:].mean()).to_numpy()
+        # Over a learning run the ratio is the learning's, not the noise's.
+        c["max_over_min"] = ((tail.max() / tail.min()).to_numpy() if phase == "held fixed"
+                             else np.nan)
+        rows.append(c)
+    return pd.concat(rows)
+
+
+def held_section(out: Path) -> list[str]:
+    """The README's lines on step 6 (none without its CSV)."""
+    chk = held_checks(out)
+    if chk is None:
+        return []
+    lines = ["### The same checks on a TP that does not change (`held_fixed.csv`, "
+             "`held_fixed_checks.csv`)", "",
+             f"At each seed the robust law's TP after epoch {EPOCHS} is held fixed (no learning, "
+             f"no filter) and executed {EPOCHS} more times, each with a fresh draw of the sensor "
+             "noise (epochs 51–100 of the seed's stream). Such a TP is stationary by "
+             "construction: it cannot relapse or drift, so whatever the checks find there is the "
+             f"noise's. *scatter*: the standard deviation of the last {TAIL} epochs' e_p over "
+             f"their mean; *max / min*: the largest e_p of the {EPOCHS} executions of the "
+             "fixed TP over the smallest.", "",
+             "| seed | phase | e_p(last) ≤ 1.1 × min | largest ratio (hole) | scatter, median "
+             "over holes (range) | max / min, largest |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for (seed, phase), c in chk.groupby(["seed", "phase"], sort=False):
+        worst = c.loc[c.e_p_50_over_min.idxmax()]
+        spread = c.max_over_min.max()
+        lines.append(f"| {seed} | {phase} | {int(c.within_1_1.sum())} of {len(c)} | "
+                     f"{worst.e_p_50_over_min:.3f} ({int(worst.hole)}) | "
+                     f"{100 * c.tail_scatter.median():.1f} % ({100 * c.tail_scatter.min():.1f}–"
+                     f"{100 * c.tail_scatter.max():.1f} %) | "
+                     f"{'—' if np.isnan(spread) else _fmt(spread, 3)} |")
+    by = {p: c for p, c in chk.groupby("phase")}
+    lines += ["", f"Over the {len(by['held fixed'])} hole-seed pairs the TP held fixed meets "
+              f"e_p(last) ≤ 1.1 × min at {int(by['held fixed'].within_1_1.sum())}, the learning "
+              f"robust law at {int(by['learning'].within_1_1.sum())}. The learning's scatter at "
+              f"the floor is {100 * by['learning'].tail_scatter.median():.1f} % against "
+              f"{100 * by['held fixed'].tail_scatter.median():.1f} % for the fixed TP (medians "
+              "over the hole-seed pairs): most of the epoch-to-epoch scatter at the floor is there "
+              "without any learning, from what the noise does to the controller and to the "
+              "measured error; the learning adds the rest.", ""]
+    same = pd.read_csv(out / "held_fixed.csv").query("seed == 0 and phase == 'learning'")
+    cli = pd.read_csv(out / "long_run_robust.csv")
+    diff = same.merge(cli, on=["hole", "epoch"], suffixes=("", "_cli"))
+    lines += [f"The in-process learning at seed 0 repeats `long_run_robust.csv` (the `cmpx learn` "
+              f"run of step 2): {len(diff)} epochs, largest |Δe_p| "
+              f"{(diff.e_p - diff.e_p_cli).abs().max():.2g}, the rounding of the CSV's six "
+              "digits.", ""]
+    return lines
+
+
 def write_outputs(out: Path) -> None:
     """long_run_checks.csv, protocols.csv, long_run.png and README.md from the runs' CSVs."""
     longs = {law: pd.read_csv(out / f"long_run_{law}.csv") for law in LAWS}
@@ -524,6 +637,9 @@ def write_outputs(out: Path) -> None:
     variants = variant_checks(out)
     if variants is not None:
         variants.to_csv(out / "variants_checks.csv", index=False, float_format="%.6g")
+    held = held_checks(out)
+    if held is not None:
+        held.to_csv(out / "held_fixed_checks.csv", index=False, float_format="%.6g")
     protocols_table(out / "fig5" / "table.csv", ROOT / "results/fig5/table.csv").to_csv(
         out / "protocols.csv", index=False, float_format="%.6g")
     floor_model(json.loads((out / "stability" / "identification.json").read_text())).to_csv(
@@ -568,6 +684,7 @@ def run(out: Path, jobs: int) -> None:
                     "--jobs", str(jobs), "learner=robust"], check=True, cwd=ROOT)
     entry(out)
     variant_runs(out)
+    held_runs(out)
     write_outputs(out)
     print(f"robust.py: {time.perf_counter() - start:.0f} s; outputs in {out}")
 
@@ -584,8 +701,14 @@ def main(argv=None) -> int:
                         help="only step 1 (cmpx stability), then rewrite the README")
     parser.add_argument("--variants", action="store_true",
                         help="only step 5 (other seeds, no sensor noise), then rewrite the README")
+    parser.add_argument("--held", action="store_true",
+                        help="only step 6 (a TP held fixed after 50 epochs), then rewrite "
+                        "the README")
     args = parser.parse_args(argv)
-    if args.variants:
+    if args.held:
+        held_runs(args.out)
+        write_outputs(args.out)
+    elif args.variants:
         variant_runs(args.out)
         write_outputs(args.out)
     elif args.entry:

@@ -196,3 +196,25 @@ def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, c
     assert "seed: 8" not in out
     assert "seed: must be >= 0" in err and "not run: b failed" in err
     assert set(timings) == {"a", "b", "d"}
+
+
+robust = load_experiment("robust")
+
+
+def test_robust_held_checks_read_epochs_and_scatter_from_the_csv(tmp_path):
+    # Two phases of one hole, written as step 6 writes them: the learning falls to
+    # a floor; the held TP's e_p alternates 1.0 / 1.2, its minimum at epoch 52.
+    learning = [30.0, 10.0, 2.0, 1.0, 1.1, 1.0]
+    held = [1.2, 1.0, 1.2, 1.0, 1.2, 1.2]
+    rows = ([(0, "learning", 0, k + 1, e, 5.0) for k, e in enumerate(learning)]
+            + [(0, "held fixed", 0, 7 + k, e, 5.0) for k, e in enumerate(held)])
+    pd.DataFrame(rows, columns=robust.HELD_COLUMNS).to_csv(tmp_path / "held_fixed.csv",
+                                                           index=False)
+    chk = robust.held_checks(tmp_path).set_index("phase")
+    lrn, fix = chk.loc["learning"], chk.loc["held fixed"]
+    assert lrn.converged_at == 3 and not lrn.relapsed and lrn.epoch_of_min == 4
+    assert fix.converged_at == 7 and fix.epoch_of_min == 8 and not fix.within_1_1
+    assert fix.e_p_50_over_min == pytest.approx(1.2)
+    tail = np.array(held[-robust.TAIL:])
+    assert fix.tail_scatter == pytest.approx(tail.std() / tail.mean())
+    assert fix.max_over_min == pytest.approx(1.2) and np.isnan(lrn.max_over_min)

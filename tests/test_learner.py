@@ -171,3 +171,17 @@ def test_the_robust_law_starts_each_epoch_from_the_filtered_tp(setup, unstopped)
     assert filtered.e_p == paper.e_p == unstopped.e_p[:1]
     np.testing.assert_array_equal(filtered.weights, q_filter.apply(paper.weights[None])[0])
     assert np.abs(filtered.weights - paper.weights).max() > 1e-6  # the filter did something
+
+
+def test_last_weights_are_the_tp_a_further_epoch_starts_from():
+    # Noiseless, so that an epoch depends only on the TP it starts from (P is reset).
+    quiet = Setup.from_conf(conf_for("noise.position_std=0", "noise.velocity_std=0",
+                                     "learner.stop_at_e_c=false", "learner.max_epochs=3"))
+    (three,) = learn_holes(quiet, [0], zeros(quiet, 1), "zero")
+    (two,) = learn_holes(with_learner(quiet, max_epochs=2), [0], zeros(quiet, 1), "zero")
+    (more,) = learn_holes(with_learner(quiet, max_epochs=1), [0], two.last_weights[None], "two")
+    assert three.epochs == 2 and three.converged  # e_c met at epoch 2, learning went on
+    assert more.e_p == three.e_p[2:]
+    np.testing.assert_array_equal(more.last_weights, three.last_weights)
+    np.testing.assert_array_equal(three.weights, two.last_weights)  # the TP of e_c
+    assert np.abs(three.last_weights - three.weights).max() > 1e-6
