@@ -85,6 +85,7 @@ LONG_COLUMNS = ["hole", "epoch", "e_p", "e_c", "mean_error_mm", "max_error_mm",
                 "max_contact_force_n", "final_depth_mm", "failed"]
 CHECK_COLUMNS = ["law", "hole", "converged_at", "relapsed", "first_above", "min_e_p",
                  "epoch_of_min", "e_p_50", "e_p_50_over_min", "within_1_1", "floor_median",
+                 "floor_over_best_window",
                  "max_after_convergence"]
 
 
@@ -101,6 +102,16 @@ HELD_COLUMNS = ["seed", "phase", "hole", "epoch", "e_p", "e_c"]
 def cmpx(*args: str) -> None:
     """Run a cmpx command (the installed entry point of this interpreter)."""
     subprocess.run([sys.executable, "-m", "cmpx.cli", *args], check=True, cwd=ROOT)
+
+
+def floor_over_best_window(e_p: np.ndarray, window: int = TAIL) -> float:
+    """The median e_p of the last ``window`` epochs over the smallest median of any
+    ``window`` consecutive epochs: 1 when the run ends at its best, above 1 by
+    how much it has drifted up since. A median over epochs, so one noisy
+    execution moves it little (unlike e_p(last) / min)."""
+    window = min(window, len(e_p))  # a shorter run is one window
+    medians = pd.Series(e_p).rolling(window).median().dropna().to_numpy()
+    return float(medians[-1] / medians.min())
 
 
 def checks(long: pd.DataFrame, law: str) -> pd.DataFrame:
@@ -122,6 +133,7 @@ def checks(long: pd.DataFrame, law: str) -> pd.DataFrame:
             "min_e_p": float(e[k]), "epoch_of_min": int(epoch[k]), "e_p_50": float(e[-1]),
             "e_p_50_over_min": float(e[-1] / e[k]), "within_1_1": bool(e[-1] <= 1.1 * e[k]),
             "floor_median": float(np.median(e[-TAIL:])),
+            "floor_over_best_window": float(floor_over_best_window(e)),
             "max_after_convergence": float(after.max()) if after.size else float("nan")})
     return pd.DataFrame(rows, columns=CHECK_COLUMNS)
 
@@ -340,7 +352,11 @@ def readme(out: Path) -> str:
     for law, title in (("robust", "learner=robust"), ("default", "the paper's law")):
         c = chk[chk.law == law]
         lines += [f"{title}: relapsed at {int(c.relapsed.sum())} of {len(c)} holes; "
-                  f"e_p({EPOCHS}) ≤ 1.1 × min at {int(c.within_1_1.sum())} of {len(c)}.", "",
+                  f"e_p({EPOCHS}) ≤ 1.1 × min at {int(c.within_1_1.sum())} of {len(c)}; "
+                  f"the median of epochs {EPOCHS - TAIL + 1}–{EPOCHS} over the smallest median "
+                  f"of any {TAIL} consecutive epochs (`floor_over_best_window`) "
+                  f"{c.floor_over_best_window.min():.3f}–{c.floor_over_best_window.max():.3f}.",
+                  "",
                   "| hole | conv. at | relapsed (first above) | min e_p (epoch) | "
                   f"e_p({EPOCHS}) | ratio | ≤ 1.1 min | max after conv. | floor |",
                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -600,8 +616,8 @@ def held_section(out: Path) -> list[str]:
              f"their mean; *max / min*: the largest e_p of the {EPOCHS} executions of the "
              "fixed TP over the smallest.", "",
              "| seed | phase | e_p(last) ≤ 1.1 × min | largest ratio (hole) | scatter, median "
-             "over holes (range) | max / min, largest |",
-             "| --- | --- | --- | --- | --- | --- |"]
+             "over holes (range) | max / min, largest | `floor_over_best_window`, largest |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     for (seed, phase), c in chk.groupby(["seed", "phase"], sort=False):
         worst = c.loc[c.e_p_50_over_min.idxmax()]
         spread = c.max_over_min.max()
@@ -609,7 +625,8 @@ def held_section(out: Path) -> list[str]:
                      f"{worst.e_p_50_over_min:.3f} ({int(worst.hole)}) | "
                      f"{100 * c.tail_scatter.median():.1f} % ({100 * c.tail_scatter.min():.1f}–"
                      f"{100 * c.tail_scatter.max():.1f} %) | "
-                     f"{'—' if np.isnan(spread) else _fmt(spread, 3)} |")
+                     f"{'—' if np.isnan(spread) else _fmt(spread, 3)} | "
+                     f"{c.floor_over_best_window.max():.3f} |")
     by = {p: c for p, c in chk.groupby("phase")}
     lines += ["", f"Over the {len(by['held fixed'])} hole-seed pairs the TP held fixed meets "
               f"e_p(last) ≤ 1.1 × min at {int(by['held fixed'].within_1_1.sum())}, the learning "
@@ -619,6 +636,15 @@ def held_section(out: Path) -> list[str]:
               "over the hole-seed pairs): most of the epoch-to-epoch scatter at the floor is there "
               "without any learning, from what the noise does to the controller and to the "
               "measured error; the learning adds the rest.", ""]
+    paper = pd.read_csv(out / "long_run_checks.csv").query("law == 'default'")
+    lines += [f"A median over epochs is not moved by one noisy execution: "
+              f"`floor_over_best_window` (the median of the last {TAIL} epochs over the smallest "
+              f"median of any {TAIL} consecutive ones) is at most "
+              f"{by['held fixed'].floor_over_best_window.max():.3f} for the fixed TP and "
+              f"{by['learning'].floor_over_best_window.max():.3f} for the learning robust law "
+              f"over the {len(by['learning'])} pairs, and "
+              f"{paper.floor_over_best_window.min():.2f}–{paper.floor_over_best_window.max():.2f}"
+              " for the paper's law at seed 0, which relapses.", ""]
     same = pd.read_csv(out / "held_fixed.csv").query("seed == 0 and phase == 'learning'")
     cli = pd.read_csv(out / "long_run_robust.csv")
     diff = same.merge(cli, on=["hole", "epoch"], suffixes=("", "_cli"))

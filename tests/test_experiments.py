@@ -218,3 +218,12 @@ def test_robust_held_checks_read_epochs_and_scatter_from_the_csv(tmp_path):
     tail = np.array(held[-robust.TAIL:])
     assert fix.tail_scatter == pytest.approx(tail.std() / tail.mean())
     assert fix.max_over_min == pytest.approx(1.2) and np.isnan(lrn.max_over_min)
+
+
+def test_floor_over_best_window_is_the_last_windows_median_over_the_best():
+    # Falls to 1, stays there for a window, then drifts up to 2; the last
+    # window's median is 2 (a single 9 in it does not move it).
+    e_p = np.array([8, 4, 2, *[1] * 10, *[2] * 6, 9, 2, 2, 2], dtype=float)
+    assert robust.floor_over_best_window(e_p) == pytest.approx(2.0)
+    assert robust.floor_over_best_window(np.linspace(5, 1, 30)) == pytest.approx(1.0)
+    assert robust.floor_over_best_window(np.array([3.0, 1.0, 2.0])) == 1.0  # one window
