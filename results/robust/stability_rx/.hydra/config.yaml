@@ -143,6 +143,8 @@ bench:
 render:
   run: null
   hole: 0
+  tool_mass: null
+  duration: null
   epoch: last
   format: mp4
   fps: 25.0

@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/wt/orient/results/robust/stability_rz
+    dir: /work/main/results/robust/stability_rz
   sweep:
     dir: results/${hydra.job.name}/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}
@@ -108,7 +108,7 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/wt/orient/results/robust/stability_rz
+    - hydra.run.dir=/work/main/results/robust/stability_rz
     - hydra.mode=RUN
     task:
     - learner=robust
@@ -130,7 +130,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/wt/orient
+    cwd: /work/main
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -141,7 +141,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/wt/orient/results/robust/stability_rz
+    output_dir: /work/main/results/robust/stability_rz
     choices:
       experiment: null
       rl: default

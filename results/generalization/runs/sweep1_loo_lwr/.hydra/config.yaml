@@ -22,6 +22,8 @@ learner:
   forgetting: 0.995
   alpha_t: 20.0
   beta_t: 20.0
+  alpha_r: 0.0
+  beta_r: 0.0
   kernel_width: null
   e_c: 23.59
   max_epochs: 20
@@ -125,6 +127,7 @@ stability:
   band_high: 50.0
   axis: z
   amplitude: 20.0
+  amplitude_rot: 1.2
   chirp_duration: 12.0
   chirp_f0: 0.05
   chirp_f1: 12.0
@@ -140,6 +143,8 @@ bench:
 render:
   run: null
   hole: 0
+  tool_mass: null
+  duration: null
   epoch: last
   format: mp4
   fps: 25.0

@@ -95,6 +95,7 @@ hydra:
         class: logging.FileHandler
         formatter: simple
         filename: ${hydra.runtime.output_dir}/${hydra.job.name}.log
+        mode: ${cmpx_job_log_mode:${resume}}
     root:
       level: INFO
       handlers:
