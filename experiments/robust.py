@@ -54,7 +54,9 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
 The checks, fixed before the runs: after a hole's first e_p <= e_c, does any
 later epoch exceed e_c (``relapsed``)? Is e_p at epoch 50 <= 1.1 times the
 hole's minimum (``within_1_1``)? The floor of a law is the median e_p of its
-last 10 epochs (41-50).
+last 10 epochs (41-50). Added after the runs, once step 6 had shown that one
+noisy execution decides ``within_1_1``: ``floor_over_best_window``, the
+floor over the smallest median of any 10 consecutive epochs.
 """
 
 from __future__ import annotations
