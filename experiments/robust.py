@@ -39,7 +39,8 @@ Steps, each a cmpx command at the defaults (seed 0, e_c = 23.59 as frozen in
 
 5. The robust law's 50 epochs again in the variants of ``VARIANTS``: other
    seeds (other sensor noise and joint friction draws) and seed 0 without the
-   sensor noise: ``long_run_robust_variants.csv`` and the checks
+   sensor noise, or with only its position or only its velocity part:
+   ``long_run_robust_variants.csv`` and the checks
    ``variants_checks.csv`` (``--variants``: this step alone).
 
 6. What the sensor noise alone does at the floor, in-process: at each seed of
@@ -87,13 +88,15 @@ LONG_COLUMNS = ["hole", "epoch", "e_p", "e_c", "mean_error_mm", "max_error_mm",
                 "max_contact_force_n", "final_depth_mm", "failed"]
 CHECK_COLUMNS = ["law", "hole", "converged_at", "relapsed", "first_above", "min_e_p",
                  "epoch_of_min", "e_p_50", "e_p_50_over_min", "within_1_1", "floor_median",
-                 "floor_over_best_window",
-                 "max_after_convergence"]
+                 "floor_over_best_window", "tail_scatter", "max_after_convergence"]
 
 
 #: The variants of step 5 (the robust law's long run), beside seed 0 as configured.
+OTHER_SEEDS = ("seed 1", "seed 2")
 VARIANTS = {"seed 1": ["seed=1"], "seed 2": ["seed=2"],
-            "seed 0, no sensor noise": ["noise.position_std=0", "noise.velocity_std=0"]}
+            "seed 0, no sensor noise": ["noise.position_std=0", "noise.velocity_std=0"],
+            "seed 0, position noise only": ["noise.velocity_std=0"],
+            "seed 0, velocity noise only": ["noise.position_std=0"]}
 
 
 #: The seeds of step 6 (the TP held fixed after the robust law's 50 epochs).
@@ -136,6 +139,7 @@ def checks(long: pd.DataFrame, law: str) -> pd.DataFrame:
             "e_p_50_over_min": float(e[-1] / e[k]), "within_1_1": bool(e[-1] <= 1.1 * e[k]),
             "floor_median": float(np.median(e[-TAIL:])),
             "floor_over_best_window": float(floor_over_best_window(e)),
+            "tail_scatter": float(e[-TAIL:].std() / e[-TAIL:].mean()),
             "max_after_convergence": float(after.max()) if after.size else float("nan")})
     return pd.DataFrame(rows, columns=CHECK_COLUMNS)
 
@@ -534,16 +538,20 @@ def variants_section(out: Path) -> list[str]:
              "(`long_run_robust_variants.csv`, `variants_checks.csv`)", "",
              "The same 50 epochs with other draws of the sensor noise and the joints' friction "
              "(`seed=`), and at seed 0 without the sensor noise "
-             "(`noise.position_std=0 noise.velocity_std=0`):", "",
-             f"| run | relapsed | e_p({EPOCHS}) ≤ 1.1 × min | largest ratio (hole) | floor |",
-             "| --- | --- | --- | --- | --- |"]
+             "(`noise.position_std=0 noise.velocity_std=0`) or with one of its two parts only. "
+             f"*scatter*: the standard deviation of the last {TAIL} epochs' e_p over their mean, "
+             "median over the holes:", "",
+             f"| run | relapsed | e_p({EPOCHS}) ≤ 1.1 × min | largest ratio (hole) | floor | "
+             "scatter |",
+             "| --- | --- | --- | --- | --- | --- |"]
     for name, c in chk.groupby("variant", sort=False):
         worst = c.loc[c.e_p_50_over_min.idxmax()]
         lines.append(f"| {name} | {int(c.relapsed.sum())} of {len(c)} | "
                      f"{int(c.within_1_1.sum())} of {len(c)} | "
                      f"{worst.e_p_50_over_min:.3f} ({int(worst.hole)}) | "
-                     f"{c.floor_median.min():.2f}–{c.floor_median.max():.2f} |")
-    noisy = chk[chk.variant.str.startswith("seed") & ~chk.variant.str.contains("no sensor")]
+                     f"{c.floor_median.min():.2f}–{c.floor_median.max():.2f} | "
+                     f"{100 * c.tail_scatter.median():.1f} % |")
+    noisy = chk[chk.variant.isin(["seed 0 (as configured)", *OTHER_SEEDS])]
     lines += ["", f"With the sensor noise, over the {len(noisy)} hole-seed pairs: "
               f"{int(noisy.relapsed.sum())} relapsed, {int(noisy.within_1_1.sum())} met "
               f"e_p({EPOCHS}) ≤ 1.1 × min; the ratio's median is "
@@ -583,9 +591,8 @@ def held_runs(out: Path) -> None:
 
 
 def held_checks(out: Path) -> pd.DataFrame | None:
-    """The checks of each phase and seed of step 6, with the scatter of the last
-    :data:`TAIL` epochs (their standard deviation over their mean) and the
-    largest e_p over the smallest; None without step 6's CSV."""
+    """The checks of each phase and seed of step 6, with the largest e_p over the
+    smallest; None without step 6's CSV."""
     path = out / "held_fixed.csv"
     if not path.exists():
         return None
@@ -593,11 +600,9 @@ def held_checks(out: Path) -> pd.DataFrame | None:
     for (seed, phase), g in pd.read_csv(path).groupby(["seed", "phase"], sort=False):
         c = checks(g, "robust" if phase == "learning" else "robust, TP held fixed").assign(
             seed=seed, phase=phase)
-        tail = g.sort_values("epoch").groupby("hole")["e_p"]
-        c["tail_scatter"] = tail.apply(lambda e: e.iloc[-TAIL:].std(ddof=0)
-                                       / e.iloc[-TAIL:].mean()).to_numpy()
+        e_p = g.groupby("hole")["e_p"]
         # Over a learning run the ratio is the learning's, not the noise's.
-        c["max_over_min"] = ((tail.max() / tail.min()).to_numpy() if phase == "held fixed"
+        c["max_over_min"] = ((e_p.max() / e_p.min()).to_numpy() if phase == "held fixed"
                              else np.nan)
         rows.append(c)
     return pd.concat(rows)
@@ -728,7 +733,8 @@ def main(argv=None) -> int:
     parser.add_argument("--stability", action="store_true",
                         help="only step 1 (cmpx stability), then rewrite the README")
     parser.add_argument("--variants", action="store_true",
-                        help="only step 5 (other seeds, no sensor noise), then rewrite the README")
+                        help="only step 5 (other seeds, sensor noise off or in part), then rewrite "
+                        "the README")
     parser.add_argument("--held", action="store_true",
                         help="only step 6 (a TP held fixed after 50 epochs), then rewrite "
                         "the README")
