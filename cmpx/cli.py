@@ -16,6 +16,7 @@ import argparse
 import errno
 import logging
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -93,8 +94,14 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     one_blas_thread()
+    if command == "render":
+        # Before anything imports mujoco (the config's validation does): MuJoCo
+        # picks its OpenGL platform once, when first imported, and without a
+        # MUJOCO_GL it picks GLFW, which needs a display.
+        import cmpx.render  # noqa: F401
     if not any(flag in rest for flag in _INFO_FLAGS):
         try:
+            rest = split_overrides(rest).hydra_argv()
             composed = preflight(command, rest)
         except BadInput as exc:
             print(f"cmpx {command}: {exc}", file=sys.stderr)
@@ -115,6 +122,12 @@ class CommandLine(NamedTuple):
     overrides: list[str]
     config_dir: str | None
     cfg: str | None  # --cfg job|hydra|all: print the config, run nothing
+    flags: list[str]  # every Hydra flag with its value, in the order given
+
+    def hydra_argv(self) -> list[str]:
+        """The flags first, then the overrides: Hydra's own parser takes the
+        overrides only after its flags (``a=1 -m b=2`` would be an error there)."""
+        return [*self.flags, *self.overrides]
 
 
 def split_overrides(args: Sequence[str]) -> CommandLine:
@@ -144,16 +157,23 @@ def split_overrides(args: Sequence[str]) -> CommandLine:
         parser.add_argument(*names)
     parser.add_argument("overrides", nargs="*")
     try:
-        ns, unknown = parser.parse_known_args(list(args))
+        # intermixed: overrides may stand on both sides of -m (``a=1 -m b=0,1``)
+        ns, unknown = parser.parse_known_intermixed_args(list(args))
     except SystemExit as exc:  # argparse exits on a flag missing its value
         raise BadInput(f"bad command line: {' '.join(args)}") from exc
     if unknown:
         raise BadInput(f"unknown flag '{unknown[0]}'")
+    flags = [f for f, on in (("--multirun", ns.multirun), ("--run", ns.run),
+                             ("--resolve", ns.resolve)) if on]
+    for long in _FLAGS_WITH_VALUE:
+        value = getattr(ns, long.lstrip("-").replace("-", "_"))
+        if value is not None:
+            flags += [long, value]
     modes = [flag for flag, on in (("--run", ns.run), ("--multirun", ns.multirun),
                                    ("--cfg", ns.cfg is not None)) if on]
     if len(modes) > 1:
         raise BadInput(f"{' and '.join(modes)} cannot be combined (Hydra runs one mode at a time)")
-    return CommandLine(ns.multirun, list(ns.overrides), ns.config_dir, ns.cfg)
+    return CommandLine(ns.multirun, list(ns.overrides), ns.config_dir, ns.cfg, flags)
 
 
 def expand_sweeps(overrides: Sequence[str], multirun: bool) -> list[list[str]]:
@@ -273,12 +293,8 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
                     key = "hydra.sweep.dir" if line.multirun else "hydra.run.dir"
                     check_output_dir(key, str(cfg.hydra.sweep.dir if line.multirun
                                               else cfg.hydra.run.dir))
-                    if conf.resume and command in ("learn", "loo", "expand") and not line.multirun:
-                        from cmpx.output.previous import no_run_to_resume
-
-                        missing = no_run_to_resume(Path(str(cfg.hydra.run.dir)))
-                        if missing is not None:
-                            raise BadInput(missing)
+                    if conf.resume and not line.multirun:
+                        check_resume(command, cfg)
             except BadInput:
                 raise
             except Exception as exc:
@@ -286,6 +302,56 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
                     raise
                 raise BadInput(_one_line(exc)) from exc
     return composed
+
+
+def check_resume(command: str, cfg) -> None:
+    """Bad input unless ``resume=true`` names a run of this very config.
+
+    Parameters
+    ----------
+    command : str
+        The command about to run.
+    cfg : omegaconf.DictConfig
+        Its composed config, with the ``hydra`` node (``hydra.run.dir``).
+
+    Raises
+    ------
+    BadInput
+        The directory holds no run to resume, or its recorded config
+        (``.hydra/config.yaml``) differs in a key that changes the numbers
+        (all but :data:`cmpx.output.previous.RESUME_MAY_DIFFER`); the line
+        names the keys.
+    """
+    from cmpx.output.previous import config_differences, no_run_to_resume
+
+    directory = Path(str(cfg.hydra.run.dir))
+    if command in ("learn", "loo", "expand"):
+        missing = no_run_to_resume(directory)
+    elif command == "rl":
+        from cmpx.commands.rl import no_run_to_resume as no_rl_run
+
+        missing = no_rl_run(directory)
+    else:
+        return  # resume means nothing to the other commands
+    if missing is not None:
+        raise BadInput(missing)
+    differ = config_differences(cfg, directory)
+    if isinstance(differ, str):
+        raise BadInput(differ)
+    if differ:
+        from omegaconf import OmegaConf
+
+        theirs = OmegaConf.load(directory / ".hydra" / "config.yaml")
+
+        def shown(conf, key):
+            value = OmegaConf.select(conf, key, default="<absent>")
+            return value if not OmegaConf.is_config(value) else OmegaConf.to_container(value)
+
+        first = differ[0]
+        more = f" (and {len(differ) - 1} more: {', '.join(differ[1:])})" if len(differ) > 1 else ""
+        raise BadInput(f"resume: {first}={shown(cfg, first)} but the run in {directory} has "
+                       f"{first}={shown(theirs, first)}{more}; resume with the run's config, "
+                       "or start a new run elsewhere")
 
 
 def check_output_dir(key: str, directory: str) -> None:
@@ -317,13 +383,37 @@ def check_output_dir(key: str, directory: str) -> None:
         existing = existing.parent
     if not existing.is_dir():
         raise BadInput(f"{key}={directory}: {existing} is a file, not a directory")
+    made = "" if existing == target else "cannot be created, "
     try:
-        os.rmdir(tempfile.mkdtemp(prefix=".cmpx-", dir=existing))
+        probe = tempfile.mkdtemp(prefix=".cmpx-", dir=existing)
     except OSError as exc:
         # /proc answers ENOENT to a mkdir, which would only confuse here.
         why = "" if exc.errno == errno.ENOENT or not exc.strerror else f" ({exc.strerror})"
-        made = "" if existing == target else "cannot be created, "
         raise BadInput(f"{key}={directory}: {made}{existing} is not writable{why}") from exc
+    try:
+        _write_probe(Path(probe) / "probe")
+    except OSError as exc:
+        full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        why = "the disk is full" if full else "is not writable"
+        raise BadInput(f"{key}={directory}: {made}{existing}: {why} ({exc.strerror})") from exc
+    finally:
+        shutil.rmtree(probe, ignore_errors=True)
+
+
+#: Bytes a run writes before its first epoch (Hydra's .hydra/ files and the
+#: log's first lines: about 12 KB), tried before anything is made.
+_PROBE_BYTES = 16 * 1024
+
+
+def _write_probe(path: Path) -> None:
+    """Write and sync :data:`_PROBE_BYTES` bytes to ``path`` (a full disk raises
+    ENOSPC here, not in the middle of Hydra's config writing)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        os.write(fd, b"\0" * _PROBE_BYTES)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def check_inputs(command: str, conf) -> None:
@@ -445,6 +535,9 @@ def _task(command: str, conf=None):
 
     def task(cfg) -> None:
         out_dir = Path(HydraConfig.get().runtime.output_dir)
+        # A log file that cannot be written (a full disk) would print a traceback
+        # per record; the fault that matters is reported once, below.
+        logging.raiseExceptions = False
         # First line of every run's log: what its numbers depend on besides the config.
         versions = ", ".join(f"{name} {v or 'absent'}" for name, v in library_versions().items())
         logging.getLogger("cmpx").info("%s: library versions: %s", command, versions)
@@ -454,13 +547,35 @@ def _task(command: str, conf=None):
             _fail(command, exc, 2)
         except KeyboardInterrupt:
             # The writers' context managers have closed their files on the way out.
-            _fail(command, f"interrupted; every finished epoch is kept in {out_dir}", 1)
+            _fail(command, f"interrupted; {spec.kept} {out_dir}", 1)
+        except OSError as exc:
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+                raise
+            _fail(command, _write_fault(exc, spec.kept, out_dir), 1)
         except Exception as exc:  # a run-time fault: exit 1, the reason on stderr
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
             _fail(command, exc, 1)
 
     return task
+
+
+def _write_fault(exc: OSError, kept: str, out_dir: Path) -> str:
+    """The one line for a file that could not be written: which, why, what is kept.
+
+    Parameters
+    ----------
+    exc : OSError
+        The error; its ``filename`` names the file where the writer knew it.
+    kept : str
+        What the command keeps of an unfinished run (:attr:`Command.kept`).
+    out_dir : Path
+        The run directory.
+    """
+    where = f" writing {exc.filename}" if exc.filename else ""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return f"the disk is full{where} ({exc.strerror}); {kept} {out_dir}"
+    return f"{exc.strerror or exc}{where}; {kept} {out_dir}"
 
 
 def _run_composed(command: str, composed: Composed) -> int:
@@ -502,6 +617,11 @@ def _run_composed(command: str, composed: Composed) -> int:
         _ = ret.return_value  # raises what the task raised (HYDRA_FULL_ERROR=1)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 1
+    except OSError as exc:  # Hydra's own files (.hydra/, the log) could not be written
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        _fail_line(command, _write_fault(exc, "nothing is kept in", Path(str(cfg.hydra.run.dir))))
+        return 1
     return 0
 
 
@@ -548,8 +668,12 @@ def _raise_interrupt(signum, frame) -> None:
 
 def _fail(command: str, exc: BaseException | str, code: int) -> None:
     """Print ``cmpx <command>: <reason>`` on stderr and exit with ``code``."""
-    print(f"cmpx {command}: {exc}", file=sys.stderr)
+    _fail_line(command, exc)
     sys.exit(code)
+
+
+def _fail_line(command: str, exc: BaseException | str) -> None:
+    print(f"cmpx {command}: {exc}", file=sys.stderr)
 
 
 if __name__ == "__main__":

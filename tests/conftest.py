@@ -5,8 +5,11 @@ from pathlib import Path
 
 import pytest
 
-# Offscreen rendering (the README's scene picture) needs EGL; set before the
-# first import of mujoco anywhere in the suite.
+# For this process only (the in-process tests that draw): offscreen rendering
+# needs a headless OpenGL platform, chosen before the first import of mujoco
+# anywhere in the suite. The cmpx processes the tests start do not inherit it
+# (run_cmpx): a user's shell has no MUJOCO_GL, and cmpx must choose its own.
+_SUITE_MUJOCO_GL = os.environ.get("MUJOCO_GL")
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,6 +35,8 @@ def load_experiment(name: str):
 def run_cmpx(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
     """Run the console script's entry point in a fresh interpreter, as a user would."""
     full_env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    if _SUITE_MUJOCO_GL is None:  # set above for this process only
+        full_env.pop("MUJOCO_GL", None)
     full_env.update(env or {})
     return subprocess.run(
         [sys.executable, "-m", "cmpx.cli", *args],

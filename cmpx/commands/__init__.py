@@ -32,10 +32,15 @@ class Command:
     entry : str
         ``"module:function"``, imported only when the command runs, so that
         ``cmpx --help`` and bad input stay fast.
+    kept : str
+        What an interrupted or failed run keeps, completed by its directory.
     """
 
     summary: str
     entry: str
+    #: What an interrupted or failed run keeps, before its directory, for the
+    #: line the CLI prints ("interrupted; <kept> <dir>").
+    kept: str = "every finished epoch is kept in"
 
     def run(self, conf: CmpxConf, out_dir: Path) -> None:
         """Import the entry and run it.
@@ -60,13 +65,20 @@ COMMANDS: dict[str, Command] = {
     "expand": Command("protocol (c): grow the database hole by hole in task.order",
                       "cmpx.commands.protocols:expand"),
     "stability": Command("the stability check of eqs 18-20 (Fig. 1)",
-                         "cmpx.commands.stability:run"),
+                         "cmpx.commands.stability:run",
+                         "its files are written when it finishes (the models identified so "
+                         "far stay in the cache); nothing new is in"),
     "collide": Command("compliant CMP vs stiff control hitting an unforeseen obstacle",
-                       "cmpx.commands.collide:run"),
+                       "cmpx.commands.collide:run",
+                       "its files are written when it finishes; nothing new is in"),
     "rl": Command("the TPs optimised by rollouts alone: CMA-ES or PI^BB (rl.method)",
-                  "cmpx.commands.rl:run"),
+                  "cmpx.commands.rl:run",
+                  "every finished generation is kept (rollouts.csv; summary.csv and "
+                  "database.npz, the best TP so far per hole) in"),
     "bench": Command("throughput benchmark of the batched learning loop",
-                     "cmpx.commands.bench:run"),
+                     "cmpx.commands.bench:run",
+                     "bench.csv is written when it finishes; nothing new is in"),
     "render": Command("one execution of a run drawn offscreen to MP4 or GIF",
-                      "cmpx.commands.render:run"),
+                      "cmpx.commands.render:run",
+                      "the video is written when it finishes; nothing new is in"),
 }

@@ -45,7 +45,10 @@ is killed keeps every epoch it finished: :func:`read_log` with
 
 from __future__ import annotations
 
+import errno
 import json
+import logging
+import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
@@ -127,6 +130,32 @@ _SUMMARY_SCHEMA = {
 }
 
 
+#: The loggers by which the foxglove SDK reports a failed write, once per message.
+_SDK_LOGGERS = ("foxglove", "foxglove.log_sink_set")
+
+
+class _WriteFailures(logging.Filter):
+    """Keeps the SDK's reports of failed writes instead of letting them print.
+
+    A write that fails (a full disk) is logged by the SDK once per message
+    and then only raised, without its cause, at the next flush; a run that
+    logs thousands of messages per epoch would print thousands of warnings.
+    The first report is kept here, the rest dropped.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.first: str | None = None
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        if "error logging message" not in text:
+            return True
+        if self.first is None:
+            self.first = text
+        return False
+
+
 class McapLog:
     """Writes executions to ``run.mcap``.
 
@@ -157,9 +186,19 @@ class McapLog:
         # zstd on this thread (compression_threads=0): a run's cores belong to MuJoCo.
         options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size,
                                    profile="", compression_threads=0)
-        self._writer = foxglove.open_mcap(self.path, allow_overwrite=True,
-                                          context=self._context, writer_options=options)
-        self._writer.write_metadata(VERSIONS_METADATA, library_versions())
+        self._failures = _WriteFailures()
+        self._raised = False  # a failed write already raised (close() then stays quiet)
+        for name in _SDK_LOGGERS:
+            logging.getLogger(name).addFilter(self._failures)
+        self.closed = False
+        try:
+            self._writer = foxglove.open_mcap(self.path, allow_overwrite=True,
+                                              context=self._context, writer_options=options)
+            self._writer.write_metadata(VERSIONS_METADATA, library_versions())
+        except RuntimeError as exc:  # the SDK's FoxgloveError
+            self.closed = True
+            self._detach()
+            raise self._os_error(exc) from None
         self._channels: dict[str, Any] = {}
 
         def channel(topic: str, encoding: str, name: str, schema_encoding: str, data: bytes):
@@ -183,7 +222,6 @@ class McapLog:
             for topic, (name, data) in foxglove_scene.schemas().items():
                 channel(topic, "protobuf", name, "protobuf", data)
         self._clock_ns = 0
-        self.closed = False
 
     def write_execution(self, holes: np.ndarray, epochs: np.ndarray, log: dict[str, np.ndarray],
                         summaries: list[dict[str, Any]], duration: float) -> None:
@@ -228,7 +266,31 @@ class McapLog:
                                               log_time=end)
         # Leave a gap after each execution so consecutive epochs never share a stamp.
         self._clock_ns = end + 1_000_000
-        self._writer.flush()
+        try:
+            self._writer.flush()
+        except RuntimeError as exc:  # the SDK's FoxgloveError
+            self._raised = True
+            raise self._os_error(exc) from None
+        if self._failures.first is not None:  # a message was lost, though the flush passed
+            self._raised = True
+            raise self._os_error(None)
+
+    def _os_error(self, exc: BaseException | None) -> OSError:
+        """A failed write as the OSError it was, naming this file.
+
+        The SDK raises only "attempted another write after a write method
+        failed"; the cause (``StorageFull``, errno 28) is in the first report
+        :class:`_WriteFailures` kept.
+        """
+        cause = self._failures.first or (str(exc) if exc is not None else "write failed")
+        if "StorageFull" in cause or "code: 28" in cause or "No space" in cause \
+                or _no_space_left(self.path.parent):
+            return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.path))
+        return OSError(errno.EIO, cause, str(self.path))
+
+    def _detach(self) -> None:
+        for name in _SDK_LOGGERS:
+            logging.getLogger(name).removeFilter(self._failures)
 
     def _write_scene(self, holes: np.ndarray, q: np.ndarray, stamps: np.ndarray) -> None:
         """``/scene`` at the execution's start and ``/tf`` at every logged step.
@@ -266,15 +328,33 @@ class McapLog:
 
     def close(self) -> None:
         """Finish the file (summary section and index) and close it; idempotent."""
-        if not self.closed:
-            self.closed = True
+        if self.closed:
+            return
+        self.closed = True
+        try:
             self._writer.close()
+        except RuntimeError as exc:  # the SDK's FoxgloveError
+            if not self._raised:
+                raise self._os_error(exc) from None
+            # else: a write failed before and was raised then; the file keeps
+            # its finished chunks (read_log(recover=True)).
+        finally:
+            self._detach()
 
     def __enter__(self) -> McapLog:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _no_space_left(directory: Path) -> bool:
+    """Whether the file system of ``directory`` has no block left for this user
+    (the SDK reports some failed writes without their errno)."""
+    try:
+        return os.statvfs(directory).f_bavail == 0
+    except OSError:
+        return False
 
 
 def _json_default(value: Any) -> Any:

@@ -39,6 +39,63 @@ def no_run_to_resume(directory: Path) -> str | None:
             "give its directory with hydra.run.dir=...")
 
 
+#: The config keys (and sections) a resumed run may change: none of them changes
+#: a number of the run. ``resume`` itself; ``nthread`` (MuJoCo's threads, which
+#: step each simulation alone); ``log`` (what is logged and how often, not what
+#: is simulated); and the sections no protocol reads (``render``, ``bench``,
+#: ``collide``, ``stability``: the latter only for a line printed at the start).
+RESUME_MAY_DIFFER = ("resume", "nthread", "log", "render", "bench", "collide", "stability")
+
+
+def _flat(node, prefix: str = "") -> dict[str, object]:
+    """A nested config as {dotted key: value}; lists are values."""
+    if isinstance(node, dict):
+        out: dict[str, object] = {}
+        for key, value in node.items():
+            out.update(_flat(value, f"{prefix}{key}."))
+        return out
+    return {prefix[:-1]: node}
+
+
+def config_differences(cfg, directory: Path) -> list[str] | str:
+    """The keys whose values differ between a composed config and the run's own.
+
+    Parameters
+    ----------
+    cfg : omegaconf.DictConfig
+        The config ``resume=true`` composed (its ``hydra`` node is ignored).
+    directory : Path
+        The run directory; Hydra recorded the run's config in
+        ``.hydra/config.yaml`` there.
+
+    Returns
+    -------
+    list of str or str
+        The differing dotted keys, in the config's order (empty: the same run),
+        excluding :data:`RESUME_MAY_DIFFER`; or a one-line reason when the run's
+        config cannot be read.
+    """
+    from omegaconf import OmegaConf
+
+    recorded = Path(directory) / ".hydra" / "config.yaml"
+    try:
+        theirs = OmegaConf.to_container(OmegaConf.load(recorded), resolve=True)
+    except FileNotFoundError:
+        return (f"resume: {directory} has no .hydra/config.yaml, so its config cannot be "
+                "compared with this one")
+    except Exception as exc:  # a YAML or interpolation error in a file someone edited
+        return f"resume: {recorded}: cannot be read ({type(exc).__name__}: {exc})"
+    mine = OmegaConf.to_container(
+        OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"]), resolve=True)
+    a, b = _flat(mine), _flat(theirs if isinstance(theirs, dict) else {})
+
+    def free(key: str) -> bool:
+        return any(key == k or key.startswith(k + ".") for k in RESUME_MAY_DIFFER)
+
+    keys = list(a) + [k for k in b if k not in a]
+    return [k for k in keys if not free(k) and (k not in a or k not in b or a[k] != b[k])]
+
+
 def _bool(text: str) -> bool:
     return text == "True"
 

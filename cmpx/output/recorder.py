@@ -173,15 +173,17 @@ class RunRecorder:
                 "saturated_steps": int(ex.saturated_steps[b]),
                 "failed": bool(ex.failed[b]), "reason": ex.reason[b],
             })
-        # The MCAP first: a row in epochs.csv then means its epoch is flushed there
-        # too; an interrupt waits until both have the epoch.
+        # The table first: if the log's write fails (a full disk: the log is the
+        # bulk), the epoch is still in epochs.csv. An interrupt waits until both
+        # have the epoch; an epoch in the table that the log lacks is simulated
+        # again by `cmpx render`.
         with deferred_interrupts():
+            self.epochs_csv.write(rows)
             if self.mcap is not None:
                 start = time.perf_counter()
                 self.mcap.write_execution(report.holes, report.epochs, ex.log, rows,
                                           report.duration)
                 self.logging_seconds += time.perf_counter() - start
-            self.epochs_csv.write(rows)
         learning = len(report.holes) - int(report.converged.sum())
         self.progress.show(
             f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "

@@ -83,9 +83,36 @@ class AppendCsv:
             fsync_dir(self.path.parent)  # the new file's name, not only its bytes
 
     def write(self, rows: Iterable[Mapping[str, Any]]) -> None:
-        for row in rows:
-            self._writer.writerow({k: _cell(row[k]) for k in self.columns})
-        self._sync()
+        """Append rows and make them durable, or leave the file as it was.
+
+        A write that fails (a full disk) is cut back to the last whole batch,
+        so the table never ends in half a row; the error names the file.
+        """
+        size = self._file.tell()
+        try:
+            for row in rows:
+                self._writer.writerow({k: _cell(row[k]) for k in self.columns})
+            self._sync()
+        except OSError as exc:
+            self._cut_back(size)
+            raise OSError(exc.errno, exc.strerror, str(self.path)) from None
+
+    def _cut_back(self, size: int) -> None:
+        """Drop what a failed write left after ``size`` bytes (buffer and file)."""
+        # The unwritten buffer is thrown away with the file object: a new one at
+        # the old length takes its place.
+        fd = os.dup(self._file.fileno())
+        try:
+            self._file.close()
+        except OSError:
+            pass
+        try:
+            os.ftruncate(fd, size)
+            os.fsync(fd)
+        except OSError:
+            pass
+        self._file = os.fdopen(fd, "a", newline="", encoding="utf-8")
+        self._writer = csv.DictWriter(self._file, fieldnames=self.columns)
 
     def _sync(self) -> None:
         self._file.flush()
