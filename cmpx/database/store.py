@@ -28,7 +28,12 @@ database that never saw a query), ``dmp_shape`` ([D, Nq] or null), ``n_entries``
 ["x", "y", "tool_mass"] and ["m", "m", "kg"]; absent in older files, which
 load as ["x", "y"] and ["m", "m"] when Dc = 2 and as null otherwise),
 ``metadata`` (database-level dict: kernel width, alpha_s, the config that
-produced it, ...), ``entry_meta`` (one dict per entry, from ``add(**meta)``),
+produced it, ...), ``robot`` (the arm the TPs were learned on: a dict with at
+least ``name``, ``n_joints`` (= ``n_dofs``) and ``fingerprint``, see
+:func:`cmpx.sim.fingerprint.robot_identity`; null or absent in files written
+before databases recorded it, which load with :attr:`Database.robot` None;
+readers older than the field ignore it, so ``format_version`` stays 1),
+``entry_meta`` (one dict per entry, from ``add(**meta)``),
 ``library_versions`` (:func:`cmpx.provenance.library_versions` of the process
 that saved the file; absent in files of older versions, which load as ``{}``) and
 ``sha256``: the SHA-256 over, for each of ``queries``, ``w_tau``, ``w_q`` in that
@@ -122,6 +127,25 @@ def _as_int(value: Any, name: str, minimum: int) -> int:
     return int(value)
 
 
+def _robot_record(robot: Mapping[str, Any] | None, n_dofs: int) -> dict | None:
+    """The header's ``robot`` record, checked: None, or a dict naming the robot,
+    its joints (one per TP column, ``n_dofs``) and its model fingerprint."""
+    if robot is None:
+        return None
+    if not isinstance(robot, Mapping):
+        raise ValueError(f"robot must be a dict, got {type(robot).__name__}")
+    robot = _normalise_json(dict(robot), "robot")
+    name, joints, fingerprint = (robot.get(k) for k in ("name", "n_joints", "fingerprint"))
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"robot needs a name (a non-empty string), got {name!r}")
+    if isinstance(joints, bool) or not isinstance(joints, int) or joints != n_dofs:
+        # The TPs have one column per joint: another count is a corrupt record.
+        raise ValueError(f"robot {name!r} has n_joints={joints!r}, the TPs n_dofs={n_dofs}")
+    if not isinstance(fingerprint, str) or not fingerprint:
+        raise ValueError(f"robot {name!r} needs a fingerprint (a string), got {fingerprint!r}")
+    return robot
+
+
 def _query_labels(dim: int | None, names, units) -> tuple[tuple | None, tuple | None]:
     """The query's (names, units), checked; (x, y) in metres by default for Dc = 2."""
     if names is None and units is None:
@@ -159,6 +183,10 @@ class Database:
     query_names, query_units : sequence of str or None
         The name and unit of each query component (Dc each); None: (x, y) in
         metres when Dc = 2, else unnamed.
+    robot : dict or None
+        The arm the TPs are learned on (:func:`cmpx.sim.fingerprint.robot_identity`:
+        ``name``, ``n_joints`` = ``n_dofs``, ``fingerprint``, and whatever else it
+        records); None: unknown (a file that predates the field).
 
     Attributes
     ----------
@@ -169,6 +197,8 @@ class Database:
         The library versions the loaded file was saved with (``{}`` for a
         database not loaded from a file, or from a file that predates the
         field); :meth:`save` records the current ones. Not compared by ``==``.
+    robot : dict or None
+        The ``robot`` parameter, saved in the header and compared by ``==``.
     """
 
     __hash__ = None  # mutable, compared by value
@@ -182,6 +212,7 @@ class Database:
         metadata: Mapping[str, Any] | None = None,
         query_names: Sequence[str] | None = None,
         query_units: Sequence[str] | None = None,
+        robot: Mapping[str, Any] | None = None,
     ) -> None:
         self.n_kernels = _as_int(n_kernels, "n_kernels", 1)
         self.n_dofs = _as_int(n_dofs, "n_dofs", 1)
@@ -198,6 +229,7 @@ class Database:
         self.metadata: dict = _normalise_json(dict(metadata or {}), "metadata")
         self.query_names, self.query_units = _query_labels(self.query_dim, query_names,
                                                            query_units)
+        self.robot: dict | None = _robot_record(robot, self.n_dofs)
         self._queries = np.zeros((0, self.query_dim or 0))
         self._w_tau = np.zeros((0, self.n_kernels, self.n_dofs))
         self._w_q = np.zeros((0, *(self.dmp_shape or (0, 0))))
@@ -274,6 +306,7 @@ class Database:
             == (other.n_kernels, other.n_dofs, other.query_dim, other.dmp_shape,
                 other.query_names, other.query_units)
             and self.metadata == other.metadata
+            and self.robot == other.robot
             and self._meta == other._meta
             and all(
                 a.shape == b.shape and np.array_equal(a, b)
@@ -368,7 +401,7 @@ class Database:
         """A copy holding only the entries ``indices`` (in that order)."""
         idx = [self._index(k) for k in indices]
         out = Database(self.n_kernels, self.n_dofs, self.query_dim, self.dmp_shape, self.metadata,
-                       self.query_names, self.query_units)
+                       self.query_names, self.query_units, self.robot)
         out._queries = self._queries[idx].copy()
         out._w_tau = self._w_tau[idx].copy()
         out._w_q = self._w_q[idx].copy()
@@ -415,6 +448,7 @@ class Database:
             "dmp_shape": None if self.dmp_shape is None else list(self.dmp_shape),
             "n_entries": len(self),
             "metadata": self.metadata,
+            "robot": self.robot,
             "entry_meta": self._meta,
             "library_versions": library_versions(),
             "sha256": _checksum(arrays),
@@ -466,7 +500,9 @@ class Database:
         Returns
         -------
         Database
-            With :attr:`library_versions` from the header (``{}`` if absent).
+            With :attr:`library_versions` from the header (``{}`` if absent)
+            and :attr:`robot` (None if absent: the robot is not compared here,
+            see :func:`cmpx.commands.protocols.load_database`).
 
         Raises
         ------
@@ -543,7 +579,7 @@ class Database:
         try:
             db = cls(header["n_kernels"], header["n_dofs"], header["query_dim"],
                      header["dmp_shape"], header["metadata"], header.get("query_names"),
-                     header.get("query_units"))
+                     header.get("query_units"), header.get("robot"))
         except (TypeError, ValueError) as exc:
             raise fail(f"invalid header ({exc})") from exc
         n = header["n_entries"]
