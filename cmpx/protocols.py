@@ -141,8 +141,12 @@ def most_uncertain(setup: Setup, db: Database, candidates: list[int]) -> int:
 
 
 def new_database(setup: Setup) -> Database:
-    """An empty database H (eq 22) for this run's TPs, its settings in the metadata."""
+    """An empty database H (eq 22) for this run's TPs, its settings in the metadata
+    and the arm it learns on in its ``robot`` record
+    (:func:`cmpx.sim.fingerprint.robot_identity`, which a later run's
+    ``database.path=`` is checked against)."""
     from cmpx.learner import QUERY_UNITS
+    from cmpx.sim.fingerprint import robot_identity
 
     c = setup.conf
     return Database(
@@ -151,7 +155,8 @@ def new_database(setup: Setup) -> Database:
         query_units=[QUERY_UNITS[name] for name in setup.query_names],
         metadata={"task": c.task.name, "kernel_width": c.learner.kernel_width,
                   "alpha_s": c.task.dmp.alpha_s, "controller": c.controller.name,
-                  "e_c": c.learner.e_c, "seed": c.seed})
+                  "e_c": c.learner.e_c, "seed": c.seed},
+        robot=robot_identity(c.robot))
 
 
 def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol: str) -> None:

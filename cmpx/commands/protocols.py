@@ -4,6 +4,7 @@ print its table."""
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from pathlib import Path
 
@@ -20,16 +21,136 @@ from cmpx.output.recorder import RunRecorder
 log = logging.getLogger("cmpx")
 
 
-def load_database(conf: CmpxConf, n_dofs: int = 7) -> Database:
-    """The database at ``database.path``, checked against this run's TP shape and
-    task parameters (:func:`run_query_names`)."""
+def load_database(conf: CmpxConf, n_dofs: int | None = None) -> Database:
+    """The database at ``database.path``, checked against this run.
+
+    Its robot first (:func:`check_robot`: another arm's TPs are bad input), then
+    its TP shape (``learner.n_kernels`` kernels, one column per joint) and its
+    task parameters (:func:`run_query_names`); another controller or e_c is a
+    warning line only (:func:`check_settings`).
+
+    Parameters
+    ----------
+    conf : CmpxConf
+        The run's config (``database.path`` set).
+    n_dofs : int, optional
+        The TPs' columns M; default the robot's joints.
+
+    Returns
+    -------
+    Database
+
+    Raises
+    ------
+    InputError
+        One line: the file cannot be read, it was learned on another robot,
+        its TPs have another shape, or its queries do not cover the task's.
+    """
+    from cmpx.sim.fingerprint import robot_identity
+
     try:
-        db = Database.load(conf.database.path, n_kernels=conf.learner.n_kernels,
-                           n_dofs=n_dofs)
+        db = Database.load(conf.database.path, n_kernels=conf.learner.n_kernels)
     except DatabaseError as exc:
         raise InputError(f"database.path: {exc}") from None
+    robot = robot_identity(conf.robot)
+    # Before the shape: another arm with as many joints passes that check, and one
+    # with fewer is better told by its name than by a column count.
+    check_robot(conf, db, robot)
+    n_dofs = robot["n_joints"] if n_dofs is None else n_dofs
+    if db.n_dofs != n_dofs:
+        raise InputError(f"database.path: database {str(conf.database.path)!r}: its TPs have "
+                         f"{db.n_dofs} joint columns, this run's robot {robot['name']!r} has "
+                         f"{n_dofs} joints")
+    check_settings(conf, db)
     run_query_names(conf, db)
     return db
+
+
+def check_robot(conf: CmpxConf, db: Database, robot: dict) -> None:
+    """Whether ``db`` was learned on this run's robot.
+
+    The name, the number of joints and the model fingerprint
+    (:mod:`cmpx.sim.fingerprint`) are compared; the dynamics keys recorded
+    with them (damping, friction, armature, gravcomp, time step) are not. A
+    database that predates the record, or whose fingerprint is of another
+    recipe, is one warning line (:func:`warn`) and what could be compared is.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+        The run's config (``database.path``, for the messages).
+    db : Database
+        As loaded.
+    robot : dict
+        This run's :func:`cmpx.sim.fingerprint.robot_identity`.
+
+    Raises
+    ------
+    InputError
+        One line naming ``robot``: another robot, or the same name with
+        another number of joints or (same recipe) another model.
+    """
+    path = conf.database.path
+    had = db.robot
+    if had is None:
+        warn(f"database.path={path}: written before databases recorded their robot; "
+             "the robot could not be checked")
+        return
+    same_recipe = had.get("fingerprint_version") == robot["fingerprint_version"]
+    same_model = not same_recipe or had["fingerprint"] == robot["fingerprint"]
+    if had["name"] == robot["name"] and had["n_joints"] == robot["n_joints"] and same_model:
+        if not same_recipe:
+            warn(f"database.path={path}: its robot fingerprint is of version "
+                 f"{had.get('fingerprint_version')!r}, this cmpx's of version "
+                 f"{robot['fingerprint_version']}; only the robot's name and joints "
+                 "were checked")
+        return
+    why = ("its kinematic or inertial model differs; learn the database again on this "
+           "model" if had["name"] == robot["name"] else
+           f"learn a database with robot={robot['name']}, or run with robot={had['name']}")
+    raise InputError(
+        f"robot: database.path={path} was learned on robot {had['name']!r} "
+        f"({had['n_joints']} joints, model {had['fingerprint'][:12]}), this run's robot is "
+        f"{robot['name']!r} ({robot['n_joints']} joints, model {robot['fingerprint'][:12]}); "
+        f"{why}")
+
+
+def check_settings(conf: CmpxConf, db: Database) -> None:
+    """One warning line when ``db`` was learned with another controller or e_c.
+
+    Not an error: seeding a run from a database learned at another threshold
+    or with other gains is an experiment (how much does the seed help there?).
+    The TPs are used as they are; the line says they were learned elsewhere.
+    Databases that do not record them (``metadata`` without ``controller`` or
+    ``e_c``) are not compared.
+    """
+    meta = db.metadata
+    theirs, ours = [], []
+    if "controller" in meta and meta["controller"] != conf.controller.name:
+        theirs.append(f"controller {meta['controller']!r}")
+        ours.append(f"controller {conf.controller.name!r}")
+    if "e_c" in meta and meta["e_c"] != conf.learner.e_c:
+        e_c = meta["e_c"]
+        number = isinstance(e_c, (int, float)) and not isinstance(e_c, bool)
+        theirs.append(f"e_c {e_c:g}" if number else f"e_c {e_c!r}")
+        ours.append(f"e_c {conf.learner.e_c:g}")
+    if theirs:
+        warn(f"database.path={conf.database.path}: learned with {', '.join(theirs)}, this "
+             f"run has {', '.join(ours)}; its TPs seed this run as they are")
+
+
+def warn(message: str) -> None:
+    """One warning line for the user.
+
+    Through the ``cmpx`` logger once logging is configured (a run's console and
+    its log file); on stderr before that: the CLI's preflight
+    (:func:`cmpx.cli.check_inputs`) loads the database before Hydra configures
+    logging, and the line must show there too.
+    """
+    if log.hasHandlers():
+        log.warning(message)
+    else:
+        print(f"cmpx: warning: {message}", file=sys.stderr)
 
 
 def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ...]:
