@@ -436,7 +436,8 @@ def check_inputs(command: str, conf) -> None:
         ``database.path``.
     cmpx.commands.InputError
         The database ``loo``, ``expand`` (or ``rl`` from a database) would
-        read cannot be read, or its queries do not cover the task's;
+        read cannot be read, was learned on another robot, or its queries do
+        not cover the task's;
         ``render``'s run directory is missing, or its hole or epoch is not in
         the run.
     """
@@ -480,7 +481,7 @@ def check_inputs(command: str, conf) -> None:
             command in ("loo", "expand") or (command == "rl" and conf.rl.init == "database")):
         from cmpx.commands.protocols import load_database
 
-        load_database(conf)
+        load_database(conf, quiet=True)  # its warnings: in the run's log, once
 
 
 def _one_line(exc: BaseException) -> str:

@@ -21,7 +21,7 @@ from cmpx.output.recorder import RunRecorder
 log = logging.getLogger("cmpx")
 
 
-def load_database(conf: CmpxConf, n_dofs: int | None = None) -> Database:
+def load_database(conf: CmpxConf, n_dofs: int | None = None, *, quiet: bool = False) -> Database:
     """The database at ``database.path``, checked against this run.
 
     Its robot first (:func:`check_robot`: another arm's TPs are bad input), then
@@ -35,6 +35,9 @@ def load_database(conf: CmpxConf, n_dofs: int | None = None) -> Database:
         The run's config (``database.path`` set).
     n_dofs : int, optional
         The TPs' columns M; default the robot's joints.
+    quiet : bool
+        No warning lines: the CLI's check before the run, which loads the
+        database again and says them then.
 
     Returns
     -------
@@ -55,18 +58,19 @@ def load_database(conf: CmpxConf, n_dofs: int | None = None) -> Database:
     robot = robot_identity(conf.robot)
     # Before the shape: another arm with as many joints passes that check, and one
     # with fewer is better told by its name than by a column count.
-    check_robot(conf, db, robot)
+    say = (lambda message: None) if quiet else warn
+    check_robot(conf, db, robot, say)
     n_dofs = robot["n_joints"] if n_dofs is None else n_dofs
     if db.n_dofs != n_dofs:
         raise InputError(f"database.path: database {str(conf.database.path)!r}: its TPs have "
                          f"{db.n_dofs} joint columns, this run's robot {robot['name']!r} has "
                          f"{n_dofs} joints")
-    check_settings(conf, db)
+    check_settings(conf, db, say)
     run_query_names(conf, db)
     return db
 
 
-def check_robot(conf: CmpxConf, db: Database, robot: dict) -> None:
+def check_robot(conf: CmpxConf, db: Database, robot: dict, say=None) -> None:
     """Whether ``db`` was learned on this run's robot.
 
     The name, the number of joints and the model fingerprint
@@ -83,6 +87,8 @@ def check_robot(conf: CmpxConf, db: Database, robot: dict) -> None:
         As loaded.
     robot : dict
         This run's :func:`cmpx.sim.fingerprint.robot_identity`.
+    say : callable (str) -> None, optional
+        Where a warning line goes; default :func:`warn`.
 
     Raises
     ------
@@ -90,17 +96,18 @@ def check_robot(conf: CmpxConf, db: Database, robot: dict) -> None:
         One line naming ``robot``: another robot, or the same name with
         another number of joints or (same recipe) another model.
     """
+    say = warn if say is None else say
     path = conf.database.path
     had = db.robot
     if had is None:
-        warn(f"database.path={path}: written before databases recorded their robot; "
+        say(f"database.path={path}: written before databases recorded their robot; "
              "the robot could not be checked")
         return
     same_recipe = had.get("fingerprint_version") == robot["fingerprint_version"]
     same_model = not same_recipe or had["fingerprint"] == robot["fingerprint"]
     if had["name"] == robot["name"] and had["n_joints"] == robot["n_joints"] and same_model:
         if not same_recipe:
-            warn(f"database.path={path}: its robot fingerprint is of version "
+            say(f"database.path={path}: its robot fingerprint is of version "
                  f"{had.get('fingerprint_version')!r}, this cmpx's of version "
                  f"{robot['fingerprint_version']}; only the robot's name and joints "
                  "were checked")
@@ -115,7 +122,7 @@ def check_robot(conf: CmpxConf, db: Database, robot: dict) -> None:
         f"{why}")
 
 
-def check_settings(conf: CmpxConf, db: Database) -> None:
+def check_settings(conf: CmpxConf, db: Database, say=None) -> None:
     """One warning line when ``db`` was learned with another controller or e_c.
 
     Not an error: seeding a run from a database learned at another threshold
@@ -135,7 +142,7 @@ def check_settings(conf: CmpxConf, db: Database) -> None:
         theirs.append(f"e_c {e_c:g}" if number else f"e_c {e_c!r}")
         ours.append(f"e_c {conf.learner.e_c:g}")
     if theirs:
-        warn(f"database.path={conf.database.path}: learned with {', '.join(theirs)}, this "
+        (warn if say is None else say)(f"database.path={conf.database.path}: learned with {', '.join(theirs)}, this "
              f"run has {', '.join(ours)}; its TPs seed this run as they are")
 
 
@@ -143,9 +150,8 @@ def warn(message: str) -> None:
     """One warning line for the user.
 
     Through the ``cmpx`` logger once logging is configured (a run's console and
-    its log file); on stderr before that: the CLI's preflight
-    (:func:`cmpx.cli.check_inputs`) loads the database before Hydra configures
-    logging, and the line must show there too.
+    its log file); on stderr where nothing configured it (a notebook, a script),
+    so that the line shows there too.
     """
     if log.hasHandlers():
         log.warning(message)
