@@ -159,6 +159,28 @@ def new_database(setup: Setup) -> Database:
         robot=robot_identity(c.robot))
 
 
+def seeded_database(setup: Setup, seed: Database, source: str | None = None) -> Database:
+    """This run's database (:func:`new_database`: its settings, its robot) holding
+    the entries of ``seed``, which protocol (c) then grows.
+
+    A copy of the seed itself would carry the seed's header into the run's file:
+    the controller, e_c, seed and robot dynamics of the run that learned it.
+
+    Parameters
+    ----------
+    seed : Database
+        The given database (checked against this run's robot and queries).
+    source : str, optional
+        Where it came from (``database.path``), recorded as ``seeded_from``.
+    """
+    db = new_database(setup)
+    for entry in seed:
+        db.add(entry.query, entry.w_tau, entry.w_q if seed.has_dmp else None, **entry.meta)
+    db.metadata["seeded_from"] = {"path": source, "entries": len(seed),
+                                  "metadata": seed.metadata}
+    return db
+
+
 def add_results(setup: Setup, db: Database, results: list[HoleResult], protocol: str) -> None:
     """Add the converged holes' TPs (eq 22: query, w_tau, w_q) to ``db``.
 

@@ -237,3 +237,20 @@ def test_the_cli_refuses_a_panda_database_for_the_lwr4(cmpx, panda_db, command):
     assert lines[0].startswith(f"cmpx {command}: robot: database.path=panda.npz was learned on "
                                "robot 'panda'"), lines[0]
     assert sorted(p.name for p in cmpx.cwd.iterdir()) == ["panda.npz"]  # no run directory
+
+
+def test_a_seeded_expand_grows_this_runs_database_not_a_copy_of_the_seed(lwr4_db):
+    """The grown database carries this run's settings and robot record (here another
+    joint damping and e_c than the seed's), and the seed's entries unchanged."""
+    conf = _conf("robot.joint_damping=0.7", "learner.e_c=30", command="expand")
+    setup = Setup.from_conf(conf)
+    seed = Database.load(lwr4_db)
+    grown = protocols.seeded_database(setup, seed, str(lwr4_db))
+    assert grown.robot == robot_identity(conf.robot) != seed.robot
+    assert grown.robot["fingerprint"] == seed.robot["fingerprint"]  # the same arm
+    assert grown.metadata["e_c"] == 30 and grown.metadata["seeded_from"]["path"] == str(lwr4_db)
+    assert len(grown) == len(seed)
+    for a, b in zip(grown, seed, strict=True):
+        np.testing.assert_array_equal(a.query, b.query)
+        np.testing.assert_array_equal(a.w_tau, b.w_tau)
+        assert a.meta == b.meta

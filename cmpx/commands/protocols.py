@@ -226,7 +226,9 @@ def _run(protocol: str, conf: CmpxConf, out_dir: Path) -> None:
                 tables["learn"], given = protocols.learn(setup, recorder, done("learn"), db)
             tables["loo"] = protocols.loo(setup, recorder, given, done("loo"))
         else:
-            seed = db if db is not None else (given.copy() if given is not None else None)
+            seed = db if db is not None else (
+                protocols.seeded_database(setup, given, str(conf.database.path))
+                if given is not None else None)
             tables["expand"], _ = protocols.expand(setup, recorder, done("expand"), seed)
     wall = time.perf_counter() - start
     for name, results in tables.items():
