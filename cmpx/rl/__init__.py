@@ -9,14 +9,14 @@ controller and cost e_p (eq 21) as the learner:
 * :mod:`cmpx.rl.pibb`: PI^BB (Stulp & Sigaud 2012), reward-weighted averaging
   with covariance adaptation, in numpy;
 * :mod:`cmpx.rl.rollouts`: a population of fixed TPs executed as one batch;
-* :mod:`cmpx.rl.search`: the generations, the budget and the count of
-  rollouts to e_c.
+* :mod:`cmpx.rl.search`: the generations, the budget, the count of
+  rollouts to e_c and the replay of an interrupted run's generations.
 """
 
 from cmpx.rl.cmaes import CmaEs
 from cmpx.rl.pibb import PiBB, cost_weights
 from cmpx.rl.rollouts import Rollouts, run_rollouts
-from cmpx.rl.search import Generation, SearchResult, search
+from cmpx.rl.search import Generation, ReplayError, SearchResult, search
 
-__all__ = ["CmaEs", "Generation", "PiBB", "Rollouts", "SearchResult", "cost_weights",
-           "run_rollouts", "search"]
+__all__ = ["CmaEs", "Generation", "PiBB", "ReplayError", "Rollouts", "SearchResult",
+           "cost_weights", "run_rollouts", "search"]

@@ -20,11 +20,19 @@ to the order inside the last generation (the whole generation has run).
 A failed (diverged) simulation never meets e_c; its optimiser sees it as
 the generation's worst cost (twice the largest finite e_p), so that it is
 ranked last without an infinite cost in PI^BB's normalisation.
+
+Resuming: a hole's search depends on nothing but its own optimiser (seeded
+by the seed and the hole) and its own rollouts' e_p (their noise seeded by
+the seed, the hole and the rollout's number), not on the holes that share
+its batches. So the generations an interrupted run recorded are *replayed*:
+the optimiser is asked for its samples again and told the recorded e_p
+instead of running them, which puts it, bit for bit, where it was; the
+search then goes on as if it had never stopped.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,6 +47,10 @@ from cmpx.rl.rollouts import run_rollouts
 _SEARCH_STREAM = 0x5EA7
 
 
+class ReplayError(ValueError):
+    """Recorded generations that this search would not have run (another config's)."""
+
+
 @dataclass
 class Generation:
     """One generation of one hole, for the output writers.
@@ -47,7 +59,8 @@ class Generation:
     ----------
     hole : int
     generation : int
-        0 for the first execution of the initial TP, then 1, 2, ...
+        0 for the first execution of the initial TP, then 1, 2, ... (the
+        hole's own count: the same for every hole searching).
     rollouts : ndarray of int, shape (K,)
         The rollouts' numbers (1-based, per hole).
     e_p : ndarray, shape (K,)
@@ -65,7 +78,7 @@ class Generation:
 
 @dataclass
 class SearchResult:
-    """The outcome of one hole's search.
+    """The outcome of one hole's search, or where it stands.
 
     Attributes
     ----------
@@ -82,6 +95,11 @@ class SearchResult:
         Every rollout's e_p in order (NaN: failed).
     failed : int
         How many rollouts' simulations failed.
+    finished : bool
+        Whether the search of this hole is over (it met e_c, with
+        ``rl.stop_at_e_c``, or another generation would exceed the budget);
+        False in the results reported between generations of a hole still
+        searching.
     """
 
     hole: int
@@ -91,6 +109,7 @@ class SearchResult:
     best_weights: np.ndarray
     e_p: list[float] = field(default_factory=list)
     failed: int = 0
+    finished: bool = True
 
     @property
     def converged(self) -> bool:
@@ -107,8 +126,99 @@ def make_optimizer(setup: Setup, initial: np.ndarray, rng: np.random.Generator):
                 min_relative_variance=rc.pibb_min_relative_variance)
 
 
+class _HoleSearch:
+    """One hole's search: its optimiser, its rollouts' e_p and its best TP.
+
+    Parameters
+    ----------
+    setup : Setup
+    hole : int
+        Index into ``task.holes``.
+    initial : ndarray, shape (N, M)
+        The initial TP [Nm]: generation 0's one rollout and the optimiser's mean.
+    e_c : float
+        The threshold [m, summed over steps].
+    """
+
+    def __init__(self, setup: Setup, hole: int, initial: np.ndarray, e_c: float):
+        self.rc = setup.conf.rl
+        self.hole = hole
+        self.initial = initial
+        self.e_c = e_c
+        self.e_p: list[float] = []
+        self.generations = 0  # generations recorded, generation 0 included
+        self.best = np.inf
+        self.best_w = initial.copy()
+        self.optimizer = make_optimizer(setup, initial, np.random.default_rng(
+            [setup.conf.seed, hole, _SEARCH_STREAM]))
+
+    def reached(self) -> bool:
+        return bool(epochs_to_threshold(self.e_p, self.e_c)[1]) if self.e_p else False
+
+    def finished(self) -> bool:
+        """Whether no further generation runs (generation 0 always does)."""
+        if self.generations == 0:
+            return False
+        return (len(self.e_p) + self.rc.population > self.rc.budget
+                or (self.rc.stop_at_e_c and self.reached()))
+
+    def samples(self) -> np.ndarray:
+        """The next generation's TPs, (K, N x M) [Nm]: the initial TP, then the optimiser's."""
+        if self.generations == 0:
+            return self.initial.reshape(1, -1)
+        return self.optimizer.ask()
+
+    def record(self, samples: np.ndarray, costs: np.ndarray) -> Generation:
+        """Take in one generation's e_p (K,), run or replayed, and tell the optimiser."""
+        start = len(self.e_p)
+        for i, c in enumerate(costs):
+            self.e_p.append(float(c))
+            if c < self.best:  # NaN compares False
+                self.best, self.best_w = float(c), samples[i].reshape(self.initial.shape).copy()
+        if self.generations > 0:
+            self.optimizer.tell(samples, _ranked_costs(np.asarray(costs, dtype=float)))
+        report = Generation(hole=self.hole, generation=self.generations,
+                            rollouts=np.arange(start + 1, len(self.e_p) + 1),
+                            e_p=np.array(costs, dtype=float),
+                            best_so_far=np.fmin.accumulate(np.array(self.e_p))[start:])
+        self.generations += 1
+        return report
+
+    def replay(self, generations: Sequence[np.ndarray]) -> None:
+        """Put the search where an interrupted run left it, without running anything.
+
+        Parameters
+        ----------
+        generations : sequence of ndarray
+            The e_p [m, summed over steps] of the hole's finished generations
+            in order: generation 0's one value, then ``rl.population`` each.
+
+        Raises
+        ------
+        ReplayError
+            A generation of the wrong size, or one the search would not have run.
+        """
+        for costs in generations:
+            if self.finished():
+                raise ReplayError(f"hole {self.hole}: generation {self.generations} was "
+                                 "recorded, but this search stops before it")
+            samples = self.samples()
+            if len(costs) != len(samples):
+                raise ReplayError(f"hole {self.hole}: generation {self.generations} has "
+                                 f"{len(costs)} rollouts, not {len(samples)}")
+            self.record(samples, np.asarray(costs, dtype=float))
+
+    def result(self) -> SearchResult:
+        count, met = epochs_to_threshold(self.e_p, self.e_c) if self.e_p else (0, False)
+        return SearchResult(hole=self.hole, rollouts=len(self.e_p),
+                            rollouts_to_e_c=int(count) if met else None, best_e_p=self.best,
+                            best_weights=self.best_w.copy(), e_p=list(self.e_p),
+                            failed=int(np.isnan(self.e_p).sum()), finished=self.finished())
+
+
 def search(setup: Setup, holes: list[int], initial: np.ndarray,
-           on_generation: Callable[[list[Generation]], None] | None = None
+           on_generation: Callable[[list[Generation], list[SearchResult]], None] | None = None,
+           recorded: Mapping[int, Sequence[np.ndarray]] | None = None
            ) -> list[SearchResult]:
     """Optimise the TPs of some holes by rollouts, all holes in one batch per generation.
 
@@ -122,76 +232,53 @@ def search(setup: Setup, holes: list[int], initial: np.ndarray,
     initial : ndarray, shape (n, N, M)
         The initial TPs [Nm] (the optimisers' initial means).
     on_generation : callable, optional
-        Called after every batch with one :class:`Generation` per hole in it.
+        Called after every batch with one :class:`Generation` per hole in it
+        and every hole's :class:`SearchResult` so far (``finished`` False
+        where its search goes on), and once after the replay of ``recorded``
+        (no generations then).
+    recorded : mapping of int to sequence of ndarray, optional
+        An interrupted run's finished generations per hole (see
+        :meth:`_HoleSearch.replay`), replayed instead of run; a hole absent
+        starts from generation 0.
 
     Returns
     -------
     list of SearchResult, length n
         In the order of ``holes``.
+
+    Raises
+    ------
+    ReplayError
+        ``recorded`` is not what this search would have run.
     """
-    rc = setup.conf.rl
     holes = [int(h) for h in holes]
     # cmpx rl runs one duration: every hole's threshold is the same (scaled by
     # its steps when that duration is not the nominal one, as the learner's)
     e_c = float(setup.e_c_of(holes[:1])[0]) if holes else setup.conf.learner.e_c
-    n = len(holes)
-    shape = initial.shape[1:]
     initial = np.asarray(initial, dtype=float)
-    e_p: list[list[float]] = [[] for _ in range(n)]
-    best = [np.inf] * n
-    best_w = [initial[k].copy() for k in range(n)]
-    optimizers = [make_optimizer(setup, initial[k],
-                                 np.random.default_rng([setup.conf.seed, h, _SEARCH_STREAM]))
-                  for k, h in enumerate(holes)]
-
-    def run(active: list[int], samples: list[np.ndarray], generation: int) -> list[np.ndarray]:
-        """Execute each active hole's samples (K_k, D) in one batch; their e_p per hole."""
-        counts = [len(s) for s in samples]
-        numbers = [len(e_p[k]) + 1 + i for k, c in zip(active, counts, strict=True)
+    states = [_HoleSearch(setup, h, initial[k].copy(), e_c) for k, h in enumerate(holes)]
+    if recorded is not None:
+        for s in states:
+            s.replay(recorded.get(s.hole, ()))
+        if on_generation is not None:
+            on_generation([], [s.result() for s in states])
+    shape = initial.shape[1:]
+    while True:
+        active = [s for s in states if not s.finished()]
+        if not active:
+            break
+        samples = [s.samples() for s in active]
+        counts = [len(x) for x in samples]
+        numbers = [len(s.e_p) + 1 + i for s, c in zip(active, counts, strict=True)
                    for i in range(c)]
-        batch_holes = [holes[k] for k, c in zip(active, counts, strict=True) for _ in range(c)]
+        batch_holes = [s.hole for s, c in zip(active, counts, strict=True) for _ in range(c)]
         weights = np.concatenate(samples).reshape(-1, *shape)
         out = run_rollouts(setup, batch_holes, weights, numbers).e_p
         split = np.split(out, np.cumsum(counts)[:-1])
-        reports = []
-        for k, s, costs in zip(active, samples, split, strict=True):
-            start = len(e_p[k])
-            for i, c in enumerate(costs):
-                e_p[k].append(float(c))
-                if c < best[k]:  # NaN compares False
-                    best[k], best_w[k] = float(c), s[i].reshape(shape).copy()
-            so_far = np.fmin.accumulate(np.array(e_p[k]))[start:]
-            reports.append(Generation(hole=holes[k], generation=generation,
-                                      rollouts=np.arange(start + 1, len(e_p[k]) + 1),
-                                      e_p=np.array(costs), best_so_far=so_far))
+        reports = [s.record(x, c) for s, x, c in zip(active, samples, split, strict=True)]
         if on_generation is not None:
-            on_generation(reports)
-        return split
-
-    def reached(k: int) -> bool:
-        return bool(epochs_to_threshold(e_p[k], e_c)[1])
-
-    run(list(range(n)), [initial[k].reshape(1, -1) for k in range(n)], 0)
-    generation = 0
-    while True:
-        active = [k for k in range(n) if len(e_p[k]) + rc.population <= rc.budget
-                  and not (rc.stop_at_e_c and reached(k))]
-        if not active:
-            break
-        generation += 1
-        samples = [optimizers[k].ask() for k in active]
-        costs = run(active, samples, generation)
-        for k, s, c in zip(active, samples, costs, strict=True):
-            optimizers[k].tell(s, _ranked_costs(c))
-
-    results = []
-    for k in range(n):
-        count, met = epochs_to_threshold(e_p[k], e_c)
-        results.append(SearchResult(
-            hole=holes[k], rollouts=len(e_p[k]), rollouts_to_e_c=int(count) if met else None,
-            best_e_p=best[k], best_weights=best_w[k], e_p=e_p[k],
-            failed=int(np.isnan(e_p[k]).sum())))
-    return results
+            on_generation(reports, [s.result() for s in states])
+    return [s.result() for s in states]
 
 
 def _ranked_costs(e_p: np.ndarray) -> np.ndarray:
