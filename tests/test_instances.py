@@ -37,7 +37,22 @@ def test_instances_are_holes_times_masses(two_masses):
 
 @pytest.mark.slow
 def test_a_simulation_in_a_mixed_batch_is_the_scene_compiled_at_its_mass(two_masses):
-    """Mass and inertia per simulation, MuJoCo's constants recomputed: bit for bit."""
+    """Mass and inertia per simulation, MuJoCo's constants recomputed: the scene
+    compiled at that mass, up to rounding.
+
+    Two computations, not one: the batch's scene is compiled at 1.5 kg, and its
+    2.5 kg simulation starts from that scene's start keyframe. The keyframe's
+    IK (cmpx.sim.scene.solve_ik, whose Jacobians are taken about the subtree
+    centres of mass) rounds differently at another tool mass: here (AMD EPYC)
+    the 1.5 and 2.5 kg keyframes differ by 1 ulp (1.4e-17 rad) in one joint,
+    with OpenBLAS's generic kernel (OPENBLAS_CORETYPE=Prescott) by up to 13.
+    Given the same keyframe the two runs agree to the bit, so the bit-for-bit
+    equality this test once asserted held only where the IK happened to round
+    alike. Measured here: e_p 2.6e-12 apart (relative; 9.7e-14 with the generic
+    kernel), the TP weights 6.4e-11 of their largest. The tolerances below are
+    ~800x those; a tool 1 % too heavy or too light moves e_p by 1.2e-2 and
+    7.9e-2 and the weights by 5e-2 (0.01 %: e_p by 3e-4), 1e5 times more.
+    """
     from cmpx.analysis.compose import compose_conf
     from cmpx.learner import Setup, learn_holes
 
@@ -45,8 +60,12 @@ def test_a_simulation_in_a_mixed_batch_is_the_scene_compiled_at_its_mass(two_mas
     mixed = learn_holes(two_masses, [0, n], np.zeros((2, 25, 7)), "zero")
     alone = Setup.from_conf(compose_conf([*ONE, "task.tool_mass=2.5"]))
     (heavy,) = learn_holes(alone, [0], np.zeros((1, 25, 7)), "zero")
-    assert mixed[1].e_p == heavy.e_p
-    np.testing.assert_array_equal(mixed[1].weights, heavy.weights)
+    # exactly the same epochs: the closest e_p is 0.24 % from e_c, the runs ~1e-12 apart
+    assert (mixed[1].epochs, mixed[1].converged) == (heavy.epochs, heavy.converged)
+    assert len(mixed[1].e_p) == len(heavy.e_p)
+    np.testing.assert_allclose(mixed[1].e_p, heavy.e_p, rtol=2e-9, atol=0)
+    np.testing.assert_allclose(mixed[1].weights, heavy.weights, rtol=0,
+                               atol=5e-8 * np.abs(heavy.weights).max())
     # the heavier tool is a different task: its tracking error differs
     assert abs(mixed[0].e_p[0] - mixed[1].e_p[0]) > 0.1
 
