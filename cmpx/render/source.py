@@ -220,21 +220,41 @@ def open_run(path: str | Path | None) -> Run:
     rows_by_protocol: dict[str, dict[Instance, dict[int, float]]] = {}
     last = None
     masses, durations = conf.task.masses, conf.task.duration_list
-    with open(run / EPOCHS_FILE, newline="") as f:
-        for row in csv.DictReader(f):
-            try:
-                hole, epoch, e_p = int(row["hole"]), int(row["epoch"]), float(row["e_p"])
-                # A table older than these columns: the run's one mass and duration.
-                instance = Instance(hole, _as_run_value(row.get("tool_mass"), masses),
-                                    _as_run_value(row.get("duration"), durations))
-            except (KeyError, TypeError, ValueError):
-                raise InputError(f"render.run={path}: {EPOCHS_FILE} has a bad row: "
-                                 f"{dict(row)}") from None
-            last = row["protocol"]
-            rows_by_protocol.setdefault(last, {}).setdefault(instance, {})[epoch] = e_p
+    for row in csv.DictReader(_whole_rows(run / EPOCHS_FILE, path)):
+        try:
+            hole, epoch, e_p = int(row["hole"]), int(row["epoch"]), float(row["e_p"])
+            # A table older than these columns: the run's one mass and duration.
+            instance = Instance(hole, _as_run_value(row.get("tool_mass"), masses),
+                                _as_run_value(row.get("duration"), durations))
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"render.run={path}: {EPOCHS_FILE} has a bad row: "
+                             f"{dict(row)}") from None
+        last = row["protocol"]
+        rows_by_protocol.setdefault(last, {}).setdefault(instance, {})[epoch] = e_p
     if last is None:
         raise InputError(f"render.run={path}: {EPOCHS_FILE} has no epoch yet")
     return Run(path=run, conf=conf, protocol=last, epochs=rows_by_protocol[last])
+
+
+def _whole_rows(table: Path, path: str | Path) -> list[str]:
+    """The lines of ``epochs.csv`` without a half-written last row.
+
+    Every row the run wrote ends with its line break (a batch of rows is
+    flushed whole, :class:`cmpx.output.tables.AppendCsv`); a last line without
+    one is a row the writer was stopped in (a killed process, a copy taken
+    mid-run). It is left out with one warning line: read as a row, its cut
+    fields could parse (a protocol's first row making that protocol the
+    run's, and ``render.epoch=last`` its epoch 1).
+    """
+    with open(table, newline="", encoding="utf-8") as f:
+        lines = f.readlines()
+    if lines and not lines[-1].endswith(("\n", "\r")):
+        from cmpx.commands.protocols import warn
+
+        warn(f"render.run={path}: {EPOCHS_FILE} ends in a half-written row, left out: "
+             f"{lines[-1].strip()!r}")
+        lines.pop()
+    return lines
 
 
 def _as_run_value(text: str | None, values: list[float]) -> float:
