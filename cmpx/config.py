@@ -22,9 +22,12 @@ test them and name the offending key.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
+import importlib
 import importlib.util
 import math
+import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -46,6 +49,30 @@ STABILITY_AXES = ("x", "y", "z", "rx", "ry", "rz")
 #: The black-box optimisers of ``cmpx rl`` and where their search starts.
 RL_METHODS = ("cmaes", "pibb")
 RL_INITS = ("zero", "database")
+
+#: The most steps one execution may have (both ends included): 30 s at 1 kHz,
+#: 7.5 times the nominal 4 s movement (``task.durations`` and the nominal
+#: t_approach + t_insert + t_hold are held to it). Every per-step buffer of an
+#: epoch is a numpy array allocated for the epoch's steps up front (none grows
+#: by appending), so its memory is its steps times the bytes per step:
+#:
+#: * per simulation of the batch, 0.46 KB per step at ``log.rate_hz`` 100:
+#:   the batch's reference p, dp, ddp (9 x 8 B), the sensor noise (48 B), the
+#:   pose errors (48 B), the contact force (8 B), the native loop's reference
+#:   copies (48 B), e_p's norms (16 B), the 10 ms peak's sums (16 B), the log,
+#:   (4 n + 15) x 8 B per logged step (34 B per step at a stride of 10), and the
+#:   MCAP messages built per execution (0.17 KB, measured); 3.4 KB at 1000 Hz,
+#:   the log and ``/tf`` at every step;
+#: * per step of the run, 2.5 KB: the DMP's rollout of every hole and the
+#:   instances' references (13 x 72 B each at one tool mass), the TP's
+#:   kernels, activations and gain schedule on the phase (3 x 25 x 8 B).
+#:
+#: Measured (tracemalloc's peak over one epoch of ``cmpx learn``, 8 to 30 s):
+#: 0.41 KB per simulation and 2.6 KB per step (not every buffer is alive at
+#: the peak). At 30,001 steps: 13 holes 264 MB (RSS 367 MB); 13 holes x 3
+#: tool masses 640 MB; 13 holes at 1000 Hz 1.43 GB; ``task.durations=[1e4]``,
+#: 10^7 steps, would need ~79 GB for 13 holes.
+MAX_EXECUTION_STEPS = 30_001
 
 
 class ConfigError(ValueError):
@@ -99,13 +126,15 @@ def spanning_order(holes: Sequence[Sequence[float]]) -> list[int]:
 
 @dataclass
 class RobotConf:
-    """The arm (``configs/robot/``): the module that builds it, its joints'
-    damping, friction and armature, which with the tool the torque primitives
-    learn; the arm's own gravity is compensated (gravcomp), as the robot's own
-    controller does (cmpx/sim/robots.py, docs/adding-a-robot.md)."""
+    """The arm (``configs/robot/``): the module that builds it, its rated
+    payload [kg] (the most a tool may weigh), its joints' damping, friction and
+    armature, which with the tool the torque primitives learn; the arm's own
+    gravity is compensated (gravcomp), as the robot's own controller does
+    (cmpx/sim/robots.py, docs/adding-a-robot.md)."""
 
     name: str = MISSING
     module: str = MISSING
+    rated_payload: float = MISSING
     joint_damping: float = MISSING
     frictionloss: float | None = MISSING
     armature: float = MISSING
@@ -114,8 +143,15 @@ class RobotConf:
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range; ``prefix`` is
-        the section's key with its dot (``"robot."``)."""
+        the section's key with its dot (``"robot."``).
+
+        ``name`` must be the name the module's ``ROBOT`` declares
+        (:class:`cmpx.sim.robots.RobotModel`), so that a run is labelled with
+        the arm it simulates. The module is imported (with MuJoCo, ~0.1 s);
+        no model is built.
+        """
         _positive(prefix, self, "timestep")
+        _positive(prefix, self, "rated_payload")
         for name in ("joint_damping", "armature"):
             _non_negative(prefix, self, name)
         if self.frictionloss is not None:
@@ -127,6 +163,10 @@ class RobotConf:
         if found is None:
             raise ConfigError(f"{prefix}module", f"no Python module '{self.module}' "
                                                  "(the module that defines ROBOT)")
+        declared = _declared_robot_name(f"{prefix}module", self.module)
+        if self.name != declared:
+            raise ConfigError(f"{prefix}name", f"must be '{declared}', the name "
+                              f"{self.module}.ROBOT declares, got '{self.name}'")
 
 
 @dataclass
@@ -190,14 +230,57 @@ class LearnerConf:
         if self.max_covariance is not None:
             _positive(prefix, self, "max_covariance")
 
-    def check_sampling(self, prefix: str, timestep: float) -> None:
-        """Raise :class:`ConfigError` for a Q-filter cutoff at or above the
-        Nyquist frequency pi / timestep [rad/s] of the 1 kHz loop."""
+    def check_sampling(self, prefix: str, timestep: float, durations: Sequence[float]) -> None:
+        """Raise :class:`ConfigError` for a Q-filter cutoff the epoch's record
+        cannot realise: at or above the Nyquist frequency ``pi / timestep``, or
+        below ``2 pi / T`` for the shortest movement ``T`` [s].
+
+        The filter (:func:`cmpx.qfilter.zero_phase_lowpass`) runs a Butterworth
+        forwards and backwards over the epoch's ``T / timestep + 1`` steps, each
+        end padded by its odd reflection over the whole record (``padlen`` =
+        steps - 1, T seconds), the filter started in the steady state of the
+        first sample (scipy's ``sosfilt_zi``). Below ``2 pi / T`` the record
+        holds no frequency under the cutoff but its mean, and the filter's
+        transient (a few ``1 / cutoff``) outlasts the padding: the TP's end
+        values and slopes are lost. Measured at 1 kHz, order 2, on a ramp (which
+        the filter should pass), the largest error relative to the ramp, the
+        same for T = 2, 4 and 30 s: 0.06-0.07 % at ``cutoff T = 2 pi``,
+        1.8-2.0 % at 4, 3.6-4.1 % at 2, 53-60 % at 1.
+
+        Where the filter fails outright ("Singular matrix") is far below: each
+        second-order section's denominator sums to
+        ``a(1) ~ (cutoff timestep)^2``, which rounds to 0 once it is under
+        half an ulp of 1, ``(cutoff timestep)^2 < eps / 2``, and
+        ``sosfilt_zi``'s solve of ``(I - A) zi = B`` fails with "Singular
+        matrix": below ``sqrt(eps / 2) / timestep = 1.05e-5 rad/s`` at 1 kHz
+        (bisected: 1.0537e-5 rad/s for the default 4 s at order 2). With
+        ``T`` at most :data:`MAX_EXECUTION_STEPS` steps, ``2 pi / T >=
+        2 pi / MAX_EXECUTION_STEPS / timestep``, ~2e4 times that, so the
+        record bound implies it.
+
+        Parameters
+        ----------
+        prefix : str
+            ``"learner."``.
+        timestep : float
+            ``robot.timestep`` [s].
+        durations : sequence of float
+            Every instance's movement duration [s] (``task.duration_list``).
+        """
+        if self.q_filter_cutoff is None:
+            return
+        key, cutoff = f"{prefix}q_filter_cutoff", self.q_filter_cutoff
         nyquist = math.pi / timestep
-        if self.q_filter_cutoff is not None and self.q_filter_cutoff >= nyquist:
-            raise ConfigError(f"{prefix}q_filter_cutoff",
-                              f"must be below the Nyquist frequency {nyquist:.6g} rad/s "
-                              f"(robot.timestep {timestep:g} s), got {self.q_filter_cutoff}")
+        if cutoff >= nyquist:
+            raise ConfigError(key, f"must be below the Nyquist frequency {nyquist:.6g} rad/s "
+                              f"(robot.timestep {timestep:g} s), got {cutoff}")
+        shortest = min(durations)
+        lowest = 2.0 * math.pi / shortest
+        if cutoff < lowest:
+            raise ConfigError(key, f"must be >= 2 pi / T = {lowest:.4g} rad/s for the shortest "
+                              f"movement, T = {shortest:g} s (task.durations or t_approach + "
+                              f"t_insert + t_hold): a lower cutoff's transient outlasts the "
+                              f"epoch's record, got {cutoff}")
 
 
 @dataclass
@@ -306,6 +389,7 @@ class TaskConf:
                 raise ConfigError(f"{prefix}order", f"must be {', '.join(ORDER_POLICIES)}, "
                                   f"a list of hole indices or null, got {self.order!r}")
             _check_indices(f"{prefix}order", self.order, len(self.holes))
+            self._check_permutation(f"{prefix}order")
         if len(self.start) != 3:
             raise ConfigError(f"{prefix}start", f"must be [x, y, z], got {self.start}")
         for name in (
@@ -328,6 +412,20 @@ class TaskConf:
                 f"{self.insertion_depth} is deeper than hole_depth={self.hole_depth}",
             )
         self.dmp.check(f"{prefix}dmp.")
+
+    def _check_permutation(self, key: str) -> None:
+        """An explicit ``order`` lists every selected hole (``only``, or all) once:
+        ``expand`` would append a hole left out and drop one not selected."""
+        selected = list(range(len(self.holes))) if self.only is None else list(self.only)
+        missing = [k for k in selected if k not in self.order]
+        extra = [k for k in self.order if k not in selected]
+        if not (missing or extra):
+            return
+        which = "task.only" if self.only is not None else f"all {len(self.holes)} holes"
+        wrong = [f"missing {missing}"] if missing else []
+        wrong += [f"{extra} not selected"] if extra else []
+        raise ConfigError(key, f"{self.order} must order the selected holes {selected} "
+                               f"({which}), each once: {', '.join(wrong)}")
 
 
 @dataclass
@@ -622,6 +720,22 @@ def _composed(command: str, overrides: tuple[str, ...]) -> CmpxConf:
             GlobalHydra.instance().initialize(running)
 
 
+def _declared_robot_name(key: str, module: str) -> str:
+    """The name ``module``'s ``ROBOT`` declares; a :class:`ConfigError` under
+    ``key`` (``robot.module``) if the module fails to import or defines none."""
+    from cmpx.sim.robots import RobotModel  # MuJoCo: only once a robot is checked
+
+    try:
+        robot = getattr(importlib.import_module(module), "ROBOT", None)
+    except Exception as exc:  # a robot module of the user's own: any failure is bad input
+        first = (str(exc).splitlines() or [""])[0]
+        raise ConfigError(key, f"'{module}' fails to import: {type(exc).__name__}: "
+                               f"{first}") from exc
+    if not isinstance(robot, RobotModel):
+        raise ConfigError(key, f"'{module}' defines no ROBOT (a cmpx.sim.robots.RobotModel)")
+    return robot.name
+
+
 def _positive(prefix: str, obj: Any, name: str) -> None:
     value = getattr(obj, name)
     if not (math.isfinite(value) and value > 0):
@@ -732,10 +846,94 @@ def validate(conf: CmpxConf) -> None:
         raise ConfigError("nthread", f"must be >= 0, got {conf.nthread}")
     if conf.engine not in ENGINES:
         raise ConfigError("engine", f"must be one of {', '.join(ENGINES)}, got {conf.engine!r}")
+    _check_item_types(conf)
     for name in SECTIONS:
         section = getattr(conf, name)
         section.check(f"{name}.")
-    conf.learner.check_sampling("learner.", conf.robot.timestep)
+    _check_payload(conf.task, conf.robot)
+    _check_steps(conf.task, conf.robot.timestep)
+    conf.learner.check_sampling("learner.", conf.robot.timestep, conf.task.duration_list)
+
+
+def _check_item_types(obj: Any, prefix: str = "") -> None:
+    """Every list item of the type its field declares, e.g. ``task.tool_masses[0]``
+    a number, not ``[1.0, 2.0]``.
+
+    OmegaConf 2.3 merges a nested list into an optional list of scalars
+    (``list[float] | None``) without validating its items (it does validate
+    them in a list that is not optional, such as ``task.holes``), so
+    ``task.tool_masses=[[1.0,2.0]]`` reaches the range checks, whose
+    ``math.isfinite`` then fails with "must be real number, not list" and no
+    key. Checked here, each item is named.
+    """
+    hints = _type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        value, key = getattr(obj, f.name), f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            _check_item_types(value, f"{key}.")
+        elif isinstance(value, list):
+            _check_items(key, value, _item_type(hints[f.name]))
+
+
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _item_type(hint: Any) -> Any:
+    """The item type of a ``list[X]`` or ``list[X] | None`` hint; Any otherwise."""
+    args = [a for a in typing.get_args(hint) if a is not type(None)]
+    if typing.get_origin(hint) is list:
+        return args[0]
+    if len(args) == 1 and typing.get_origin(args[0]) is list:  # list[X] | None
+        return typing.get_args(args[0])[0]
+    return Any
+
+
+def _check_items(key: str, values: list, item: Any) -> None:
+    if item is Any:
+        return
+    for k, v in enumerate(values):
+        if typing.get_origin(item) is list:
+            if not isinstance(v, list):
+                raise ConfigError(f"{key}[{k}]", f"must be a list, got {v!r}")
+            _check_items(f"{key}[{k}]", v, typing.get_args(item)[0])
+            continue
+        # bool is an int to Python, not to the schema
+        accepted = {float: (int, float), int: (int,)}.get(item, (item,))
+        if isinstance(v, bool) and item is not bool or not isinstance(v, accepted):
+            what = {float: "a number", int: "an integer"}.get(item, item.__name__)
+            raise ConfigError(f"{key}[{k}]", f"must be {what}, got {v!r}")
+
+
+def _check_payload(task: TaskConf, robot: RobotConf) -> None:
+    """Every tool mass of the task's instances within the arm's rated payload."""
+    keys = ([f"task.tool_masses[{k}]" for k in range(len(task.tool_masses))]
+            if task.tool_masses is not None else ["task.tool_mass"])
+    for key, mass in zip(keys, task.masses, strict=True):
+        if mass > robot.rated_payload:
+            raise ConfigError(key, f"{mass:g} kg is more than the {robot.name}'s rated payload, "
+                                   f"robot.rated_payload={robot.rated_payload:g} kg")
+
+
+def _check_steps(task: TaskConf, timestep: float) -> None:
+    """Every instance's execution at most :data:`MAX_EXECUTION_STEPS` steps, so
+    that an epoch's per-step buffers stay bounded (the arithmetic there)."""
+    if task.durations is not None:
+        keys = [f"task.durations[{k}]" for k in range(len(task.durations))]
+        what = ["" for _ in keys]
+    else:  # the nominal duration: name its longest phase, the one to shorten
+        phases = {name: getattr(task, name) for name in ("t_approach", "t_insert", "t_hold")}
+        keys = [f"task.{max(phases, key=phases.get)}"]
+        what = [" (the nominal t_approach + t_insert + t_hold)"]
+    longest = (MAX_EXECUTION_STEPS - 1) * timestep
+    for key, duration, note in zip(keys, task.duration_list, what, strict=True):
+        steps = int(round(duration / timestep)) + 1  # cmpx.learner.steps_of
+        if steps > MAX_EXECUTION_STEPS:
+            raise ConfigError(key, f"a movement of {duration:g} s{note} is {steps} steps at "
+                              f"robot.timestep {timestep:g} s; an execution has at most "
+                              f"{MAX_EXECUTION_STEPS} ({longest:g} s), so that an epoch's "
+                              "per-step buffers stay bounded")
 
 
 def register() -> None:

@@ -50,8 +50,9 @@ References
 .. [2] ISIR, Sorbonne Université, ``rtt_lwr``: OROCOS/ROS components for the KUKA
    LWR 4+, robot description ``lwr_description`` (lwr.urdf.xacro), CAD inertial
    parameters.
-.. [3] KUKA Roboter GmbH, *KUKA LWR 4+* specification (mass 16 kg; maximum joint
-   torques 176, 176, 100, 100, 100, 38, 38 Nm).
+.. [3] KUKA Roboter GmbH, *KUKA LWR 4+* specification (mass 16 kg; rated payload
+   7 kg, ``robot.rated_payload`` in configs/robot/lwr4.yaml; maximum joint torques
+   176, 176, 100, 100, 100, 38, 38 Nm).
 .. [4] A. Jubien, M. Gautier and A. Janot, "Dynamic identification of the Kuka
    LightWeight robot: comparison between actual and confidential Kuka's parameters",
    IEEE/ASME Int. Conf. on Advanced Intelligent Mechatronics (AIM), 2014.

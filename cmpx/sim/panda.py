@@ -59,6 +59,8 @@ References
    Identification of the Franka Emika Panda Robot With Retrieval of Feasible
    Parameters Using Penalty-Based Optimization", IEEE Robotics and Automation
    Letters 4(4), 2019, and its supplementary material (Tables I, VIII, IX).
+.. [3] Franka Emika GmbH, *Panda* datasheet, technical data: rated payload 3 kg
+   (``robot.rated_payload`` in configs/robot/panda.yaml).
 """
 
 from __future__ import annotations
