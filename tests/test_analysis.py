@@ -113,7 +113,10 @@ def test_calibrate_brackets_the_target_mean():
 
 def test_per_hole_learning_gains_equal_separate_runs(setup):
     # one batch, the same hole at two beta_t (the stability grid's use), against
-    # one run at each gain set in the config: the same numbers bit for bit
+    # one run at each gain set in the config: the same numbers bit for bit, for
+    # they are one computation (per-simulation gains are each simulation's own
+    # values, and the batch does not enter a simulation's arithmetic: see
+    # test_simulation's test_batched_runs_are_bit_identical_to_each_hole_alone)
     import dataclasses
 
     from cmpx.execution import LearningGains

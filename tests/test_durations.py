@@ -57,7 +57,8 @@ def test_instances_are_holes_times_durations(durations):
 
 def test_a_batch_with_two_durations_is_each_duration_alone(durations):
     """Every per-step signal (logged at every step), the e_p and the learned TP,
-    bit for bit."""
+    bit for bit: one computation, for each duration runs as its own batch (of
+    one instance here), together or alone."""
     import dataclasses
 
     from cmpx.learner import learn_holes
@@ -257,7 +258,10 @@ def test_the_duration_section_is_what_the_script_writes(tmp_path):
     assert doc.read_text() == gen.DOC.read_text()
     for name in ("duration_loo.csv", "duration_expand.csv"):
         pd.testing.assert_frame_equal(pd.read_csv(out / name), pd.read_csv(RESULTS / name))
-    # the nominal duration's instances are the default task's (Fig. 5's learn) bit for bit
+    # the nominal duration's instances are the default task's (Fig. 5's learn) bit for
+    # bit: one computation (the scene is the default one, compiled at the default mass,
+    # hole_reference takes the default path at the nominal duration, and e_c's factor
+    # there is exactly 1), in another run
     mixed = pd.read_csv(RESULTS / "runs" / "dur_learn" / "epochs.csv")
     fig5 = pd.read_csv(RESULTS.parent / "fig5" / "runs" / "learn" / "epochs.csv")
     both = mixed[mixed["duration"] == 4.0].merge(fig5, on=["hole", "epoch"])

@@ -4,6 +4,13 @@ Two holes far apart (0, the near tip, and 12, the far tip), a 1 s movement, at
 most 4 epochs, one MuJoCo thread. With e_c = 8 the near hole meets e_c at its
 2nd epoch (e_p 11.4, then 7.7) and the far one not within the 4, so both ends
 of the stop rule (eq 21) are exercised.
+
+Runs are compared bit for bit only where they are one computation: a hole in
+a batch against the hole alone, or against a batch that shrank differently, is
+(each simulation's arithmetic is its own, see test_simulation's
+test_batched_runs_are_bit_identical_to_each_hole_alone), and so is a run whose
+stop rule (e_c, stop_at_e_c, max_epochs) differs, for e_c only decides when
+to stop.
 """
 
 import dataclasses
@@ -169,6 +176,7 @@ def test_the_robust_law_starts_each_epoch_from_the_filtered_tp(setup, unstopped)
     (filtered,) = learn_holes(with_learner(robust, e_c=1e-9, max_epochs=1), [0],
                               zeros(setup, 1), "zero")
     assert filtered.e_p == paper.e_p == unstopped.e_p[:1]
+    # the learner's own call on the same TP (a batch of one): one computation
     np.testing.assert_array_equal(filtered.weights, q_filter.apply(paper.weights[None])[0])
     assert np.abs(filtered.weights - paper.weights).max() > 1e-6  # the filter did something
 

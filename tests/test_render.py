@@ -91,7 +91,8 @@ def test_the_mp4_has_a_frame_per_tick_of_the_execution(run, gl, tmp_path, capsys
 
 def test_the_execution_simulated_again_is_the_logged_one(run):
     """With no log the execution is simulated again from the run's config: the same
-    joint positions and tip paths as its MCAP log holds, to the bit."""
+    joint positions and tip paths as its MCAP log holds, to the bit (one
+    computation: the same setup, the instance learned again from the same TP)."""
     source = open_run(run)
     instance = source.instance(6)
     for epoch in (1, 2):
@@ -186,7 +187,12 @@ def test_the_instance_asked_for_is_the_one_loaded(instances_run):
         assert traj.source == "mcap" and traj.t[-1] == pytest.approx(d, abs=1e-9)
     assert np.abs(loaded[2.5, 0.6].actual - loaded[0.5, 0.6].actual).max() > 1e-3
     assert np.abs(loaded[2.5, 0.8].actual - loaded[0.5, 0.8].actual).max() > 1e-3
-    # Simulated again, by the learner's own instance layout: the logged bits.
+    # Simulated again, by the learner's own instance layout: the logged bits. One
+    # computation, in a batch of one instead of two: the scene compiled at the first
+    # mass either way, the other mass set at run time either way (the compiled mass
+    # set to itself in the logged batch, set_const on unchanged inputs), and the
+    # batch does not enter a simulation's arithmetic (test_simulation's
+    # test_batched_runs_are_bit_identical_to_each_hole_alone).
     for m, d in ((2.5, 0.6), (0.5, 0.8)):
         again = resimulate(source, source.instance(0, m, d), 2)
         np.testing.assert_array_equal(again.t, loaded[m, d].t)

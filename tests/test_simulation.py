@@ -111,6 +111,17 @@ def test_null_space_torque_gives_no_task_acceleration(model):
 
 
 def test_batched_runs_are_bit_identical_to_each_hole_alone(model):
+    """One computation, run on another batch: bit for bit is a real claim.
+
+    MuJoCo steps each simulation of a batch on its own data, and the control
+    loop does nothing across simulations: loop.c works one simulation per
+    call; the numpy loop's operations over the batch axis are elementwise or
+    one BLAS/LAPACK call per simulation's matrix; e_p is accumulated in step
+    order (cmpx.execution.tracking_error). So neither the batch's size, its
+    other holes nor the thread count enters a simulation's arithmetic. (Also
+    checked on the numpy loop, on numpy's baseline SIMD, NPY_DISABLE_CPU_FEATURES,
+    and on OpenBLAS's generic kernel, OPENBLAS_CORETYPE=Prescott.)
+    """
     task = dataclasses.replace(CONF.task, t_approach=0.4, t_insert=0.3, t_hold=0.1)
     holes = HOLES[[0, 6, 12]]
     ref = hole_reference(task, holes, 0.001)[0]
