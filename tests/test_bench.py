@@ -112,10 +112,17 @@ def test_the_fast_loop_computes_what_the_plain_loop_computes():
     np.testing.assert_allclose(fast.e_p, e_p, rtol=1e-9)
     np.testing.assert_allclose(fast.log["tau_u"], taus, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(fast_tp.weights, plain_tp.weights, rtol=1e-7, atol=1e-9)
+    # eq 14 does not see the errors: the schedule run ahead and the per-step update
+    # are the same operations on the same P (test_the_torque_primitive_fast_path_...)
     np.testing.assert_array_equal(fast_tp.covariance, plain_tp.covariance)
 
 
 def test_the_torque_primitive_fast_path_is_bit_identical():
+    # Two code paths made one computation: predict_from, update_from and the gain
+    # schedule apply predict's and update's IEEE operations, element for element and
+    # in the same order (their docstrings' contract), on kernels evaluated by the
+    # same functions; so bit for bit is the claim, and a tolerance would hide a
+    # reordering. (Also checked on numpy's baseline SIMD and OpenBLAS's generic kernel.)
     rng = np.random.default_rng(5)
     s = np.exp(-2.0 * np.linspace(0, 1.2, 300))  # past s_eps into the hold
     a = TorquePrimitive(batch_size=4, s_eps=float(np.exp(-2.0)), max_covariance=1.0)

@@ -233,6 +233,7 @@ def test_an_estimate_of_the_tp_alone_is_the_tp_of_the_full_estimate():
         db.add(c, rng.standard_normal((3, 2)), rng.standard_normal((3, 4)))
     full = estimate_initial(db, [0.05, 0.05], "gpr", n_restarts_optimizer=0)
     tp = estimate_initial(db, [0.05, 0.05], "gpr", parts=("w_tau",), n_restarts_optimizer=0)
+    # one computation: each part is its own fit (estimate_initial's Notes)
     assert tp.w_q is None and tp.w_q_std is None
     np.testing.assert_array_equal(tp.w_tau, full.w_tau)
     np.testing.assert_array_equal(tp.w_tau_std, full.w_tau_std)

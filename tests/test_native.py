@@ -67,6 +67,9 @@ def _agree(out, rtol=1e-9):
     (a, tp_a), (b, tp_b) = out["numpy"], out["native"]
     np.testing.assert_allclose(b.e_p, a.e_p, rtol=rtol)
     np.testing.assert_allclose(b.max_error, a.max_error, rtol=rtol)
+    # exact though two computations: a count of steps at a torque limit, and in
+    # these runs no torque comes within 20 % of its limit (|tau_u| / limit at most
+    # 0.40 on the LWR, 0.79 on the Panda, measured), far beyond rounding's reach
     np.testing.assert_array_equal(b.saturated_steps, a.saturated_steps)
     for name in a.log:
         scale = max(1.0, float(np.abs(a.log[name]).max()))
@@ -137,6 +140,9 @@ def test_results_are_bit_identical_at_any_thread_count_and_batch(scene):
                      LearningGains(20.0, 20.0), engine="native")
         return ex, tp
 
+    # One computation: each simulation's callback reads shared inputs and writes
+    # its own slots (loop.c), so neither the threads nor the batch's other holes
+    # enter its arithmetic; bit for bit is the claim.
     (one, tp1), (two, tp2) = run(HOLES, 1), run(HOLES, 2)
     (alone, tp_alone) = run(HOLES[2:], 1)
     for name in one.log:
@@ -157,6 +163,7 @@ def test_a_non_finite_torque_fails_that_simulation_only(scene):
     clean = _tp(ref)
     ok = execute(SceneBatch(model, HOLES, nthread=1), ref, gains, clean,
                  LearningGains(20.0, 20.0), engine="native")
+    # the same loop; the thread count and a failed neighbour are no input of theirs
     assert np.array_equal(ex.e_p[[0, 2]], ok.e_p[[0, 2]])
     # MuJoCo's callback slot is given back
     assert native._mjcb_control().value is None

@@ -279,7 +279,7 @@ def test_loo_starts_each_hole_from_the_others_only(three, learned, monkeypatch):
         without = estimate_initial(db.without(row), setup.holes[k],
                                    protocols.generalizer(setup)).w_tau
         with_it = estimate_initial(db, setup.holes[k], protocols.generalizer(setup)).w_tau
-        assert np.array_equal(initial[i], without)
+        assert np.array_equal(initial[i], without)  # the same fit on the same entries
         assert np.linalg.norm(with_it - own) < 0.5 * np.linalg.norm(without - own)
     # the others' TPs are a better start than zero: the first errors drop
     first_loo = sum(r.e_p[0] for r in results)
