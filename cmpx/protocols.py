@@ -202,16 +202,18 @@ def add_entry(setup: Setup, db: Database, instance: int, weights: np.ndarray, ep
               protocol: str) -> None:
     """Add one instance's learned TP (N, M) [Nm] to ``db`` at its query (eq 22)."""
     db.add(setup.queries[instance], weights, setup.dmp_weights[instance],
-           hole=int(setup.hole_of[instance]), tool_mass=float(setup.tool_mass[instance]),
-           **_duration_meta(setup, instance), epochs=int(epochs), protocol=protocol)
+           **entry_meta(setup, instance), epochs=int(epochs), protocol=protocol)
 
 
-def _duration_meta(setup: Setup, instance: int) -> dict:
-    """An entry's duration [s], recorded when the task has set ``task.durations``
-    (a database of the defaults keeps the entries it always had)."""
-    if setup.conf.task.durations is None:
-        return {}
-    return {"duration": float(setup.duration[instance])}
+def entry_meta(setup: Setup, instance: int) -> dict:
+    """What every database entry records of its instance: the hole (its index into
+    ``task.holes``), the tool mass [kg] and, when the task has set
+    ``task.durations``, the duration [s] (a database of the defaults keeps the
+    entries it always had)."""
+    meta = {"hole": int(setup.hole_of[instance]), "tool_mass": float(setup.tool_mass[instance])}
+    if setup.conf.task.durations is not None:
+        meta["duration"] = float(setup.duration[instance])
+    return meta
 
 
 def query_scale(setup: Setup, db: Database) -> np.ndarray | None:

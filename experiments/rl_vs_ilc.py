@@ -82,6 +82,21 @@ def plan(runs: Path, holes: list[int], seeds: list[int], budget: int, population
     return steps
 
 
+def run_state(run_dir: Path, n: int) -> str:
+    """``"finished"``, ``"partial"`` (an interrupted run, to resume) or ``"none"``.
+
+    Both kinds of run write ``summary.csv`` as they go: a protocol run a row per
+    finished hole, ``cmpx rl`` a row per hole from its first generation on,
+    with ``finished`` False until that hole's search ends.
+    """
+    summary = run_dir / "summary.csv"
+    if not summary.exists():
+        return "none"
+    rows = pd.read_csv(summary)
+    done = len(rows) == n and ("finished" not in rows or bool(rows["finished"].all()))
+    return "finished" if done else "partial"
+
+
 def ilc_subset(learn_db: Path, holes_xy: np.ndarray, out: Path) -> None:
     """The entries of the ILC database at the selected holes, as a database file."""
     from cmpx.database import Database
@@ -387,9 +402,12 @@ def main(argv=None) -> int:
             if name == "loo_ilc":
                 ilc_subset(run_dir.parent / "ilc_a" / "database.npz", holes_xy,
                            run_dir.parent / "ilc_subset.npz")
-            if (run_dir / "summary.csv").exists():
+            n = len(conf.task.holes) if name == "ilc_a" else len(args.holes)
+            state = run_state(run_dir, n)
+            if state == "finished":
                 continue
-            cmpx([*cmd, f"hydra.run.dir={run_dir}"])
+            cmpx([*cmd, f"hydra.run.dir={run_dir}", *(["resume=true"] if state == "partial"
+                                                       else [])])
     per = executions_to_e_c(runs, args.seeds, args.holes, args.budget)
     tab = table(per, args.budget, conf.learner.max_epochs)
     per.to_csv(args.out / "instances.csv", index=False)

@@ -89,7 +89,7 @@ def test_the_header_records_the_robot_and_a_round_trip_keeps_it(lwr4_db):
     assert db.robot["name"] == "lwr4" and db.robot["n_joints"] == db.n_dofs == 7
     assert db.robot["config"] == {"module": "cmpx.sim.lwr4", "joint_damping": 0.5,
                                   "frictionloss": 0.5, "armature": 0.1, "gravcomp": True,
-                                  "timestep": 0.001}
+                                  "timestep": 0.001, "rated_payload": 7.0}
     with np.load(lwr4_db, allow_pickle=False) as z:
         header = json.loads(z["header"].tobytes().decode())
     # a new top-level key: older readers ignore it, so the version stays

@@ -202,12 +202,9 @@ def best_database(setup: Setup, results: list[SearchResult]) -> Database:
     """
     db = protocols.new_database(setup)
     for r in results:
-        # the protocols' rule for when an entry records its duration
-        duration = ({} if setup.conf.task.durations is None
-                    else {"duration": float(setup.duration[r.hole])})
         db.add(setup.queries[r.hole], r.best_weights, setup.dmp_weights[r.hole],
-               hole=int(setup.hole_of[r.hole]), tool_mass=float(setup.tool_mass[r.hole]),
-               **duration, rollouts=r.rollouts, rollouts_to_e_c=r.rollouts_to_e_c,
+               **protocols.entry_meta(setup, r.hole), rollouts=r.rollouts,
+               rollouts_to_e_c=r.rollouts_to_e_c,
                best_e_p=r.best_e_p, converged=r.converged, finished=r.finished,
                protocol=f"rl-{setup.conf.rl.method}")
     return db

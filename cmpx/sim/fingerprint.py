@@ -168,7 +168,7 @@ def robot_identity(robot: RobotConf) -> dict:
         (:data:`FINGERPRINT_VERSION`): compared on load; ``config``: the rest of
         the ``robot`` section (module, joint damping [Nm s/rad], friction loss
         [Nm] or null for the robot's own, armature [kg m^2], gravcomp, time step
-        [s]), recorded only.
+        [s], rated payload [kg]), recorded only.
     """
     config = dataclasses.asdict(robot)
     config.pop("name", None)
