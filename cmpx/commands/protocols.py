@@ -142,8 +142,9 @@ def check_settings(conf: CmpxConf, db: Database, say=None) -> None:
         theirs.append(f"e_c {e_c:g}" if number else f"e_c {e_c!r}")
         ours.append(f"e_c {conf.learner.e_c:g}")
     if theirs:
-        (warn if say is None else say)(f"database.path={conf.database.path}: learned with {', '.join(theirs)}, this "
-             f"run has {', '.join(ours)}; its TPs seed this run as they are")
+        (warn if say is None else say)(
+            f"database.path={conf.database.path}: learned with {', '.join(theirs)}, this "
+            f"run has {', '.join(ours)}; its TPs seed this run as they are")
 
 
 def warn(message: str) -> None:
