@@ -78,7 +78,10 @@ def test_a_rollout_does_not_depend_on_its_batch_and_keeps_its_tp(setup):
     w = np.random.default_rng(0).normal(0.0, 0.5, (3, 25, 7))
     together = run_rollouts(setup, [0, 6, 0], w, [1, 1, 2])
     alone = run_rollouts(setup, [6], w[1:2], [1])
-    assert together.e_p[1] == alone.e_p[0]  # bit for bit
+    # Bit for bit: one computation in two batches. MuJoCo steps each simulation on
+    # its own data, the loop's numpy work over the batch is elementwise (or one
+    # call per matrix), and e_p is summed in step order, whatever the batch size.
+    assert together.e_p[1] == alone.e_p[0]
     assert together.e_p[0] != together.e_p[2]  # another TP and another noise draw
     assert not together.failed.any() and np.isfinite(together.e_p).all()
 
