@@ -479,7 +479,7 @@ def check_inputs(command: str, conf) -> None:
         raise BadInput("rl.init=database: no database given (database.path=<a database.npz>)")
     if conf.database.path is not None and (
             command in ("loo", "expand") or (command == "rl" and conf.rl.init == "database")):
-        from cmpx.commands.protocols import load_database
+        from cmpx.seeding import load_database
 
         load_database(conf, quiet=True)  # its warnings: in the run's log, once
 

@@ -13,10 +13,10 @@ import pytest
 from cmpx import protocols
 from cmpx.commands import InputError
 from cmpx.commands import protocols as commands
-from cmpx.commands.protocols import load_database
 from cmpx.config import default_conf
 from cmpx.database import FORMAT_VERSION, Database, DatabaseError
 from cmpx.learner import Setup
+from cmpx.seeding import load_database
 from cmpx.sim.fingerprint import arm_model, model_fingerprint, robot_fingerprint, robot_identity
 from cmpx.sim.lwr4 import build_lwr4_spec
 

@@ -149,8 +149,8 @@ def test_tables_and_database_carry_each_duration(duration_run):
 def test_the_query_gains_duration_and_is_scaled_for_the_generalizers(durations):
     from cmpx import protocols
     from cmpx.commands import InputError
-    from cmpx.commands.protocols import run_query_names
     from cmpx.learner import task_query_names
+    from cmpx.seeding import run_query_names
 
     s = durations
 

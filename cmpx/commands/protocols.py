@@ -4,7 +4,6 @@ print its table."""
 from __future__ import annotations
 
 import logging
-import sys
 import time
 from pathlib import Path
 
@@ -13,175 +12,21 @@ import numpy as np
 from cmpx import protocols, stability
 from cmpx.commands import InputError
 from cmpx.config import CmpxConf
-from cmpx.database import Database, DatabaseError
-from cmpx.learner import HoleResult, Setup, task_query_names
+from cmpx.database import DatabaseError
+from cmpx.learner import HoleResult, Setup
 from cmpx.output.previous import Previous, no_run_to_resume
 from cmpx.output.recorder import RunRecorder
 
+# Moved to cmpx.seeding; the old names stay importable from here.
+from cmpx.seeding import (  # noqa: F401
+    check_robot,
+    check_settings,
+    load_database,
+    run_query_names,
+    warn,
+)
+
 log = logging.getLogger("cmpx")
-
-
-def load_database(conf: CmpxConf, n_dofs: int | None = None, *, quiet: bool = False) -> Database:
-    """The database at ``database.path``, checked against this run.
-
-    Its robot first (:func:`check_robot`: another arm's TPs are bad input), then
-    its TP shape (``learner.n_kernels`` kernels, one column per joint) and its
-    task parameters (:func:`run_query_names`); another controller or e_c is a
-    warning line only (:func:`check_settings`).
-
-    Parameters
-    ----------
-    conf : CmpxConf
-        The run's config (``database.path`` set).
-    n_dofs : int, optional
-        The TPs' columns M; default the robot's joints.
-    quiet : bool
-        No warning lines: the CLI's check before the run, which loads the
-        database again and says them then.
-
-    Returns
-    -------
-    Database
-
-    Raises
-    ------
-    InputError
-        One line: the file cannot be read, it was learned on another robot,
-        its TPs have another shape, or its queries do not cover the task's.
-    """
-    from cmpx.sim.fingerprint import robot_identity
-
-    try:
-        db = Database.load(conf.database.path, n_kernels=conf.learner.n_kernels)
-    except DatabaseError as exc:
-        raise InputError(f"database.path: {exc}") from None
-    robot = robot_identity(conf.robot)
-    # Before the shape: another arm with as many joints passes that check, and one
-    # with fewer is better told by its name than by a column count.
-    say = (lambda message: None) if quiet else warn
-    check_robot(conf, db, robot, say)
-    n_dofs = robot["n_joints"] if n_dofs is None else n_dofs
-    if db.n_dofs != n_dofs:
-        raise InputError(f"database.path: database {str(conf.database.path)!r}: its TPs have "
-                         f"{db.n_dofs} joint columns, this run's robot {robot['name']!r} has "
-                         f"{n_dofs} joints")
-    check_settings(conf, db, say)
-    run_query_names(conf, db)
-    return db
-
-
-def check_robot(conf: CmpxConf, db: Database, robot: dict, say=None) -> None:
-    """Whether ``db`` was learned on this run's robot.
-
-    The name, the number of joints and the model fingerprint
-    (:mod:`cmpx.sim.fingerprint`) are compared; the dynamics keys recorded
-    with them (damping, friction, armature, gravcomp, time step) are not. A
-    database that predates the record, or whose fingerprint is of another
-    recipe, is one warning line (:func:`warn`) and what could be compared is.
-
-    Parameters
-    ----------
-    conf : CmpxConf
-        The run's config (``database.path``, for the messages).
-    db : Database
-        As loaded.
-    robot : dict
-        This run's :func:`cmpx.sim.fingerprint.robot_identity`.
-    say : callable (str) -> None, optional
-        Where a warning line goes; default :func:`warn`.
-
-    Raises
-    ------
-    InputError
-        One line naming ``robot``: another robot, or the same name with
-        another number of joints or (same recipe) another model.
-    """
-    say = warn if say is None else say
-    path = conf.database.path
-    had = db.robot
-    if had is None:
-        say(f"database.path={path}: written before databases recorded their robot; "
-             "the robot could not be checked")
-        return
-    same_recipe = had.get("fingerprint_version") == robot["fingerprint_version"]
-    same_model = not same_recipe or had["fingerprint"] == robot["fingerprint"]
-    if had["name"] == robot["name"] and had["n_joints"] == robot["n_joints"] and same_model:
-        if not same_recipe:
-            say(f"database.path={path}: its robot fingerprint is of version "
-                 f"{had.get('fingerprint_version')!r}, this cmpx's of version "
-                 f"{robot['fingerprint_version']}; only the robot's name and joints "
-                 "were checked")
-        return
-    why = ("its kinematic or inertial model differs; learn the database again on this "
-           "model" if had["name"] == robot["name"] else
-           f"learn a database with robot={robot['name']}, or run with robot={had['name']}")
-    raise InputError(
-        f"robot: database.path={path} was learned on robot {had['name']!r} "
-        f"({had['n_joints']} joints, model {had['fingerprint'][:12]}), this run's robot is "
-        f"{robot['name']!r} ({robot['n_joints']} joints, model {robot['fingerprint'][:12]}); "
-        f"{why}")
-
-
-def check_settings(conf: CmpxConf, db: Database, say=None) -> None:
-    """One warning line when ``db`` was learned with another controller or e_c.
-
-    Not an error: seeding a run from a database learned at another threshold
-    or with other gains is an experiment (how much does the seed help there?).
-    The TPs are used as they are; the line says they were learned elsewhere.
-    Databases that do not record them (``metadata`` without ``controller`` or
-    ``e_c``) are not compared.
-    """
-    meta = db.metadata
-    theirs, ours = [], []
-    if "controller" in meta and meta["controller"] != conf.controller.name:
-        theirs.append(f"controller {meta['controller']!r}")
-        ours.append(f"controller {conf.controller.name!r}")
-    if "e_c" in meta and meta["e_c"] != conf.learner.e_c:
-        e_c = meta["e_c"]
-        number = isinstance(e_c, (int, float)) and not isinstance(e_c, bool)
-        theirs.append(f"e_c {e_c:g}" if number else f"e_c {e_c!r}")
-        ours.append(f"e_c {conf.learner.e_c:g}")
-    if theirs:
-        (warn if say is None else say)(
-            f"database.path={conf.database.path}: learned with {', '.join(theirs)}, this "
-            f"run has {', '.join(ours)}; its TPs seed this run as they are")
-
-
-def warn(message: str) -> None:
-    """One warning line for the user.
-
-    Through the ``cmpx`` logger once logging is configured (a run's console and
-    its log file); on stderr where nothing configured it (a notebook, a script),
-    so that the line shows there too.
-    """
-    if log.hasHandlers():
-        log.warning(message)
-    else:
-        print(f"cmpx: warning: {message}", file=sys.stderr)
-
-
-def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ...]:
-    """The run's database query: the task's (:func:`cmpx.learner.task_query_names`),
-    widened to the given database's when that has more components (a database
-    learned at several masses, asked about one).
-
-    Raises
-    ------
-    InputError
-        The database's query does not cover the task's, e.g. a database of
-        (x, y) learned at one mass asked about several.
-    """
-    task = task_query_names(conf)
-    if db is None or (len(db) == 0 and db.query_names is None):
-        return task
-    have = db.query_names
-    known = {"x", "y", "tool_mass", "duration"}
-    if have is None or not set(task) <= set(have) or not set(have) <= known:
-        shown = "unnamed" if have is None else f"({', '.join(have)})"
-        raise InputError(f"database.path: {conf.database.path}: its queries are {shown}, "
-                         f"the task's are ({', '.join(task)}); learn a database over the "
-                         "task's parameters")
-    return tuple(have)
 
 
 def learn(conf: CmpxConf, out_dir: Path) -> None:

@@ -37,7 +37,6 @@ import numpy as np
 
 from cmpx import protocols
 from cmpx.commands import InputError
-from cmpx.commands.protocols import load_database, run_query_names
 from cmpx.config import CmpxConf
 from cmpx.database import Database
 from cmpx.learner import Setup
@@ -45,6 +44,7 @@ from cmpx.output.atomic import atomic_write, fsync_dir
 from cmpx.output.signals import deferred_interrupts
 from cmpx.output.tables import AppendCsv, write_csv_atomic
 from cmpx.rl.search import Generation, ReplayError, SearchResult, search
+from cmpx.seeding import load_database, run_query_names
 
 log = logging.getLogger("cmpx")
 

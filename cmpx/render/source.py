@@ -249,7 +249,7 @@ def _whole_rows(table: Path, path: str | Path) -> list[str]:
     with open(table, newline="", encoding="utf-8") as f:
         lines = f.readlines()
     if lines and not lines[-1].endswith(("\n", "\r")):
-        from cmpx.commands.protocols import warn
+        from cmpx.seeding import warn
 
         warn(f"render.run={path}: {EPOCHS_FILE} ends in a half-written row, left out: "
              f"{lines[-1].strip()!r}")
@@ -407,8 +407,8 @@ def resimulate(run: Run, instance: Instance, epoch: int) -> Trajectory:
         The run's database is needed and cannot be read.
     """
     from cmpx import protocols
-    from cmpx.commands.protocols import load_database, run_query_names
     from cmpx.learner import Setup, learn_holes
+    from cmpx.seeding import load_database, run_query_names
 
     conf = dataclasses.replace(run.conf, learner=dataclasses.replace(
         run.conf.learner, max_epochs=epoch))
@@ -443,8 +443,8 @@ def _initial_from_database(run: Run, setup, k: int, given) -> tuple[np.ndarray, 
     ``order``); the instance started from the estimate of those before it.
     """
     from cmpx import protocols
-    from cmpx.commands.protocols import load_database
     from cmpx.database.generalize import estimate_initial
+    from cmpx.seeding import load_database
 
     conf = run.conf
     if run.protocol == "loo" and given is not None:
