@@ -97,6 +97,14 @@ bench: install
 calibrate: install
 	$(BIN)/python experiments/calibrate_e_c.py
 
+# The docs' generated tables (README's and docs/code-map.md's code map,
+# experiments/README.md's scripts, docs/configuration.md's experiment files)
+# rewritten from the docstrings; tests/test_docs_current.py fails when they are
+# stale. The standard library only, so no install first.
+.PHONY: docs
+docs:
+	$(PYTHON) tools/docs_tables.py --write
+
 lint: install
 	$(BIN)/ruff check cmpx tests experiments
 
