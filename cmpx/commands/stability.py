@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -72,6 +73,70 @@ def q_variants(conf: CmpxConf) -> dict[str, tuple[str, st.RegressionSettings | N
     }
 
 
+@dataclass
+class StabilityReport:
+    """What ``cmpx stability`` found: the identified models and eq 19 at the config's gains.
+
+    Attributes
+    ----------
+    conf : CmpxConf
+        The config checked.
+    plant : PlantIdentification
+        P, C and T = P/(1 + PC) identified on the simulated robot.
+    qs : dict
+        name -> (label, Fit or None, Q): every Q compared (:func:`q_variants`;
+        Fit None for the paper's eq 20).
+    own_fit : Fit
+        Q at the configuration's own learner settings (cached for the
+        learning commands).
+    channel : (str, float, str, float)
+        The names and values of the axis' two learning gains (alpha_t, beta_t
+        or alpha_r, beta_r).
+    law : str
+        The configured law's name.
+    filter_gain : callable or None
+        The Q-filter's gain over omega [rad/s], None for the paper's law.
+    w_plot : ndarray, shape (m,)
+        The frequencies of ``stability.csv`` [rad/s].
+    ratios : dict of str to ndarray, shape (m,)
+        |ratio of eq 18| per Q over ``w_plot``.
+    margins : dict of str to Margin
+        gamma of eq 19 per Q.
+    configured : Margin
+        gamma of the configured law (our Q, times the filter's gain).
+    ratio_configured : ndarray, shape (m,)
+        The configured law's |ratio| over ``w_plot``.
+    design : CutoffDesign
+        The Q-filter cutoff the design rule gives.
+    w_meas : ndarray, shape (k,)
+        The in-band frequencies of T's measured response (Welch) [rad/s].
+    measured : dict of str to ndarray, shape (k,)
+        |ratio| per Q with T measured (no model).
+    measured_configured : ndarray, shape (k,)
+        The configured law's |ratio| with T measured.
+    cached : list of Path or None
+        The cache files written (None where the cache was not writable).
+    """
+
+    conf: CmpxConf
+    plant: st.PlantIdentification
+    qs: dict
+    own_fit: st.Fit
+    channel: tuple[str, float, str, float]
+    law: str
+    filter_gain: object
+    w_plot: np.ndarray
+    ratios: dict
+    margins: dict
+    configured: st.Margin
+    ratio_configured: np.ndarray
+    design: object
+    w_meas: np.ndarray
+    measured: dict
+    measured_configured: np.ndarray
+    cached: list
+
+
 def run(conf: CmpxConf, out_dir: Path) -> None:
     """Identify P and Q, evaluate eq 19, write the outputs and cache P and Q.
 
@@ -82,27 +147,68 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
         The run directory.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
+    report = compute(conf)
+    write(report, out_dir)
+    wall = time.perf_counter() - start
+    print(format(report))
+    print(f"wall time {wall:.1f} s; outputs in {out_dir}")
+
+
+def compute(conf: CmpxConf) -> StabilityReport:
+    """Identify P and every Q, and evaluate eqs 18-19 with each (caching P and Q).
+
+    Parameters
+    ----------
+    conf : CmpxConf
+
+    Returns
+    -------
+    StabilityReport
+    """
     sc = conf.stability
     band = (sc.band_low, sc.band_high)
-    lc = conf.learner
     alpha, beta, (a_name, b_name) = st.channel_gains(conf)
     K = st.learning_gain(alpha, beta)
-    rotational = st.is_rotational(sc.axis)
-    unit = ("rad/Nm", "kg m^2", "Nm/rad") if rotational else ("m/N", "kg", "N/m")
-
     plant = st.identify_plant(conf)
     cached = [st.store_plant(plant)]
-    P, C, T = plant.plant, plant.controller, plant.closed_loop
-    print(f"P identified on the simulated robot {'about' if rotational else 'along'} "
-          f"{plant.axis} at the start pose ({plant.seconds:.1f} s): "
-          f"Lambda_{plant.axis}{plant.axis} = {plant.task_inertia:.4g} {unit[1]}, "
-          f"C = {C.num[1]:g} + {C.num[0]:.2f} s [{unit[2]}]")
-    print(f"  T = P/(1+PC) = {T.tf}   fit {T.fit_estimation:.1f} % (estimation), "
-          f"{T.fit_validation:.1f} % (held out)")
-    print(f"  P = {P}   poles {_roots(P.poles)}")
+    P, C = plant.plant, plant.controller
+    qs, own_fit = _regressions(conf, cached)
+    Q_own, F = own_fit.tf, st.filter_gain(conf)
+    w_plot = np.logspace(np.log10(band[0]), np.log10(max(10 * band[1], 500.0)), 1500)
+    # The same ratio with T measured without a model (Welch), at its frequencies in the band.
+    w_meas, T_meas = plant.measured_response()
+    in_band = (w_meas >= band[0]) & (w_meas <= band[1])
+    w_meas, T_meas = w_meas[in_band], T_meas[in_band]
+    return StabilityReport(
+        conf=conf, plant=plant, qs=qs, own_fit=own_fit, channel=(a_name, alpha, b_name, beta),
+        law=st.law_name(conf) or "the paper's law", filter_gain=F, w_plot=w_plot,
+        ratios={name: np.abs(st.convergence_ratio(w_plot, P, C, K, Q))
+                for name, (_, _, Q) in qs.items()},
+        margins={name: st.gamma(P, C, K, Q, band) for name, (_, _, Q) in qs.items()},
+        configured=st.gamma(P, C, K, Q_own, band, filter_gain=F),
+        ratio_configured=np.abs(st.configured_ratio(w_plot, P, C, K, Q_own, F)),
+        design=st.design_cutoff(P, C, K, Q_own, band, conf.learner.q_filter_order,
+                                conf.robot.timestep),
+        w_meas=w_meas,
+        measured={name: np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q))
+                  for name, (_, _, Q) in qs.items()},
+        measured_configured=np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q_own)
+                                   * (1.0 if F is None else F(w_meas))),
+        cached=cached)
 
+
+def _regressions(conf: CmpxConf, cached: list) -> tuple[dict, st.Fit]:
+    """Every Q of :func:`q_variants` identified (and cached, appended to ``cached``).
+
+    Returns
+    -------
+    qs : dict
+        name -> (label, Fit or None, Q).
+    own_fit : Fit
+        Q at the configuration's own settings.
+    """
+    bandwidth = conf.stability.bandwidth
     qs: dict[str, tuple[str, st.Fit | None, st.TransferFunction]] = {}
     own = st.RegressionSettings.from_conf(conf)
     own_fit = None  # Q at the configuration's own settings, for the cache
@@ -110,109 +216,163 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
         if settings is None:
             qs[name] = (label, None, st.PAPER_Q)
         else:
-            fit = st.identify_regression(settings, sc.bandwidth)
-            cached.append(st.store_regression(settings, sc.bandwidth, st.SIGNAL_SEED, fit))
+            fit = st.identify_regression(settings, bandwidth)
+            cached.append(st.store_regression(settings, bandwidth, st.SIGNAL_SEED, fit))
             qs[name] = (label, fit, fit.tf)
             own_fit = fit if settings == own else own_fit
     if own_fit is None:  # the configured learner is none of the variants compared
-        own_fit = st.identify_regression(own, sc.bandwidth)
-        cached.append(st.store_regression(own, sc.bandwidth, st.SIGNAL_SEED, own_fit))
-    Q_own, F = own_fit.tf, st.filter_gain(conf)
-    law = st.law_name(conf) or "the paper's law"
+        own_fit = st.identify_regression(own, bandwidth)
+        cached.append(st.store_regression(own, bandwidth, st.SIGNAL_SEED, own_fit))
+    return qs, own_fit
 
-    w_plot = np.logspace(np.log10(band[0]), np.log10(max(10 * band[1], 500.0)), 1500)
-    margins = {name: st.gamma(P, C, K, Q, band) for name, (_, _, Q) in qs.items()}
-    ratios = {name: np.abs(st.convergence_ratio(w_plot, P, C, K, Q))
-              for name, (_, _, Q) in qs.items()}
-    configured = st.gamma(P, C, K, Q_own, band, filter_gain=F)
-    ratio_configured = np.abs(st.configured_ratio(w_plot, P, C, K, Q_own, F))
-    design = st.design_cutoff(P, C, K, Q_own, band, lc.q_filter_order, conf.robot.timestep)
 
-    print(f"\nQ, the recursive regression (N = {lc.n_kernels}, lambda = {lc.forgetting:g}, "
-          f"movement {st.RegressionSettings.from_conf(conf).duration:g} s; ours driven by "
-          f"noise up to {sc.bandwidth:g} rad/s)")
-    print(f"  {'Q':<36} {'fit est/val %':>14} {'DC':>7}  coefficients")
+def format(report: StabilityReport) -> str:
+    """The text ``cmpx stability`` prints: the models, every Q, gamma with each.
+
+    Parameters
+    ----------
+    report : StabilityReport
+
+    Returns
+    -------
+    str
+        Lines joined by newlines, without the wall-time line.
+    """
+    return "\n".join([*_format_models(report), *_format_gammas(report)])
+
+
+def _format_models(report: StabilityReport) -> list[str]:
+    """The printed lines on P and on every Q."""
+    conf, plant, qs = report.conf, report.plant, report.qs
+    sc, lc = conf.stability, conf.learner
+    P, C, T = plant.plant, plant.controller, plant.closed_loop
+    rotational = st.is_rotational(sc.axis)
+    unit = ("rad/Nm", "kg m^2", "Nm/rad") if rotational else ("m/N", "kg", "N/m")
+    lines = [
+        f"P identified on the simulated robot {'about' if rotational else 'along'} "
+        f"{plant.axis} at the start pose ({plant.seconds:.1f} s): "
+        f"Lambda_{plant.axis}{plant.axis} = {plant.task_inertia:.4g} {unit[1]}, "
+        f"C = {C.num[1]:g} + {C.num[0]:.2f} s [{unit[2]}]",
+        f"  T = P/(1+PC) = {T.tf}   fit {T.fit_estimation:.1f} % (estimation), "
+        f"{T.fit_validation:.1f} % (held out)",
+        f"  P = {P}   poles {_roots(P.poles)}",
+        f"\nQ, the recursive regression (N = {lc.n_kernels}, lambda = {lc.forgetting:g}, "
+        f"movement {st.RegressionSettings.from_conf(conf).duration:g} s; ours driven by "
+        f"noise up to {sc.bandwidth:g} rad/s)",
+        f"  {'Q':<36} {'fit est/val %':>14} {'DC':>7}  coefficients"]
     for label, fit, Q in qs.values():
         fits = (f"{PAPER_Q_FIT:.1f} (paper)" if fit is None
                 else f"{fit.fit_estimation:.1f} / {fit.fit_validation:.1f}")
-        print(f"  {label:<36} {fits:>14} {Q.dc_gain:7.2f}  {Q}")
+        lines.append(f"  {label:<36} {fits:>14} {Q.dc_gain:7.2f}  {Q}")
     w_show = np.array([0.5, 1.0, 3.0, 10.0, 30.0])
-    print("  |Q| [dB] at " + ", ".join(f"{w:g}" for w in w_show) + " rad/s:")
+    lines.append("  |Q| [dB] at " + ", ".join(f"{w:g}" for w in w_show) + " rad/s:")
     for label, _, Q in qs.values():
         mags = 20 * np.log10(np.abs(Q.freqresp(w_show)))
-        print(f"    {label:<34} " + "  ".join(f"{m:6.1f}" for m in mags))
+        lines.append(f"    {label:<34} " + "  ".join(f"{m:6.1f}" for m in mags))
+    return lines
 
-    # The same ratio with T measured without a model (Welch), at its frequencies in the band.
-    w_meas, T_meas = plant.measured_response()
-    in_band = (w_meas >= band[0]) & (w_meas <= band[1])
-    w_meas, T_meas = w_meas[in_band], T_meas[in_band]
-    measured = {name: np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q))
-                for name, (_, _, Q) in qs.items()}
 
-    print(f"\ngamma of eq 19 over {band[0]:g}-{band[1]:g} rad/s for {a_name} = {alpha:g}, "
-          f"{b_name} = {beta:g} (K = {alpha:g} + {beta:g} s); last column: the "
-          "same with T measured (Welch), no model:")
-    for name, (label, _, _) in qs.items():
-        m = margins[name]
+def _format_gammas(report: StabilityReport) -> list[str]:
+    """The printed lines on gamma of eq 19, the configured law, the design and the cache."""
+    sc = report.conf.stability
+    band = (sc.band_low, sc.band_high)
+    a_name, alpha, b_name, beta = report.channel
+    w_meas, measured = report.w_meas, report.measured
+    lines = [f"\ngamma of eq 19 over {band[0]:g}-{band[1]:g} rad/s for {a_name} = {alpha:g}, "
+             f"{b_name} = {beta:g} (K = {alpha:g} + {beta:g} s); last column: the "
+             "same with T measured (Welch), no model:"]
+    for name, (label, _, _) in report.qs.items():
+        m = report.margins[name]
         verdict = "met" if m.converges else "NOT met"
         loop = "" if m.epoch_loop_stable else ", loop within an epoch UNSTABLE"
         k = int(np.argmax(measured[name]))
-        print(f"  {label:<36} gamma = {m.gamma:.3f} at {m.omega_peak:5.1f} rad/s: "
-              f"criterion {verdict}{loop}   [measured T: {measured[name][k]:.3f} at "
-              f"{w_meas[k]:.1f} rad/s]")
-
-    measured_configured = np.abs(st.ratio_from_closed_loop(T_meas, w_meas, K, Q_own)
-                                 * (1.0 if F is None else F(w_meas)))
+        lines.append(f"  {label:<36} gamma = {m.gamma:.3f} at {m.omega_peak:5.1f} rad/s: "
+                     f"criterion {verdict}{loop}   [measured T: {measured[name][k]:.3f} at "
+                     f"{w_meas[k]:.1f} rad/s]")
+    configured, design, mc = report.configured, report.design, report.measured_configured
     verdict = "met" if configured.converges else "NOT met"
-    print(f"\nthe configured law ({law}), our Q at the configured settings: gamma = "
-          f"{configured.gamma:.3f} at {configured.omega_peak:.1f} rad/s: criterion {verdict}"
-          f"   [measured T: {measured_configured.max():.3f} at "
-          f"{w_meas[np.argmax(measured_configured)]:.1f} rad/s]")
-    print(f"Q-filter design (cmpx.stability.design, order {design.order}, target "
-          f"{design.target:g}): cutoff {design.cutoff:.4g} rad/s, binding at "
-          f"{design.omega_binding:.3g} rad/s where eq 18's ratio is {design.ratio_at_binding:.3f}")
+    lines += [
+        f"\nthe configured law ({report.law}), our Q at the configured settings: gamma = "
+        f"{configured.gamma:.3f} at {configured.omega_peak:.1f} rad/s: criterion {verdict}"
+        f"   [measured T: {mc.max():.3f} at {w_meas[np.argmax(mc)]:.1f} rad/s]",
+        f"Q-filter design (cmpx.stability.design, order {design.order}, target "
+        f"{design.target:g}): cutoff {design.cutoff:.4g} rad/s, binding at "
+        f"{design.omega_binding:.3g} rad/s where eq 18's ratio is {design.ratio_at_binding:.3f}"]
+    if all(path is not None for path in report.cached):
+        lines.append(f"\nP and Q cached in {report.cached[0].parent} (plant "
+                     f"{report.plant.fingerprint}): `cmpx learn`, `loo` and `expand` with "
+                     "these settings read the check there")
+    return lines
 
+
+def write(report: StabilityReport, out_dir: Path) -> None:
+    """``stability.csv``, ``fig1.png``, ``q_bode.*``, ``plant.png`` and
+    ``identification.json`` into ``out_dir`` (made if missing).
+
+    Parameters
+    ----------
+    report : StabilityReport
+    out_dir : pathlib.Path
+        The run directory.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    r = report
+    band = (r.conf.stability.band_low, r.conf.stability.band_high)
     atomic_write(out_dir / "stability.csv", pd.DataFrame(
-        {"omega": w_plot, **{f"ratio_{n}": r for n, r in ratios.items()},
-         "ratio_configured": ratio_configured}).to_csv(index=False, float_format="%.6g"))
-    _fig1(out_dir / "fig1.png", w_plot, ratios, margins, qs, band, (a_name, alpha, b_name, beta),
-          (w_meas, measured), None if F is None else (ratio_configured, configured, law))
-    _q_bode(out_dir, qs)
-    _plant_figure(out_dir / "plant.png", plant)
+        {"omega": r.w_plot, **{f"ratio_{n}": v for n, v in r.ratios.items()},
+         "ratio_configured": r.ratio_configured}).to_csv(index=False, float_format="%.6g"))
+    _fig1(out_dir / "fig1.png", r.w_plot, r.ratios, r.margins, r.qs, band, r.channel,
+          (r.w_meas, r.measured),
+          None if r.filter_gain is None else (r.ratio_configured, r.configured, r.law))
+    _q_bode(out_dir, r.qs)
+    _plant_figure(out_dir / "plant.png", r.plant)
+    atomic_write(out_dir / "identification.json", json.dumps(record(r), indent=2))
 
-    record = {
-        "band": list(band), "alpha_t": lc.alpha_t, "beta_t": lc.beta_t,
+
+def record(report: StabilityReport) -> dict:
+    """``identification.json``: every coefficient, fit and gamma, and the cache's keys.
+
+    Parameters
+    ----------
+    report : StabilityReport
+
+    Returns
+    -------
+    dict
+        JSON-ready.
+    """
+    r, lc, sc = report, report.conf.learner, report.conf.stability
+    plant, w_meas = r.plant, r.w_meas
+    a_name, alpha, b_name, beta = r.channel
+    own = st.RegressionSettings.from_conf(r.conf)
+    return {
+        "band": [sc.band_low, sc.band_high], "alpha_t": lc.alpha_t, "beta_t": lc.beta_t,
         "alpha_r": lc.alpha_r, "beta_r": lc.beta_r, "axis": sc.axis,
         "channel_gains": {a_name: alpha, b_name: beta},
         "plant": plant.to_dict(),
         "q": {name: {"label": label, **(fit.to_dict() if fit is not None else {
             **Q.to_dict(), "fit_estimation": PAPER_Q_FIT, "dc_gain": Q.dc_gain})}
-            for name, (label, fit, Q) in qs.items()},
+            for name, (label, fit, Q) in r.qs.items()},
         "gamma": {name: {"gamma": m.gamma, "omega_peak": m.omega_peak,
                          "epoch_loop_stable": m.epoch_loop_stable,
-                         "gamma_measured_T": float(measured[name].max()),
-                         "omega_peak_measured_T": float(w_meas[np.argmax(measured[name])])}
-                  for name, m in margins.items()},
+                         "gamma_measured_T": float(r.measured[name].max()),
+                         "omega_peak_measured_T": float(w_meas[np.argmax(r.measured[name])])}
+                  for name, m in r.margins.items()},
         "gamma_configured": {
-            "gamma": configured.gamma, "omega_peak": configured.omega_peak,
-            "epoch_loop_stable": configured.epoch_loop_stable, "law": law,
+            "gamma": r.configured.gamma, "omega_peak": r.configured.omega_peak,
+            "epoch_loop_stable": r.configured.epoch_loop_stable, "law": r.law,
             "q_filter_cutoff": lc.q_filter_cutoff, "q_filter_order": lc.q_filter_order,
-            "gamma_measured_T": float(measured_configured.max()),
-            "omega_peak_measured_T": float(w_meas[np.argmax(measured_configured)])},
-        "q_filter_design": {"cutoff": design.cutoff, "omega_binding": design.omega_binding,
-                            "ratio_at_binding": design.ratio_at_binding,
-                            "target": design.target, "order": design.order, "dt": design.dt},
-        "cache": {"plant": {plant.fingerprint: {"closed_loop": T.tf.to_dict(),
-                                                "controller": C.to_dict()}},
-                  "regression": ({st.regression_key(own, sc.bandwidth): own_fit.tf.to_dict()}
-                                 if own_fit is not None else {})},
+            "gamma_measured_T": float(r.measured_configured.max()),
+            "omega_peak_measured_T": float(w_meas[np.argmax(r.measured_configured)])},
+        "q_filter_design": {"cutoff": r.design.cutoff, "omega_binding": r.design.omega_binding,
+                            "ratio_at_binding": r.design.ratio_at_binding,
+                            "target": r.design.target, "order": r.design.order,
+                            "dt": r.design.dt},
+        "cache": {"plant": {plant.fingerprint: {"closed_loop": plant.closed_loop.tf.to_dict(),
+                                                "controller": plant.controller.to_dict()}},
+                  "regression": {st.regression_key(own, sc.bandwidth): r.own_fit.tf.to_dict()}},
     }
-    atomic_write(out_dir / "identification.json", json.dumps(record, indent=2))
-    wall = time.perf_counter() - start
-    if all(path is not None for path in cached):
-        print(f"\nP and Q cached in {cached[0].parent} (plant {plant.fingerprint}): "
-              "`cmpx learn`, `loo` and `expand` with these settings read the check there")
-    print(f"wall time {wall:.1f} s; outputs in {out_dir}")
 
 
 def _save(fig, path: Path, dpi: int) -> None:
@@ -243,7 +403,7 @@ def _fig1(path, w, ratios, margins, qs, band, lc, measured, configured=None) -> 
     margins : dict of str to Margin
         gamma of eq 19 per Q.
     qs : dict
-        name -> (label, Fit or None, Q), as in :func:`run`.
+        name -> (label, Fit or None, Q), as in :class:`StabilityReport`.
     band : (float, float)
         The band Omega [rad/s], shaded.
     lc : (str, float, str, float)
@@ -297,7 +457,7 @@ def _q_bode(out_dir: Path, qs) -> None:
     out_dir : pathlib.Path
         The run directory.
     qs : dict
-        name -> (label, Fit or None, Q), as in :func:`run`.
+        name -> (label, Fit or None, Q), as in :class:`StabilityReport`.
     """
     w = np.logspace(-1, 3, 600)
     cols = {"omega": w}
