@@ -34,6 +34,7 @@ from __future__ import annotations
 import copy
 import csv
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -53,6 +54,81 @@ from cmpx.tasks.peg_in_hole import Reference
 COLUMNS = ("case", "nsim", "nthread", "sim_steps_per_s")
 
 
+@dataclass
+class SizeTiming:
+    """The fastest of the repeats at one batch size [s for ``steps`` steps].
+
+    Attributes
+    ----------
+    nsim : int
+        Simulations in the batch.
+    nthread : int
+        MuJoCo threads the batch ran on.
+    step, rollout, loop : float
+        Bare stepping by :meth:`mujoco.batch.Batch.step`, by one
+        :meth:`mujoco.batch.Batch.rollout`, and the learning loop [s].
+    """
+
+    nsim: int
+    nthread: int
+    step: float
+    rollout: float
+    loop: float
+
+    @property
+    def bare(self) -> float:
+        """The faster of MuJoCo's two ways [s]."""
+        return min(self.step, self.rollout)
+
+
+@dataclass
+class BenchReport:
+    """What ``cmpx bench`` measured.
+
+    Attributes
+    ----------
+    conf : CmpxConf
+        The config (``bench``, ``nthread``).
+    holes : int
+        The selected holes.
+    steps, full_steps : int
+        Steps per measurement, and of a whole epoch.
+    engine : str
+        The loop engine timed, ``native`` or ``numpy``.
+    sizes : list of SizeTiming
+        One per ``bench.sizes``.
+    numpy_loop : float or None
+        With the native engine: the numpy loop at ``sizes[0]`` [s], for
+        reference (not in the CSV).
+    naive : float
+        The per-simulation Python loop at ``sizes[0]`` [s for ``naive_steps``].
+    naive_steps : int
+    """
+
+    conf: CmpxConf
+    holes: int
+    steps: int
+    full_steps: int
+    engine: str
+    sizes: list[SizeTiming]
+    numpy_loop: float | None
+    naive: float
+    naive_steps: int
+
+    @property
+    def rows(self) -> list[dict]:
+        """The rows of ``bench.csv`` (keys COLUMNS; rates in sim-steps/s)."""
+        rows = []
+        for t in self.sizes:
+            for case, seconds in (("bare", t.bare), ("loop", t.loop)):
+                rows.append({"case": case, "nsim": t.nsim, "nthread": t.nthread,
+                             "sim_steps_per_s": t.nsim * self.steps / seconds})
+        size0 = self.sizes[0].nsim
+        rows.append({"case": "naive", "nsim": size0, "nthread": 1,
+                     "sim_steps_per_s": size0 * self.naive_steps / self.naive})
+        return rows
+
+
 def run(conf: CmpxConf, out_dir: Path) -> None:
     """Run ``cmpx bench``: time bare stepping, the learning loop and the naive loop.
 
@@ -64,6 +140,23 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
         the loop engine.
     out_dir : Path
         The run directory, which gets ``bench.csv``.
+    """
+    report = compute(conf)
+    print(format(report))
+    path = write(report, out_dir)
+    print(f"wrote {path}")
+
+
+def compute(conf: CmpxConf) -> BenchReport:
+    """Time bare stepping and the learning loop at each batch size, and the naive loop.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+
+    Returns
+    -------
+    BenchReport
 
     Notes
     -----
@@ -75,12 +168,7 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     selected = list(conf.task.only) if conf.task.only is not None else list(range(len(setup.holes)))
     full_steps = setup.reference.n_steps
     steps = full_steps if bc.steps is None else min(bc.steps, full_steps)
-    dt = setup.conf.robot.timestep
     engine = "native" if conf.engine != "numpy" and native.load() is not None else "numpy"
-    print(f"cmpx bench: {len(selected)} holes, {steps} steps of {dt * 1e3:g} ms per measurement "
-          f"(an epoch is {full_steps}), best of {bc.repeats}, nthread={conf.nthread}"
-          f"{' (all cores)' if conf.nthread == 0 else ''}, loop engine {engine}", flush=True)
-
     # The torques the loop applies, recorded once for the distinct holes (a
     # simulation's trajectory does not depend on its batch-mates).
     distinct = _first_steps(setup.reference.take(selected), steps)
@@ -88,84 +176,125 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     recorded = execute(sim, distinct, setup.gains, setup.torque_primitive(len(selected)),
                        setup.learning, log_stride=1).log["tau_u"]  # (H, steps, n)
     del sim
-
-    rows: list[dict] = []
-    per_step: dict[int, float] = {}
-    print(f"  {'case':<6} {'nsim':>5} {'sim-steps/s':>12} {'us/batch-step':>14} {'loop/bare':>10}")
-    for size in bc.sizes:
-        which = np.resize(np.arange(len(selected)), size)
-        ref = _first_steps(setup.reference.take([selected[k] for k in which]), steps)
-        sim = SceneBatch(setup.model, setup.holes[[selected[k] for k in which]],
-                         nthread=setup.nthread)
-        nthread = sim.batch.nthread
-        tau = np.ascontiguousarray(np.swapaxes(recorded[which], 0, 1))  # (steps, size, n)
-        stepped, rolled, loop = [], [], []
-        for _ in range(bc.repeats):
-            stepped.append(_time_bare(sim, tau))
-            rolled.append(_time_rollout(sim, tau))
-            loop.append(_time_loop(sim, ref, setup, engine))
-        best_bare, best_loop = min(min(stepped), min(rolled)), min(loop)
-        print(f"  {'':<6} {'':>5} bare by Batch.step {size * steps / min(stepped):.0f}, "
-              f"by Batch.rollout {size * steps / min(rolled):.0f} sim-steps/s")
-        per_step[size] = best_loop / steps
-        for case, seconds in (("bare", best_bare), ("loop", best_loop)):
-            rows.append({"case": case, "nsim": size, "nthread": nthread,
-                         "sim_steps_per_s": size * steps / seconds})
-        print(f"  {'bare':<6} {size:>5} {size * steps / best_bare:>12.0f} "
-              f"{best_bare / steps * 1e6:>14.1f}")
-        print(f"  {'loop':<6} {size:>5} {size * steps / best_loop:>12.0f} "
-              f"{best_loop / steps * 1e6:>14.1f} {best_bare / best_loop:>10.3f}", flush=True)
-        del sim
-
-    size0 = bc.sizes[0]
-    which = np.resize(np.arange(len(selected)), size0)
-    bare0 = next(r["sim_steps_per_s"] for r in rows if r["case"] == "bare" and r["nsim"] == size0)
-    loop0 = next(r["sim_steps_per_s"] for r in rows if r["case"] == "loop" and r["nsim"] == size0)
-    overhead = (size0 / loop0 - size0 / bare0) * 1e6
-    print(f"  at nsim={size0}: the physics {size0 / bare0 * 1e6:.1f} us per batch step, the "
-          f"controller, TP, errors and logging on top of it {overhead:.1f} us")
+    sizes = [_time_size(setup, selected, recorded, size, steps, bc.repeats, engine)
+             for size in bc.sizes]
+    which = [selected[k] for k in np.resize(np.arange(len(selected)), bc.sizes[0])]
+    numpy_loop = None
     if engine == "native":  # the reference implementation, for comparison
-        sim = SceneBatch(setup.model, setup.holes[[selected[k] for k in which]],
-                         nthread=setup.nthread)
-        ref = _first_steps(setup.reference.take([selected[k] for k in which]), steps)
-        plain = min(_time_loop(sim, ref, setup, "numpy") for _ in range(bc.repeats))
-        rate = size0 * steps / plain
-        print(f"  {'numpy':<6} {size0:>5} {rate:>12.0f} {plain / steps * 1e6:>14.1f} "
-              f"{rate / bare0:>10.3f}   (engine=numpy, for reference; not in the CSV)")
+        sim = SceneBatch(setup.model, setup.holes[which], nthread=setup.nthread)
+        ref = _first_steps(setup.reference.take(which), steps)
+        numpy_loop = min(_time_loop(sim, ref, setup, "numpy") for _ in range(bc.repeats))
         del sim
     naive_steps = min(bc.naive_steps, steps)
-    naive = _time_naive(setup, [selected[k] for k in which], naive_steps)
-    naive_rate = size0 * naive_steps / naive
-    rows.append({"case": "naive", "nsim": size0, "nthread": 1, "sim_steps_per_s": naive_rate})
-    print(f"  {'naive':<6} {size0:>5} {naive_rate:>12.0f} {naive / naive_steps * 1e6:>14.1f}"
-          f"   ({naive_steps} steps, one simulation at a time)")
+    return BenchReport(conf=conf, holes=len(selected), steps=steps, full_steps=full_steps,
+                       engine=engine, sizes=sizes, numpy_loop=numpy_loop,
+                       naive=_time_naive(setup, which, naive_steps), naive_steps=naive_steps)
 
-    rate = {(r["case"], r["nsim"]): r["sim_steps_per_s"] for r in rows}
-    print(f"ratios at nsim={size0}: loop/bare {rate['loop', size0] / rate['bare', size0]:.3f}, "
-          f"loop/naive {rate['loop', size0] / naive_rate:.2f}")
-    if len(bc.sizes) > 1:
-        scaling = ", ".join(f"{n}: {rate['loop', n]:.0f}" for n in bc.sizes)
-        print(f"loop sim-steps/s by batch size: {scaling}")
-    # One epoch of every selected hole: the loop at that batch size (or the
-    # nearest measured one, per simulation-step), for the task's whole epoch.
-    holes = len(selected)
+
+def _time_size(setup: Setup, selected: list[int], recorded: np.ndarray, size: int, steps: int,
+               repeats: int, engine: str) -> SizeTiming:
+    """Bare stepping, one rollout and the loop at one batch size, each the fastest of
+    ``repeats`` (interleaved, so a busy spell of the machine hits all three)."""
+    which = np.resize(np.arange(len(selected)), size)
+    ref = _first_steps(setup.reference.take([selected[k] for k in which]), steps)
+    sim = SceneBatch(setup.model, setup.holes[[selected[k] for k in which]],
+                     nthread=setup.nthread)
+    tau = np.ascontiguousarray(np.swapaxes(recorded[which], 0, 1))  # (steps, size, n)
+    stepped, rolled, loop = [], [], []
+    for _ in range(repeats):
+        stepped.append(_time_bare(sim, tau))
+        rolled.append(_time_rollout(sim, tau))
+        loop.append(_time_loop(sim, ref, setup, engine))
+    return SizeTiming(size, sim.batch.nthread, min(stepped), min(rolled), min(loop))
+
+
+def format(report: BenchReport) -> str:
+    """The table ``cmpx bench`` prints: sim-steps/s per case and size, the ratios, one epoch.
+
+    Parameters
+    ----------
+    report : BenchReport
+
+    Returns
+    -------
+    str
+        Lines joined by newlines.
+    """
+    r, conf, steps = report, report.conf, report.steps
+    dt = conf.robot.timestep
+    lines = [f"cmpx bench: {r.holes} holes, {steps} steps of {dt * 1e3:g} ms per measurement "
+             f"(an epoch is {r.full_steps}), best of {conf.bench.repeats}, "
+             f"nthread={conf.nthread}{' (all cores)' if conf.nthread == 0 else ''}, loop "
+             f"engine {r.engine}",
+             f"  {'case':<6} {'nsim':>5} {'sim-steps/s':>12} {'us/batch-step':>14} "
+             f"{'loop/bare':>10}"]
+    for t in r.sizes:
+        size = t.nsim
+        lines += [f"  {'':<6} {'':>5} bare by Batch.step {size * steps / t.step:.0f}, "
+                  f"by Batch.rollout {size * steps / t.rollout:.0f} sim-steps/s",
+                  f"  {'bare':<6} {size:>5} {size * steps / t.bare:>12.0f} "
+                  f"{t.bare / steps * 1e6:>14.1f}",
+                  f"  {'loop':<6} {size:>5} {size * steps / t.loop:>12.0f} "
+                  f"{t.loop / steps * 1e6:>14.1f} {t.bare / t.loop:>10.3f}"]
+    first = r.sizes[0]
+    size0 = first.nsim
+    bare0, loop0 = size0 * steps / first.bare, size0 * steps / first.loop
+    overhead = (size0 / loop0 - size0 / bare0) * 1e6
+    lines.append(f"  at nsim={size0}: the physics {size0 / bare0 * 1e6:.1f} us per batch step, "
+                 f"the controller, TP, errors and logging on top of it {overhead:.1f} us")
+    if r.numpy_loop is not None:
+        rate = size0 * steps / r.numpy_loop
+        lines.append(f"  {'numpy':<6} {size0:>5} {rate:>12.0f} "
+                     f"{r.numpy_loop / steps * 1e6:>14.1f} {rate / bare0:>10.3f}   "
+                     "(engine=numpy, for reference; not in the CSV)")
+    naive_rate = size0 * r.naive_steps / r.naive
+    lines += [f"  {'naive':<6} {size0:>5} {naive_rate:>12.0f} "
+              f"{r.naive / r.naive_steps * 1e6:>14.1f}   ({r.naive_steps} steps, one "
+              "simulation at a time)",
+              f"ratios at nsim={size0}: loop/bare {loop0 / bare0:.3f}, "
+              f"loop/naive {loop0 / naive_rate:.2f}"]
+    if len(r.sizes) > 1:
+        lines.append("loop sim-steps/s by batch size: "
+                     + ", ".join(f"{t.nsim}: {t.nsim * steps / t.loop:.0f}" for t in r.sizes))
+    return "\n".join([*lines, _format_epoch(r)])
+
+
+def _format_epoch(r: BenchReport) -> str:
+    """One epoch of every selected hole: the loop at that batch size (or the nearest
+    measured one, per simulation-step), for the task's whole epoch."""
+    per_step = {t.nsim: t.loop / r.steps for t in r.sizes}
+    holes, full_steps = r.holes, r.full_steps
     if holes in per_step:
         epoch = per_step[holes] * full_steps
     else:
         nearest = min(per_step, key=lambda n: abs(n - holes))
         epoch = per_step[nearest] / nearest * holes * full_steps
-    simulated = (full_steps - 1) * dt
-    print(f"one epoch of all {holes} holes ({full_steps} steps, {simulated:g} s simulated): "
-          f"{epoch:.2f} s wall, real-time factor {simulated / epoch:.2f} per simulation "
-          f"({holes * simulated / epoch:.1f} simulated s per wall s for the batch)")
+    simulated = (full_steps - 1) * r.conf.robot.timestep
+    return (f"one epoch of all {holes} holes ({full_steps} steps, {simulated:g} s simulated): "
+            f"{epoch:.2f} s wall, real-time factor {simulated / epoch:.2f} per simulation "
+            f"({holes * simulated / epoch:.1f} simulated s per wall s for the batch)")
 
+
+def write(report: BenchReport, out_dir: Path) -> Path:
+    """``bench.csv`` into ``out_dir``; its path.
+
+    Parameters
+    ----------
+    report : BenchReport
+    out_dir : Path
+        The run directory.
+
+    Returns
+    -------
+    Path
+    """
     path = Path(out_dir) / "bench.csv"
     with atomic_open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
-        for r in rows:
+        for r in report.rows:
             writer.writerow({**r, "sim_steps_per_s": f"{r['sim_steps_per_s']:.1f}"})
-    print(f"wrote {path}")
+    return path
 
 
 def _first_steps(ref: Reference, steps: int) -> Reference:
