@@ -93,6 +93,42 @@ class Run:
         return self.free.reason[0] or self.hit.reason[0]
 
 
+@dataclass
+class CollideReport:
+    """What ``cmpx collide`` measured.
+
+    Attributes
+    ----------
+    conf : CmpxConf
+        The config of the run (``learner.max_epochs`` set to ``collide.max_epochs``).
+    obstacle : Obstacle
+        The obstacle placed on the path.
+    learned : HoleResult
+        The learning of the CMP's torque primitive.
+    runs : list of Run
+        Every controller executed, the CMP first.
+    stiff : Run
+        The stiff gain compared with the CMP (nearest in free-motion error).
+    rows : list of dict
+        The rows of ``collide.csv`` (keys ``COLUMNS``), the compared pair first.
+    t : ndarray, shape (T,)
+        Times of the reference [s].
+    """
+
+    conf: CmpxConf
+    obstacle: collision.Obstacle
+    learned: HoleResult
+    runs: list[Run]
+    stiff: Run
+    rows: list[dict]
+    t: np.ndarray
+
+    @property
+    def failed(self) -> list[Run]:
+        """The controllers whose execution diverged."""
+        return [r for r in self.runs if r.failed]
+
+
 def run(conf: CmpxConf, out_dir: Path) -> None:
     """Run ``cmpx collide``: learn the TP, execute every controller, write the CSV and figure.
 
@@ -114,6 +150,37 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
         rows marked).
     """
     start = time.perf_counter()
+    report = compute(conf)
+    figure = write(report, out_dir)
+    wall = time.perf_counter() - start
+    print(format(report))
+    print(f"figure: {figure}  (docs/collide.md shows the committed copy, results/collide.png)")
+    print(f"wall time {wall:.1f} s; outputs in {out_dir}")
+    failed = report.failed
+    if failed:
+        raise RuntimeError(f"{len(failed)} simulation(s) diverged ({failed[0].name} "
+                           f"kp_pos={failed[0].gains.kp_pos:g}): {failed[0].reason}; "
+                           "their rows are marked failed in collide.csv")
+
+
+def compute(conf: CmpxConf) -> CollideReport:
+    """Learn the TP without the obstacle, then execute every controller without and with it.
+
+    Parameters
+    ----------
+    conf : CmpxConf
+
+    Returns
+    -------
+    CollideReport
+
+    Raises
+    ------
+    InputError
+        If ``collide.hole`` is out of range or the obstacle cannot be placed.
+    RuntimeError
+        If learning diverges or the obstacle's sensors missed steps.
+    """
     cc = conf.collide
     if cc.hole >= len(conf.task.holes):
         raise InputError(f"collide.hole: index {cc.hole} out of range for "
@@ -121,33 +188,43 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     conf = dataclasses.replace(conf, learner=dataclasses.replace(conf.learner,
                                                                  max_epochs=cc.max_epochs))
     setup = Setup.from_conf(conf)
-    hole_xy = setup.holes[cc.hole]
     try:
         obstacle = collision.place_obstacle(
-            conf.task, hole_xy, cc.at, cc.thickness, cc.width, cc.above_path,
+            conf.task, setup.holes[cc.hole], cc.at, cc.thickness, cc.width, cc.above_path,
             solref=cc.solref, solimp=cc.solimp, friction=cc.friction)
     except ValueError as exc:
         raise InputError(f"collide: {exc}") from None
     obstacle_model = collision.compile_with_obstacle(conf.robot, conf.task, obstacle)
-
     learned = learn_holes(setup, [cc.hole], np.zeros((1, conf.learner.n_kernels,
                                                       setup.model.nu)), "zero")[0]
     if learned.failed:
         raise RuntimeError(f"learning hole {cc.hole} diverged: {learned.reason}")
-
     runs = [Run(CMP, "compliant CMP", setup.gains, learned.weights)]
     ratio = conf.controller.kp_rot / conf.controller.kp_pos
     for kp in cc.stiff_kp_pos:
         gains = dataclasses.replace(setup.gains, kp_pos=float(kp), kp_rot=float(kp) * ratio)
         runs.append(Run(CANDIDATE, "stiff", gains, None))
     runs.append(Run(BARE, "compliant", setup.gains, None))
+    _execute(setup, runs, obstacle_model)
+    cmp_error = runs[0].free.mean_error[0]
+    candidates = [r for r in runs if r.role == CANDIDATE]
+    chosen = min(candidates, key=lambda r: abs(r.free.mean_error[0] - cmp_error))
+    chosen.role = STIFF
+    rows = [_row(r, learned, conf.robot.timestep, cc.impact_window) for r in runs]
+    rows.sort(key=lambda row: (CMP, STIFF, CANDIDATE, BARE).index(row["role"]))
+    return CollideReport(conf, obstacle, learned, runs, chosen, rows, setup.reference.t)
 
-    ref = setup.reference.take([cc.hole])
-    holes = setup.holes[[cc.hole]]
+
+def _execute(setup: Setup, runs: list[Run], obstacle_model) -> None:
+    """Each controller of ``runs`` without and with the obstacle (fills free, hit, forces)."""
+    conf = setup.conf
+    hole = conf.collide.hole
+    ref = setup.reference.take([hole])
+    holes = setup.holes[[hole]]
     # The robot the TP was learned on (this seed's friction), with sensor noise
     # of an execution after learning: the same draw for every controller.
     friction = setup.friction[None, :]
-    noise = setup.sensor_noise([cc.hole], epoch=0)
+    noise = setup.sensor_noise([hole], epoch=0)
     for r in runs:  # the TP is executed as learned: learning=None
         r.free = execute(SceneBatch(setup.model, holes, nthread=conf.nthread,
                                     frictionloss=friction),
@@ -163,26 +240,41 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
             raise RuntimeError(f"the obstacle's sensors recorded {r.forces.normal.shape[1]} "
                                f"steps of {ref.n_steps}: execute() bypassed SceneBatch.step")
 
-    cmp_error = runs[0].free.mean_error[0]
-    candidates = [r for r in runs if r.role == CANDIDATE]
-    chosen = min(candidates, key=lambda r: abs(r.free.mean_error[0] - cmp_error))
-    chosen.role = STIFF
 
-    dt = conf.robot.timestep
-    rows = [_row(r, learned, dt, cc.impact_window) for r in runs]
-    rows.sort(key=lambda row: (CMP, STIFF, CANDIDATE, BARE).index(row["role"]))
-    _write_csv(out_dir / "collide.csv", rows)
+def write(report: CollideReport, out_dir: Path) -> Path:
+    """``collide.csv`` and ``collide.png`` into ``out_dir``; the figure's path.
+
+    Parameters
+    ----------
+    report : CollideReport
+    out_dir : Path
+        The run directory.
+
+    Returns
+    -------
+    Path
+        ``collide.png``.
+    """
+    out_dir = Path(out_dir)
+    _write_csv(out_dir / "collide.csv", report.rows)
     figure = out_dir / "collide.png"
-    plot(figure, runs[0], chosen, setup.reference.t, dt, obstacle, conf)
-    wall = time.perf_counter() - start
-    print(format_table(rows, conf, obstacle, learned))
-    print(f"figure: {figure}  (docs/collide.md shows the committed copy, results/collide.png)")
-    print(f"wall time {wall:.1f} s; outputs in {out_dir}")
-    failed = [r for r in runs if r.failed]
-    if failed:
-        raise RuntimeError(f"{len(failed)} simulation(s) diverged ({failed[0].name} "
-                           f"kp_pos={failed[0].gains.kp_pos:g}): {failed[0].reason}; "
-                           "their rows are marked failed in collide.csv")
+    plot(figure, report.runs[0], report.stiff, report.t, report.conf.robot.timestep,
+         report.obstacle, report.conf)
+    return figure
+
+
+def format(report: CollideReport) -> str:
+    """The table ``cmpx collide`` prints (:func:`format_table` of the report).
+
+    Parameters
+    ----------
+    report : CollideReport
+
+    Returns
+    -------
+    str
+    """
+    return format_table(report.rows, report.conf, report.obstacle, report.learned)
 
 
 def _torque_primitive(setup: Setup, weights: np.ndarray | None) -> TorquePrimitive | None:
