@@ -106,7 +106,7 @@ docs:
 	$(PYTHON) tools/docs_tables.py --write
 
 lint: install
-	$(BIN)/ruff check cmpx tests experiments
+	$(BIN)/ruff check cmpx tests experiments tools
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
