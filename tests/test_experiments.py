@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 from conftest import load_experiment
 
+from cmpx.analysis import robust
 from cmpx.analysis.compose import compose_conf
 from cmpx.convergence import epochs_to_threshold
 
@@ -196,9 +197,6 @@ def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, c
     assert "seed: 8" not in out
     assert "seed: must be >= 0" in err and "not run: b failed" in err
     assert set(timings) == {"a", "b", "d"}
-
-
-robust = load_experiment("robust")
 
 
 def test_robust_held_checks_read_epochs_and_scatter_from_the_csv(tmp_path):

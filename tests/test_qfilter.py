@@ -199,10 +199,10 @@ def test_a_reduced_long_run_stays_below_e_c_once_converged():
         assert curve[-1] <= 1.1 * curve.min() + 1.0  # no growth at the end
 
 
-def test_the_committed_robust_readme_and_checks_are_what_the_script_writes():
-    from conftest import load_experiment
+def test_the_committed_robust_readme_and_checks_are_what_the_library_writes():
+    from cmpx.analysis import robust
+    from cmpx.analysis.robust_readme import readme
 
-    robust = load_experiment("robust")
     out = ROOT / "results" / "robust"
     for law in robust.LAWS:
         long = pd.read_csv(out / f"long_run_{law}.csv")
@@ -210,4 +210,5 @@ def test_the_committed_robust_readme_and_checks_are_what_the_script_writes():
         pd.testing.assert_frame_equal(
             robust.checks(long, law).reset_index(drop=True),
             committed[committed.law == law].reset_index(drop=True), rtol=1e-5)
-    assert (out / "README.md").read_text() == robust.readme(out)
+    paper = ROOT / "results" / "stability" / "cmpx_stability" / "identification.json"
+    assert (out / "README.md").read_text() == readme(out, paper)
