@@ -937,5 +937,6 @@ def _check_steps(task: TaskConf, timestep: float) -> None:
 
 
 def register() -> None:
-    """Register the schema the primary configs name first in their defaults."""
+    """Register the schema the primary configs name first, and ``${cmpx_root:...}``."""
     ConfigStore.instance().store(name="cmpx_schema", node=CmpxConf)
+    importlib.import_module("cmpx.seeding").register_resolver()  # the seeding options' paths

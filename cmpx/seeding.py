@@ -1,6 +1,14 @@
 """The database a run starts from: database.path or a seeding option, resolved, loaded
 and checked against the run.
 
+A seeding option is a file of the ``database`` config group
+(``configs/database/<option>.yaml``, or one of the user's own in ``--config-dir``)
+that names a database file and its generalizer. The packaged ones name committed
+databases of this repository as ``${cmpx_root:results/...}``, which the resolver
+registered here (:func:`register_resolver`) turns into an absolute path in the
+checkout, so that they work from any current directory; a ``database.path=``
+given on the command line stays relative to the current directory.
+
 :func:`load_database` reads ``database.path`` and checks it against the run's robot
 (:func:`check_robot`), TP shape, task parameters (:func:`run_query_names`) and settings
 (:func:`check_settings`); ``cmpx loo``, ``cmpx expand``, ``cmpx rl rl.init=database``
@@ -11,13 +19,88 @@ from __future__ import annotations
 
 import logging
 import sys
+from importlib import resources
+from pathlib import Path
 
 from cmpx.commands import InputError
-from cmpx.config import CmpxConf
+from cmpx.config import CONFIG_MODULE, CmpxConf
 from cmpx.database import Database, DatabaseError
-from cmpx.learner import task_query_names
 
 log = logging.getLogger("cmpx")
+
+#: The checkout a seeding option's file is resolved against: the folder holding
+#: the ``cmpx`` package (the repository in the source tree or an editable
+#: install; for a wheel, its site-packages, which holds no ``results/``).
+CHECKOUT = Path(__file__).resolve().parent.parent
+
+#: The OmegaConf resolver of a path in the checkout: ``${cmpx_root:results/x.npz}``.
+RESOLVER = "cmpx_root"
+
+
+def in_checkout(relative: str) -> str:
+    """The resolver ``${cmpx_root:<relative>}``: ``relative`` in :data:`CHECKOUT`.
+
+    Parameters
+    ----------
+    relative : str
+        A path relative to the checkout, e.g. ``results/fig5/runs/learn/database.npz``.
+
+    Returns
+    -------
+    str
+        Its absolute path (whether or not the file exists: a missing seed is
+        bad input only for a command that reads it, :func:`load_database`).
+    """
+    return str(CHECKOUT / relative)
+
+
+def register_resolver() -> None:
+    """Register :func:`in_checkout` as ``cmpx_root`` with OmegaConf, once.
+
+    Called by :func:`cmpx.config.register`, so that every composition (the
+    CLI, :func:`cmpx.config.default_conf`, a run's recorded config read again)
+    resolves the seeding options' paths.
+    """
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver(RESOLVER):
+        OmegaConf.register_new_resolver(RESOLVER, in_checkout)
+
+
+def seeding_options() -> dict[str, str | None]:
+    """The packaged options of the ``database`` group and the file each names.
+
+    Returns
+    -------
+    dict of str to (str or None)
+        Option name to its ``path``, resolved (None: no file, the empty seed
+        and its old name ``default``), in name order.
+    """
+    from omegaconf import OmegaConf
+
+    register_resolver()
+    folder = resources.files(CONFIG_MODULE).joinpath("database")
+    files = sorted((f for f in folder.iterdir() if f.name.endswith(".yaml")),
+                   key=lambda f: f.name)
+    return {f.name[:-len(".yaml")]: OmegaConf.select(OmegaConf.create(f.read_text()), "path")
+            for f in files}
+
+
+def missing_seed(path: str) -> str | None:
+    """The one-line reason when ``path`` is a packaged seeding option's file and
+    is not there (e.g. a cmpx installed from its wheel, without ``results/``);
+    None otherwise (a path of the user's own is told by :func:`load_database`)."""
+    if Path(path).exists():
+        return None
+    named = [name for name, file in seeding_options().items()
+             if file is not None and Path(file) == Path(path)]
+    if not named:
+        return None
+    return (f"database={named[0]}: its database {path} is missing: a seeding option's "
+            f"file is resolved against the folder holding the cmpx package ({CHECKOUT}), "
+            "the repository's checkout, and a cmpx installed from its wheel has no results/ "
+            "there; run from a clone of the repository, or give database.path=<a "
+            "database.npz>")
 
 
 def load_database(conf: CmpxConf, n_dofs: int | None = None, *, quiet: bool = False) -> Database:
@@ -45,11 +128,15 @@ def load_database(conf: CmpxConf, n_dofs: int | None = None, *, quiet: bool = Fa
     Raises
     ------
     InputError
-        One line: the file cannot be read, it was learned on another robot,
-        its TPs have another shape, or its queries do not cover the task's.
+        One line: a seeding option's file is missing (:func:`missing_seed`),
+        the file cannot be read, it was learned on another robot, its TPs have
+        another shape, or its queries do not cover the task's.
     """
     from cmpx.sim.fingerprint import robot_identity
 
+    missing = missing_seed(str(conf.database.path))
+    if missing is not None:
+        raise InputError(missing)
     try:
         db = Database.load(conf.database.path, n_kernels=conf.learner.n_kernels)
     except DatabaseError as exc:
@@ -170,6 +257,8 @@ def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ..
         The database's query does not cover the task's, e.g. a database of
         (x, y) learned at one mass asked about several.
     """
+    from cmpx.learner import task_query_names  # MuJoCo: only once a run is set up
+
     task = task_query_names(conf)
     if db is None or (len(db) == 0 and db.query_names is None):
         return task

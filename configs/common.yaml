@@ -8,7 +8,7 @@ defaults:
   - robot: lwr4
   - controller: compliant
   - learner: default
-  - database: default
+  - database: empty
   - task: peg_in_hole
   - rl: default
   - experiment: null

@@ -1,5 +1,4 @@
-# The database H (eq 22) and the generalizer F (eq 23) giving a new task's initial TP.
-path: null             # a database file written by an earlier run; null: start empty
-generalizer: gpr       # gpr (eq 23) | lwr (locally weighted regression, ref [1]) | mean (baseline)
-lwr_bandwidth: 0.05    # m, Gaussian width of the locally weighted regression (the holes' spacing)
-gpr_restarts: 3        # restarts of the GP hyper-parameter optimiser
+# The old name of `empty` (database=default keeps working): no database, start empty.
+defaults:
+  - empty
+  - _self_
