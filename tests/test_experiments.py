@@ -151,24 +151,25 @@ def test_calibrate_rejects_a_run_that_stopped(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_stability_grid_learns_each_gain_as_the_learner_does(tmp_path, capsys):
-    grid = load_experiment("stability_grid")
-    assert grid.main(["--variants", "capped", "--alphas", "20", "--betas", "20", "5",
-                      "--holes", "0", "--epochs", "2", "--out", str(tmp_path),
-                      "--overrides", *QUICK]) == 0
-    epochs = pd.read_csv(tmp_path / "grid_epochs.csv")
+def test_stability_grid_learns_each_gain_as_the_learner_does(tmp_path):
+    from cmpx.analysis.figures_grid import plot_grid
+    from cmpx.analysis.grid import VARIANTS, learn_grid
+
+    overrides = {"capped": ["nthread=1", *VARIANTS["capped"], *QUICK]}
+    confs = {v: compose_conf(o) for v, o in overrides.items()}
+    summary, holes, epochs = learn_grid(overrides, confs, [(20.0, 20.0), (20.0, 5.0)], [0], 2)
     assert epochs[["beta_t", "epoch"]].values.tolist() == [[20, 1], [5, 1], [20, 2], [5, 2]]
-    summary = pd.read_csv(tmp_path / "grid.csv")
     assert summary["beta_t"].tolist() == [20, 5] and (summary["holes"] == 1).all()
-    assert len(pd.read_csv(tmp_path / "grid_holes.csv")) == 2
+    assert len(holes) == 2
     # at the config's gains (alpha_t = beta_t = 20) the grid's curve is the learner's
     from cmpx.analysis.curves import learn_curves
 
     conf = compose_conf([*QUICK, "learner.stop_at_e_c=false", "learner.max_epochs=2"])
     curves, _ = learn_curves(conf)
     at_default = epochs[epochs["beta_t"] == 20]["e_p"].to_numpy()
-    np.testing.assert_allclose(at_default, curves["e_p"].to_numpy(), rtol=1e-5)  # %.6g
-    assert grid.main(["--plot-only", "--out", str(tmp_path)]) == 0
+    # one computation: a simulation's arithmetic is its own, its gains an array or not
+    np.testing.assert_array_equal(at_default, curves["e_p"].to_numpy())
+    plot_grid(summary, tmp_path / "grid.png")
     assert (tmp_path / "grid.png").stat().st_size > 0
 
 

@@ -1,6 +1,7 @@
-"""experiments/stability_grid.py --from-csv: results/stability/README.md is made
-from the grid's CSVs and cmpx_stability/identification.json, every number
-computed from them (no simulation)."""
+"""cmpx.analysis.grid_readme: results/stability/README.md (what
+experiments/stability_grid.py --from-csv writes) is made from the grid's CSVs and
+cmpx_stability/identification.json, every number computed from them (no
+simulation); bad inputs are named."""
 
 import json
 import re
@@ -10,13 +11,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT, load_experiment
+from conftest import ROOT
 from scipy import stats
 
 from cmpx.analysis.compose import compose_conf
+from cmpx.analysis.figures_grid import plot_grid
 from cmpx.analysis.grid import threshold_scores
+from cmpx.analysis.grid_inputs import IDENTIFICATION, InputError, read_csvs, read_identification
+from cmpx.analysis.grid_readme import readme
+from cmpx.analysis.grid_text import VARIANT_LABELS
 
-grid = load_experiment("stability_grid")
 RESULTS = ROOT / "results" / "stability"
 CSVS = ("grid.csv", "grid_holes.csv", "grid_epochs.csv")
 SHORT = {"converging": "conv", "growing": "grow", "diverged": "div"}
@@ -52,17 +56,24 @@ def _best_threshold(s: pd.DataFrame) -> tuple[float, float]:
     return -t, hit
 
 
+def _readme(out: Path) -> str:
+    """README.md of ``out``, as ``stability_grid.py --from-csv --out <out>`` writes it."""
+    return readme(*read_csvs(out), read_identification(out / IDENTIFICATION),
+                  compose_conf(["nthread=1"]), out,
+                  f"python experiments/stability_grid.py --out {out}")
+
+
 def test_committed_readme_is_the_one_the_script_writes():
-    summary, holes, curves = grid.read_csvs(RESULTS)
-    ident = grid.read_identification(RESULTS / grid.IDENTIFICATION)
+    summary, holes, curves = read_csvs(RESULTS)
+    ident = read_identification(RESULTS / IDENTIFICATION)
     assert ident is not None
-    text = grid.readme(summary, holes, curves, ident, compose_conf(["nthread=1"]),
-                       Path("results/stability"), "python experiments/stability_grid.py")
+    text = readme(summary, holes, curves, ident, compose_conf(["nthread=1"]),
+                  Path("results/stability"), "python experiments/stability_grid.py")
     assert (RESULTS / "README.md").read_text() == text
 
 
 @pytest.mark.slow
-def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path, capsys):
+def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path):
     out = _copy(tmp_path)
     summary = pd.read_csv(out / "grid.csv")
     # numbers the committed grid does not hold, so they can only come from this file
@@ -71,10 +82,10 @@ def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path, capsys):
     summary.loc[(summary["variant"] == "uncapped") & (summary["alpha_t"] == 80)
                 & (summary["beta_t"] == 40), "gamma"] = 123.4
     summary.to_csv(out / "grid.csv", index=False)
-    assert grid.main(["--from-csv", "--out", str(out)]) == 0
-    text = (out / "README.md").read_text()
+    text = _readme(out)
+    plot_grid(read_csvs(out)[0], out / "grid.png")
     assert (out / "grid.png").stat().st_size > 0
-    for variant, title in grid.VARIANT_LABELS.items():
+    for variant, title in VARIANT_LABELS.items():
         s = summary[summary["variant"] == variant]
         cells = _table(text, title)
         assert len(cells) == len(s) == 30
@@ -98,19 +109,17 @@ def test_from_csv_writes_the_numbers_of_the_csvs(tmp_path, capsys):
     assert "## The identified models" not in text
     for word in ("stability.CACHE", "cmpx/stability.py"):  # names of removed code
         assert word not in text
-    assert "wrote" in capsys.readouterr().out
 
 
 @pytest.mark.slow
 def test_from_csv_takes_the_models_from_identification_json(tmp_path):
     out = _copy(tmp_path, identification=True)
-    path = out / grid.IDENTIFICATION
+    path = out / IDENTIFICATION
     ident = json.loads(path.read_text())
     ident["gamma"]["paper_eq20"]["gamma"] = 0.93
     ident["plant"]["closed_loop"]["fit_estimation"] = 77.7
     path.write_text(json.dumps(ident))
-    assert grid.main(["--from-csv", "--out", str(out)]) == 0
-    text = (out / "README.md").read_text()
+    text = _readme(out)
     assert "| paper, eq 20 | 0.93 | 15.4 rad/s |" in text
     assert "fit 77.7 % (estimation), 88.9 % (held out)" in text
     assert "γ < 1 with eq 20; ≥ 1 with our capped Q." in text
@@ -124,18 +133,17 @@ def test_from_csv_takes_the_models_from_identification_json(tmp_path):
 
 
 @pytest.mark.parametrize("spoil", ["missing_csv", "bad_json"])
-def test_from_csv_bad_input_exits_2_writing_nothing(tmp_path, capsys, spoil):
+def test_a_bad_input_is_named(tmp_path, spoil):
     out = _copy(tmp_path, identification=True)
     if spoil == "missing_csv":
         (out / "grid_holes.csv").unlink()
-        named = out / "grid_holes.csv"
+        named, read = out / "grid_holes.csv", read_csvs
     else:
-        (out / grid.IDENTIFICATION).write_text('{"plant": {}}')
-        named = out / grid.IDENTIFICATION
-    assert grid.main(["--from-csv", "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("stability_grid.py: error:") and str(named) in err
-    assert not (out / "README.md").exists() and not (out / "grid.png").exists()
+        (out / IDENTIFICATION).write_text('{"plant": {}}')
+        named, read = out / IDENTIFICATION, read_identification
+    with pytest.raises(InputError) as bad:
+        read(named if read is read_identification else out)
+    assert str(named) in str(bad.value) and "\n" not in str(bad.value)
 
 
 def test_threshold_scores_best_rule_when_nothing_converges():

@@ -301,3 +301,35 @@ def threshold_scores(summary: pd.DataFrame) -> list[dict]:
                     "gamma_other": (float(s.loc[~conv, "gamma"].min()),
                                     float(s.loc[~conv, "gamma"].max()))})
     return out
+
+
+def learn_grid(overrides: dict[str, list[str]], confs: dict[str, CmpxConf],
+               grid: Sequence[tuple[float, float]], holes: Sequence[int],
+               epochs: int) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """The learner and gamma at every grid point, for each variant of the regression.
+
+    Parameters
+    ----------
+    overrides : dict of str to list of str
+        variant -> its Hydra overrides of ``cmpx learn``.
+    confs : dict of str to CmpxConf
+        variant -> those overrides composed.
+    grid : sequence of (alpha_t, beta_t)
+    holes : sequence of int
+    epochs : int
+
+    Returns
+    -------
+    summary, holes, curves : DataFrame
+        ``grid.csv``, ``grid_holes.csv`` and ``grid_epochs.csv``
+        (:func:`summarize`, :func:`simulate`), the variants one after the other.
+    """
+    margins = margins_for(confs, grid)
+    parts, all_curves = [], []
+    for variant in confs:
+        frames, freq = simulate(overrides[variant], grid, holes, epochs, variant)
+        all_curves.append(frames)
+        parts.append(summarize(frames, freq, margins))
+    return (pd.concat([p[0] for p in parts], ignore_index=True),
+            pd.concat([p[1] for p in parts], ignore_index=True),
+            pd.concat(all_curves, ignore_index=True))
