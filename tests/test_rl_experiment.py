@@ -1,15 +1,13 @@
-"""experiments/rl_vs_ilc.py: the table of executions to e_c from run directories."""
+"""cmpx.analysis.rl_vs_ilc (experiments/rl_vs_ilc.py's tables): executions to e_c
+from run directories, and which runs an interrupted experiment resumes."""
 
 import math
 
 import pandas as pd
 import pytest
-from conftest import load_experiment
 
-
-@pytest.fixture(scope="module")
-def script():
-    return load_experiment("rl_vs_ilc")
+from cmpx.analysis.rl_vs_ilc import executions_to_e_c, run_state, table
+from cmpx.analysis.rl_vs_ilc_readme import readme
 
 
 def _summary(path, rows):
@@ -17,7 +15,7 @@ def _summary(path, rows):
     pd.DataFrame(rows).to_csv(path / "summary.csv", index=False)
 
 
-def test_medians_ratios_and_a_never_met_e_c(script, tmp_path):
+def test_medians_ratios_and_a_never_met_e_c(tmp_path):
     runs = tmp_path / "runs"
     d = runs / "seed0"
     ilc = [{"protocol": p, "hole": h, "epochs": e, "converged": True}
@@ -34,8 +32,8 @@ def test_medians_ratios_and_a_never_met_e_c(script, tmp_path):
     _summary(d / "cmaes_zero", rl([401, 513, 721]))
     _summary(d / "pibb_zero", rl([600, None, None]))  # two never met e_c
     _summary(d / "cmaes_database", rl([1, 1, 8]))
-    per = script.executions_to_e_c(runs, [0], [0, 6, 12], 800)
-    tab = script.table(per, 800, 20).set_index("condition")
+    per = executions_to_e_c(runs, [0], [0, 6, 12], 800)
+    tab = table(per, 800, 20).set_index("condition")
     assert tab.loc["ILC (a) from zero", "median_executions_to_e_c"] == 5
     assert tab.loc["ILC (b) from the database", "median_executions_to_e_c"] == 1
     cma = tab.loc["CMA-ES from zero"]
@@ -44,7 +42,19 @@ def test_medians_ratios_and_a_never_met_e_c(script, tmp_path):
     assert tab.loc["CMA-ES from the database", "ratio_to_ilc"] == 1
     pibb = tab.loc["PI^BB from zero"]
     assert pibb["met_e_c"] == 1 and math.isinf(pibb["median_executions_to_e_c"])
-    text = script.readme(tab.reset_index(), pd.DataFrame(), pd.DataFrame(),
-                         type("A", (), {"holes": [0, 6, 12], "seeds": [0], "budget": 800,
-                                        "population": 16})(), 23.59)
+    text = readme(tab.reset_index(), pd.DataFrame(), pd.DataFrame(),
+                  type("A", (), {"holes": [0, 6, 12], "seeds": [0], "budget": 800,
+                                 "population": 16})(), 23.59)
     assert "| PI^BB from zero | 1/3 | > 785 |" in text and "> 157 |" in text
+
+
+def test_an_interrupted_run_is_resumed_not_taken_as_final(tmp_path):
+    run = tmp_path / "run"
+    assert run_state(run, 3) == "none"
+    _summary(run, [{"hole": h, "epochs": 1} for h in (0, 6)])  # a protocol run, one hole short
+    assert run_state(run, 3) == "partial" and run_state(run, 2) == "finished"
+    rl = tmp_path / "rl"
+    _summary(rl, [{"hole": h, "finished": h != 12} for h in (0, 6, 12)])  # cmpx rl, hole 12 on
+    assert run_state(rl, 3) == "partial"
+    pd.DataFrame({"hole": [0, 6, 12], "finished": True}).to_csv(rl / "summary.csv", index=False)
+    assert run_state(rl, 3) == "finished"
