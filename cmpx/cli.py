@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 from cmpx.blas import one_blas_thread
 from cmpx.commands import COMMANDS, InputError
+from cmpx.errors import one_line as _one_line
 from cmpx.provenance import library_versions
 
 CONFIG_MODULE = "cmpx.configs"
@@ -482,39 +483,6 @@ def check_inputs(command: str, conf) -> None:
         from cmpx.seeding import load_database
 
         load_database(conf, quiet=True)  # its warnings: in the run's log, once
-
-
-def _one_line(exc: BaseException) -> str:
-    """Fold Hydra's and OmegaConf's multi-line messages into one line.
-
-    Parameters
-    ----------
-    exc : BaseException
-        The error raised while composing or validating.
-
-    Returns
-    -------
-    str
-        The innermost cause's message (the one that names the key), led by
-        the full key when the message does not name it.
-    """
-    inner = exc
-    while inner.__cause__ is not None:
-        inner = inner.__cause__
-    text = str(inner)
-    key = getattr(inner, "full_key", None)
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    # OmegaConf appends "full_key: ...", "object_type=..." lines; the key goes first.
-    noise = ("full_key:", "object_type=", "reference_type=")
-    lines = [ln for ln in lines if not ln.startswith(noise)]
-    message = " ".join(lines) or type(inner).__name__
-    # Hydra lists a group's options one per line and then its whole search path.
-    message = message.split(" Config search path:")[0]
-    if message.startswith("In '"):
-        message = message.split(": ", 1)[-1]
-    if key and key not in message:
-        message = f"{key}: {message}"
-    return message
 
 
 def _task(command: str, conf=None):

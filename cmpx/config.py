@@ -36,6 +36,8 @@ import numpy as np
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from cmpx.errors import ConfigError  # re-exported: cmpx.config.ConfigError
+
 #: The Python package that holds the Hydra configs (``configs/`` in the source
 #: tree, shipped as ``cmpx.configs`` in the wheel).
 CONFIG_MODULE = "cmpx.configs"
@@ -73,22 +75,6 @@ RL_INITS = ("zero", "database")
 #: tool masses 640 MB; 13 holes at 1000 Hz 1.43 GB; ``task.durations=[1e4]``,
 #: 10^7 steps, would need ~79 GB for 13 holes.
 MAX_EXECUTION_STEPS = 30_001
-
-
-class ConfigError(ValueError):
-    """A config value that is well-typed but out of range.
-
-    Parameters
-    ----------
-    key : str
-        The full key, e.g. ``task.dmp.alpha_s``; the message starts with it.
-    message : str
-        What is wrong with the value.
-    """
-
-    def __init__(self, key: str, message: str):
-        self.key = key
-        super().__init__(f"{key}: {message}")
 
 
 def spanning_order(holes: Sequence[Sequence[float]]) -> list[int]:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from cmpx.config import CmpxConf
+from cmpx.errors import one_line
 
 
 class OverrideError(ValueError):
@@ -34,10 +35,9 @@ def compose_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxC
         When an override does not parse, names no key, or gives a value the
         schema or its range checks reject (one line).
     """
-    from cmpx.cli import _one_line
     from cmpx.config import default_conf
 
     try:
         return default_conf(overrides, command)
     except Exception as exc:  # Hydra's and OmegaConf's errors name the override
-        raise OverrideError(_one_line(exc)) from exc
+        raise OverrideError(one_line(exc)) from exc

@@ -13,12 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cmpx.errors import InputError  # re-exported: the commands raise it for bad input
+
 if TYPE_CHECKING:
     from cmpx.config import CmpxConf
 
-
-class InputError(ValueError):
-    """Bad input found while running (e.g. an unreadable database): exit 2."""
+__all__ = ["COMMANDS", "Command", "InputError"]
 
 
 @dataclass(frozen=True)
