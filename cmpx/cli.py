@@ -298,6 +298,8 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
                         check_resume(command, cfg)
             except BadInput:
                 raise
+            except InputError as exc:  # the library's bad input: the same one line
+                raise BadInput(str(exc)) from exc
             except Exception as exc:
                 if os.environ.get("HYDRA_FULL_ERROR") == "1":
                     raise
@@ -329,7 +331,7 @@ def check_resume(command: str, cfg) -> None:
     if command in ("learn", "loo", "expand"):
         missing = no_run_to_resume(directory)
     elif command == "rl":
-        from cmpx.commands.rl import no_run_to_resume as no_rl_run
+        from cmpx.rl.runs import no_run_to_resume as no_rl_run
 
         missing = no_rl_run(directory)
     else:
@@ -419,70 +421,23 @@ def _write_probe(path: Path) -> None:
 
 def check_inputs(command: str, conf) -> None:
     """What only the model or a file can tell, checked now so that it is bad
-    input (exit 2) and not a run-time failure.
-
-    Parameters
-    ----------
-    command : str
-        The command about to run.
-    conf : cmpx.config.CmpxConf
-        Its validated config.
+    input (exit 2) and not a run-time failure: ``render``'s run directory, hole
+    and epoch (:func:`cmpx.commands.render.check`), the rest as the Python API
+    checks it (:func:`cmpx.checks.check_run`).
 
     Raises
     ------
-    BadInput
-        ``collide.hole`` out of range, a selected hole the arm cannot reach, a
-        duration of ``task.durations`` too short for the motors' torque limits
-        (:mod:`cmpx.tasks.torque_demand`), or ``rl.init=database`` without
-        ``database.path``.
     cmpx.commands.InputError
-        The database ``loo``, ``expand`` (or ``rl`` from a database) would
-        read cannot be read, was learned on another robot, or its queries do
-        not cover the task's;
-        ``render``'s run directory is missing, or its hole or epoch is not in
-        the run.
+        One line naming the key or file.
     """
     if command == "render":
         from cmpx.commands.render import check
 
         check(conf)  # the run directory, its hole and epoch
         return
-    if command == "collide":
-        n = len(conf.task.holes)
-        if not 0 <= conf.collide.hole < n:
-            raise BadInput(f"collide.hole: index {conf.collide.hole} out of range for {n} "
-                           f"holes (0..{n - 1})")
-    if conf.engine == "native":
-        from cmpx import native
+    from cmpx.checks import check_run
 
-        if native.load() is None:  # e.g. a cache directory others can write
-            raise BadInput(f"engine=native: the native loop is unavailable: "
-                           f"{native.unavailable()}")
-    if command not in ("learn", "loo", "expand", "rl"):
-        return
-    from cmpx.tasks.peg_in_hole import unreachable_holes
-
-    bad = unreachable_holes(conf)
-    if bad:
-        k, reason = bad[0]
-        more = f" (and {len(bad) - 1} more: {[b[0] for b in bad[1:]]})" if len(bad) > 1 else ""
-        raise BadInput(f"task.holes[{k}] {reason}{more}")
-    if conf.task.durations is not None:
-        if command == "rl" and len(conf.task.durations) > 1:
-            raise BadInput(f"task.durations={conf.task.durations}: cmpx rl runs one duration; "
-                           "give one, or null for the nominal")
-        from cmpx.tasks.torque_demand import too_fast
-
-        fast = too_fast(conf)  # inverse dynamics along each hole's path
-        if fast is not None:
-            raise BadInput(fast)
-    if command == "rl" and conf.rl.init == "database" and conf.database.path is None:
-        raise BadInput("rl.init=database: no database given (database.path=<a database.npz>)")
-    if conf.database.path is not None and (
-            command in ("loo", "expand") or (command == "rl" and conf.rl.init == "database")):
-        from cmpx.seeding import load_database
-
-        load_database(conf, quiet=True)  # its warnings: in the run's log, once
+    check_run(command, conf)
 
 
 def _task(command: str, conf=None):

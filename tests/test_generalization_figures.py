@@ -209,7 +209,7 @@ def test_loo_writes_gp_std_to_summary_csv(tiny_setup, tmp_path, monkeypatch):
     for k in holes:
         x, y = setup.queries[k]
         protocols.add_entry(setup, db, k, np.full((5, 7), np.sin(9 * x) + y), 1, "learn")
-    with RunRecorder(tmp_path / "gpr", setup.conf, setup.holes) as rec:
+    with RunRecorder.of(tmp_path / "gpr", setup) as rec:
         protocols.loo(setup, rec, db)
     summary = pd.read_csv(tmp_path / "gpr" / "summary.csv")
     assert list(summary.columns) == [*SUMMARY_COLUMNS, "gp_std"]
@@ -219,7 +219,7 @@ def test_loo_writes_gp_std_to_summary_csv(tiny_setup, tmp_path, monkeypatch):
     # the other generalizers have no GP: no column
     setup.conf.database.generalizer = "lwr"
     try:
-        with RunRecorder(tmp_path / "lwr", setup.conf, setup.holes) as rec:
+        with RunRecorder.of(tmp_path / "lwr", setup) as rec:
             protocols.loo(setup, rec, db)
     finally:
         setup.conf.database.generalizer = "gpr"

@@ -141,7 +141,7 @@ def test_bad_input_exits_2_with_one_line_and_no_output(overrides, key, capsys, t
 
 
 def test_a_new_run_sets_an_earlier_one_aside(tmp_path):
-    from cmpx.commands.rl import _set_aside_earlier_run
+    from cmpx.rl.runs import _set_aside_earlier_run
 
     (tmp_path / "rollouts.csv").write_text("old\n")
     (tmp_path / "summary.csv").write_text("old\n")

@@ -17,7 +17,7 @@ import pytest
 
 from cmpx.cli import main
 from cmpx.commands import InputError
-from cmpx.commands.rl import (
+from cmpx.rl.runs import (
     ROLLOUT_COLUMNS,
     SUMMARY_COLUMNS,
     no_run_to_resume,

@@ -1,359 +1,42 @@
-"""``cmpx rl``: the torque primitives optimised by rollouts alone (CMA-ES or PI^BB).
+"""``cmpx rl``: the torque primitives optimised by rollouts alone (CMA-ES or PI^BB),
+run by :func:`cmpx.rl.runs.run_rl` into the run directory, its table printed.
 
-Every selected hole's TP weights (N x M, eq 12) are searched black-box
-(:mod:`cmpx.rl.search`) on the learner's task, controller and cost e_p
-(eq 21), from zero or, with ``rl.init=database``, from the generalizer's
-estimate (eq 23) of the *other* holes' TPs in ``database.path`` (as
-``cmpx loo`` starts). Writes into the run directory, after every generation
-(the three together, a signal held back while they are written, so that
-they always agree on which generations finished):
-
-rollouts.csv  method, init, seed, hole, generation, rollout, e_p, best_so_far,
-              appended generation by generation (generation 0: the initial TP)
-summary.csv   method, init, seed, hole, x, y, rollouts_to_e_c, best_e_p,
-              converged, rollouts, failed, finished; ``rollouts_to_e_c`` empty
-              where e_c was never met, ``finished`` False for a hole whose
-              search would have gone on
-database.npz  the best TP so far of every hole (eq 22), readable by
-              ``cmpx loo database.path=...``; each entry's metadata says
-              whether it met e_c and whether its search finished
-
-``resume=true`` continues an interrupted run from its rollouts.csv alone: the
-recorded generations are replayed (each optimiser asked again and told the
-recorded e_p, :func:`cmpx.rl.search.search`), which reproduces the
-uninterrupted run bit for bit.
+What it writes, when, and how ``resume=true`` continues it: :mod:`cmpx.rl.runs`.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import logging
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-from cmpx import protocols
-from cmpx.commands import InputError
 from cmpx.config import CmpxConf
-from cmpx.database import Database
-from cmpx.learner import Setup
-from cmpx.output.atomic import atomic_write, fsync_dir
-from cmpx.output.signals import deferred_interrupts
-from cmpx.output.tables import AppendCsv, write_csv_atomic
-from cmpx.rl.search import Generation, ReplayError, SearchResult, search
-from cmpx.seeding import load_database, run_query_names
+from cmpx.rl.runs import no_run_to_resume  # noqa: F401  (the CLI's resume check)
+from cmpx.rl.search import SearchResult
 
 log = logging.getLogger("cmpx")
 
-#: What a run writes; an earlier run's are set aside into previous-<n>/ first.
-RUN_FILES = ("rollouts.csv", "summary.csv", "database.npz")
-
-ROLLOUT_COLUMNS = ("method", "init", "seed", "hole", "generation", "rollout", "e_p",
-                   "best_so_far")
-# ``finished`` last: readers of the columns before it are unaffected
-SUMMARY_COLUMNS = ("method", "init", "seed", "hole", "x", "y", "rollouts_to_e_c", "best_e_p",
-                   "converged", "rollouts", "failed", "finished")
-
-
-def initial_tps(setup: Setup, holes: list[int], db: Database | None) -> tuple[np.ndarray, str]:
-    """The initial TPs (n, N, M) [Nm] of ``rl.init`` and their name for the tables.
-
-    ``zero`` (``db`` None): zeros. ``database``: for each instance the estimate
-    (eq 23) of ``database.generalizer`` from the entries of ``db`` not at its
-    own query, as protocol (b) computes it
-    (:func:`cmpx.protocols.leave_one_out_initial`).
-    """
-    if db is None:
-        return protocols.zeros(setup, len(holes)), "zero"
-    return protocols.leave_one_out_initial(setup, db, holes), setup.conf.database.generalizer
-
-
-def no_run_to_resume(directory: Path) -> str | None:
-    """Why ``directory`` holds no ``cmpx rl`` run to resume, or None if it holds one.
-
-    Parameters
-    ----------
-    directory : Path
-        The run directory given with ``resume=true``.
-
-    Returns
-    -------
-    str or None
-        The one-line reason (no ``rollouts.csv`` there).
-    """
-    if (Path(directory) / "rollouts.csv").is_file():
-        return None
-    return (f"resume: no interrupted cmpx rl run in {directory} (no rollouts.csv); "
-            "give its directory with hydra.run.dir=...")
-
 
 def run(conf: CmpxConf, out_dir: Path) -> None:
-    """Run ``cmpx rl``: search, write the three files after every generation, print the table."""
+    """Run ``cmpx rl`` into ``out_dir`` and print its table."""
+    from cmpx import api
+
     start = time.perf_counter()
-    out_dir = Path(out_dir)
-    missing = no_run_to_resume(out_dir) if conf.resume else None
-    if missing is not None:  # before the minutes a database's estimates may take
-        raise InputError(missing)
-    # The given database decides the query (x, y, and tool_mass when it has several).
-    given = load_database(conf) if conf.rl.init == "database" else None
-    setup = Setup.from_conf(conf, query_names=run_query_names(conf, given))
-    holes = protocols.selected_holes(setup)
-    initial, init_name = initial_tps(setup, holes, given)
-    base = {"method": conf.rl.method, "init": init_name, "seed": conf.seed}
-    if conf.resume:
-        recorded = read_recorded(out_dir, base, holes, conf.rl.population)
-    else:
-        recorded = None
-        _set_aside_earlier_run(out_dir)
-    files = RunFiles(out_dir, setup, base)
-
-    def on_generation(reports: list[Generation], results: list[SearchResult]) -> None:
-        # a signal now would leave rollouts.csv a generation ahead of the other two
-        with deferred_interrupts():
-            files.write(reports, results)
-
-    searching = time.perf_counter()
-    try:
-        results = search(setup, holes, initial, on_generation, recorded)
-    except ReplayError as exc:  # the recorded run is not this config's
-        raise InputError(f"resume: {out_dir}/rollouts.csv: {exc}") from None
-    finally:
-        files.close()
-    # the search alone (rollouts, optimisers, rows): the rate `cmpx bench` compares with
-    wall = time.perf_counter() - searching
-    print(format_table(results, conf, init_name))
+    done = api.run("rl", conf=conf, out_dir=out_dir)
+    results, info = done.results["rl"], done.info
+    print(format_table(results, conf, info["init"]))
     total = time.perf_counter() - start
-    ran = files.rows
+    ran, wall = info["rollouts_run"], info["search_seconds"]
     print(f"{ran} rollouts in {wall:.1f} s wall ({ran / wall:.2f} rollouts/s; writing the "
-          f"files after each generation {files.seconds:.2f} s of it); {total:.1f} s in all; "
-          f"outputs in {out_dir}")
-    log.info("rl: %d rollouts in %.1f s (writing %.2f s)", ran, wall, files.seconds)
+          f"files after each generation {info['writing_seconds']:.2f} s of it); {total:.1f} s "
+          f"in all; outputs in {out_dir}")
+    log.info("rl: %d rollouts in %.1f s (writing %.2f s)", ran, wall, info["writing_seconds"])
     failed = sum(r.failed for r in results)
     if failed:
         log.warning("rl: %d rollout simulation(s) failed; they count as the worst of their "
                     "generation", failed)
-
-
-class RunFiles:
-    """The run's three files, brought up to date after every generation.
-
-    Parameters
-    ----------
-    out_dir : Path
-        The run directory.
-    setup : Setup
-    base : dict
-        The columns every row shares: method, init, seed.
-
-    Attributes
-    ----------
-    rows : int
-        The rollouts appended to rollouts.csv by this process.
-    seconds : float
-        Wall time spent writing the files [s].
-    """
-
-    def __init__(self, out_dir: Path, setup: Setup, base: dict):
-        self.out_dir = Path(out_dir)
-        self.setup = setup
-        self.base = base
-        self.table = AppendCsv(self.out_dir / "rollouts.csv", ROLLOUT_COLUMNS)
-        self.rows = 0
-        self.seconds = 0.0
-
-    def write(self, reports: list[Generation], results: list[SearchResult]) -> None:
-        """Append a generation's rollouts, then rewrite summary.csv and database.npz.
-
-        Parameters
-        ----------
-        reports : list of Generation
-            The generation just run (empty after a replay).
-        results : list of SearchResult
-            Every hole's search so far.
-        """
-        t0 = time.perf_counter()
-        rows = [{**self.base, "hole": g.hole, "generation": g.generation, "rollout": int(r),
-                 "e_p": float(e), "best_so_far": float(b)}
-                for g in reports for r, e, b in zip(g.rollouts, g.e_p, g.best_so_far,
-                                                    strict=True)]
-        if rows:
-            self.table.write(rows)
-        self.rows += len(rows)
-        write_csv_atomic(self.out_dir / "summary.csv",
-                         [_summary_row(self.setup, self.base, r) for r in results],
-                         SUMMARY_COLUMNS)
-        best_database(self.setup, results).save(self.out_dir / "database.npz")
-        self.seconds += time.perf_counter() - t0
-
-    def close(self) -> None:
-        self.table.close()
-
-
-def best_database(setup: Setup, results: list[SearchResult]) -> Database:
-    """Every hole's best TP so far as a database (eq 22), met e_c or not.
-
-    Each entry's metadata holds what the protocols' entries hold (hole,
-    tool_mass, the duration when ``task.durations`` is set, protocol
-    ``rl-<method>``) and the search's rollouts, rollouts_to_e_c, best_e_p,
-    converged and finished.
-    """
-    db = protocols.new_database(setup)
-    for r in results:
-        db.add(setup.queries[r.hole], r.best_weights, setup.dmp_weights[r.hole],
-               **protocols.entry_meta(setup, r.hole), rollouts=r.rollouts,
-               rollouts_to_e_c=r.rollouts_to_e_c,
-               best_e_p=r.best_e_p, converged=r.converged, finished=r.finished,
-               protocol=f"rl-{setup.conf.rl.method}")
-    return db
-
-
-def read_recorded(out_dir: Path, base: dict, holes: list[int],
-                  population: int) -> dict[int, list[np.ndarray]]:
-    """The finished generations of the interrupted run in ``out_dir``, per hole.
-
-    rollouts.csv decides: summary.csv and database.npz are rewritten from the
-    replay. A hole's generations are kept up to the first that is not whole
-    (1 rollout for generation 0, ``population`` after it): one a SIGKILL cut
-    short, or an older cmpx's rows written as it was interrupted. Such rows
-    are dropped from rollouts.csv (replaced atomically), to be run again.
-
-    Parameters
-    ----------
-    out_dir : Path
-        The run directory.
-    base : dict
-        This run's method, init and seed; every row must have them.
-    holes : list of int
-        The selected holes; every row's hole must be one.
-    population : int
-        ``rl.population``.
-
-    Returns
-    -------
-    dict of int to list of ndarray
-        Per hole, the e_p [m, summed over steps] of each finished generation,
-        in order (see :func:`cmpx.rl.search.search`).
-
-    Raises
-    ------
-    InputError
-        No rollouts.csv, or one of another run (its header, method, init,
-        seed or holes).
-    """
-    path = Path(out_dir) / "rollouts.csv"
-    missing = no_run_to_resume(out_dir)
-    if missing is not None:
-        raise InputError(missing)
-    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
-    torn = bool(lines) and not lines[-1].endswith("\n")
-    if torn:
-        lines.pop()  # the part of a row a SIGKILL cut off
-    if not lines:  # not even the header: the new run starts the file again
-        path.unlink()
-        return {}
-    if next(csv.reader([lines[0]])) != list(ROLLOUT_COLUMNS):
-        raise InputError(f"resume: {path}: not the rollouts of a cmpx rl run (its header is "
-                         f"{lines[0].strip()!r})")
-    per_hole: dict[int, list[tuple[int, int, float, int]]] = {}
-    for i, row in enumerate(csv.DictReader(io.StringIO("".join(lines))), start=1):
-        _check_row(path, i, row, base, holes)
-        try:
-            parsed = int(row["generation"]), int(row["rollout"]), float(row["e_p"]), i
-        except (TypeError, ValueError):  # a field missing or not a number
-            raise InputError(f"resume: {path} row {i} cannot be read: {lines[i].strip()!r}"
-                             ) from None
-        per_hole.setdefault(int(row["hole"]), []).append(parsed)
-    recorded, kept = {}, set()
-    for hole, rows in per_hole.items():
-        recorded[hole], lines_of_hole = _whole_generations(rows, population)
-        done = len(lines_of_hole)
-        if not _cut_short(rows[done:], len(recorded[hole]), done + 1, population):
-            raise InputError(f"resume: {path}: hole {hole}'s rows after generation "
-                             f"{len(recorded[hole]) - 1} do not make generations of "
-                             f"rl.population={population}; is it this config's run?")
-        kept.update(lines_of_hole)
-    dropped = len(lines) - 1 - len(kept)
-    if dropped or torn:  # rows are appended after the kept ones, never after a torn one
-        atomic_write(path, "".join([lines[0], *(lines[i] for i in sorted(kept))]))
-        log.warning("rl: resume: %d rollout(s) of unfinished generations dropped from %s; "
-                    "they run again", dropped + torn, path)
-    log.info("rl: resume: %d rollouts of %d holes replayed from %s", len(kept),
-             len(recorded), path)
-    return recorded
-
-
-def _check_row(path: Path, line: int, row: dict, base: dict, holes: list[int]) -> None:
-    """InputError unless the row of rollouts.csv belongs to this run."""
-    for key, value in base.items():
-        if row[key] != str(value):  # None (a field missing) too
-            raise InputError(f"resume: {path} row {line}: {key} {row[key]}, this run's is "
-                             f"{value}")
-    if row["hole"] not in {str(h) for h in holes}:
-        raise InputError(f"resume: {path} row {line}: hole {row['hole']} is not among this "
-                         f"run's holes {holes}")
-
-
-def _whole_generations(rows: list[tuple[int, int, float, int]], population: int
-                       ) -> tuple[list[np.ndarray], list[int]]:
-    """A hole's rows (generation, rollout, e_p, line) cut to its whole generations.
-
-    Returns
-    -------
-    generations : list of ndarray
-        The e_p of each whole generation, generation 0 first.
-    lines : list of int
-        The rows' line numbers in rollouts.csv (1: the first row).
-    """
-    generations, lines = [], []
-    k = 0
-    while k < len(rows):
-        g = len(generations)
-        size = 1 if g == 0 else population
-        chunk = rows[k:k + size]
-        # whole: the generation's rollouts, numbered on from the last, and nothing else
-        if len(chunk) < size or any(r[0] != g or r[1] != k + 1 + i
-                                    for i, r in enumerate(chunk)):
-            break
-        generations.append(np.array([r[2] for r in chunk]))
-        lines.extend(r[3] for r in chunk)
-        k += size
-    return generations, lines
-
-
-def _cut_short(rest: list[tuple[int, int, float, int]], generation: int, first: int,
-               population: int) -> bool:
-    """Whether a hole's rows (generation, rollout, e_p, line) after its whole
-    generations are one generation cut short, or none: all of ``generation``,
-    fewer than it has, their rollouts numbered on from ``first``."""
-    size = 1 if generation == 0 else population
-    return len(rest) < size and all(r[0] == generation and r[1] == first + i
-                                    for i, r in enumerate(rest))
-
-
-def _set_aside_earlier_run(out_dir: Path) -> None:
-    """Move an earlier run's files into ``previous-<n>/``, so that the new
-    rollouts.csv does not append to the old one and nothing is lost."""
-    earlier = [out_dir / name for name in RUN_FILES if (out_dir / name).exists()]
-    if not earlier:
-        return
-    aside = out_dir / f"previous-{1 + sum(1 for _ in out_dir.glob('previous-*'))}"
-    aside.mkdir()
-    for f in earlier:
-        os.replace(f, aside / f.name)
-    fsync_dir(aside)
-    fsync_dir(out_dir)
-    log.info("rl: an earlier run's files in %s moved to %s", out_dir, aside)
-
-
-def _summary_row(setup: Setup, base: dict, r: SearchResult) -> dict:
-    x, y = setup.holes[r.hole]
-    return {**base, "hole": r.hole, "x": float(x), "y": float(y),
-            "rollouts_to_e_c": "" if r.rollouts_to_e_c is None else r.rollouts_to_e_c,
-            "best_e_p": r.best_e_p, "converged": r.converged, "rollouts": r.rollouts,
-            "failed": r.failed, "finished": r.finished}
 
 
 def format_table(results: list[SearchResult], conf: CmpxConf, init_name: str) -> str:

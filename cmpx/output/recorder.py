@@ -1,11 +1,13 @@
-"""Everything a protocol run writes into its run directory, as it happens.
+"""What a protocol run records as it happens: in memory (:class:`TableRecorder`)
+or also into its run directory (:class:`RunRecorder`).
 
-``epochs.csv`` gets a row per hole per epoch, appended and flushed after each
-epoch; ``summary.csv`` a row per finished hole, rewritten atomically; the
-database is saved atomically whenever it changes; ``run.mcap`` gets every
-epoch's per-step log and is flushed after it (with ``log.scene`` also the
-robot's poses and geoms for Foxglove's 3D panel). A progress line goes to stderr
-when it is a terminal.
+The rows are built by :mod:`cmpx.output.rows`; the recorders only keep and
+write them. ``epochs.csv`` gets a row per hole per epoch, appended and flushed
+after each epoch; ``summary.csv`` a row per finished hole, rewritten
+atomically; the database is saved atomically whenever it changes; ``run.mcap``
+gets every epoch's per-step log and is flushed after it (with a scene model,
+also the robot's poses and geoms for Foxglove's 3D panel). A progress line goes
+to stderr when it is a terminal.
 """
 
 from __future__ import annotations
@@ -15,22 +17,18 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from cmpx.config import CmpxConf
 from cmpx.database import Database
-from cmpx.learner import EpochReport, HoleResult
 from cmpx.output.atomic import fsync_dir
 from cmpx.output.mcap_log import McapLog
 from cmpx.output.previous import Previous
+from cmpx.output.rows import Instances, frame, summary_columns
 from cmpx.output.signals import deferred_interrupts
-from cmpx.output.tables import (
-    EPOCH_COLUMNS,
-    EXTRA_SUMMARY_COLUMNS,
-    SUMMARY_COLUMNS,
-    AppendCsv,
-    write_csv_atomic,
-)
+from cmpx.output.tables import EPOCH_COLUMNS, AppendCsv, write_csv_atomic
+
+if TYPE_CHECKING:
+    from cmpx.learner import EpochReport, HoleResult
 
 log = logging.getLogger("cmpx")
 
@@ -87,46 +85,102 @@ def _set_aside_earlier_run(out_dir: Path) -> None:
     log.info("an earlier run's files in %s moved to %s", out_dir, aside)
 
 
-class RunRecorder:
-    """Writes a protocol run's outputs into ``out_dir`` (see the module doc)."""
+class TableRecorder:
+    """Keeps a protocol run's rows and database in memory, writing nothing.
 
-    def __init__(self, out_dir: Path, conf: CmpxConf, holes, previous: Previous | None = None,
-                 hole_of=None, tool_mass=None, duration=None, e_c=None):
-        """
-        Parameters
-        ----------
-        out_dir : pathlib.Path
-        conf : CmpxConf
-        holes : array_like, shape (I, 2)
-            The hole position [m] of each task instance (the indices that
-            reports and results carry).
-        previous : Previous, optional
-            The interrupted run to resume.
-        hole_of : array_like of int, shape (I,), optional
-            Each instance's index into ``task.holes``; default the identity.
-        tool_mass : array_like, shape (I,), optional
-            Each instance's tool mass [kg]; default ``task.tool_mass``.
-        duration : array_like, shape (I,), optional
-            Each instance's movement duration [s]; default the nominal
-            ``t_approach + t_insert + t_hold``.
-        e_c : array_like, shape (I,), optional
-            Each instance's threshold on e_p (:meth:`cmpx.learner.Setup.e_c_of`);
-            default ``learner.e_c``.
-        """
+    Parameters
+    ----------
+    instances : cmpx.output.rows.Instances
+        What each row says of its task instance.
+    e_c : float
+        The threshold the progress line shows (``learner.e_c``).
+    progress : bool
+        A progress line on stderr when it is a terminal.
+
+    Attributes
+    ----------
+    epochs, summary : list of dict
+        The rows of ``epochs.csv`` and ``summary.csv``, in the order written.
+    db : Database or None
+        The database as last reported.
+    """
+
+    def __init__(self, instances: Instances, e_c: float, progress: bool = False):
+        self.instances = instances
+        self.e_c = float(e_c)
+        self.epochs: list[dict[str, Any]] = []
+        self.summary: list[dict[str, Any]] = []
+        self.db: Database | None = None
+        self.progress = Progress(progress)
+        self.logging_seconds = 0.0
+
+    def epoch(self, protocol: str, report: EpochReport) -> list[dict[str, Any]]:
+        """Keep one execution's rows; returns them."""
+        rows = self.instances.epoch_rows(protocol, report)
+        self.epochs.extend(rows)
+        ex = report.execution
+        learning = len(report.holes) - int(report.converged.sum())
+        self.progress.show(
+            f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "
+            f"{int(report.converged.sum())} converged, {learning} still learning; "
+            f"mean e_p {ex.e_p.mean():.2f} (e_c {self.e_c:g})")
+        for row in rows:
+            log.debug("%s hole %d epoch %d: e_p %.3f", protocol, row["hole"], row["epoch"],
+                      row["e_p"])
+        return rows
+
+    def hole_done(self, protocol: str, r: HoleResult, order: int | None = None,
+                  gp_std: float | None = None) -> dict[str, Any]:
+        """Keep one finished instance's summary row; returns it."""
+        row = self.instances.summary_row(protocol, r, order, gp_std)
+        self.summary.append(row)
+        log.info("%s: hole %d (%g kg, %g s) %s after %d epoch(s) (initial TP: %s)", protocol,
+                 row["hole"], row["tool_mass"], row["duration"],
+                 "converged" if r.converged else "NOT converged", r.epochs, r.initial)
+        return row
+
+    def database(self, db: Database) -> None:
+        self.db = db
+
+    def epochs_frame(self):
+        """``epochs.csv`` as pandas reads it (:func:`cmpx.output.rows.frame`)."""
+        return frame(self.epochs, EPOCH_COLUMNS)
+
+    def summary_frame(self):
+        """``summary.csv`` as pandas reads it."""
+        return frame(self.summary, summary_columns(self.summary))
+
+    def close(self) -> None:
+        self.progress.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class RunRecorder(TableRecorder):
+    """Keeps a protocol run's rows and writes them into ``out_dir`` (see the module doc).
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+    instances : cmpx.output.rows.Instances
+    conf : CmpxConf
+        The run's config (``log``, ``learner.e_c``).
+    previous : Previous, optional
+        The interrupted run to resume.
+    scene : mujoco.MjModel, optional
+        The compiled scene, for ``/tf`` and ``/scene`` in ``run.mcap``
+        (:func:`cmpx.sim.scene.compile_scene`; None: the log has no 3D view).
+    """
+
+    def __init__(self, out_dir: Path, instances: Instances, conf, previous: Previous | None = None,
+                 scene=None):
+        super().__init__(instances, conf.learner.e_c, conf.log.progress)
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.conf = conf
-        self.holes = holes
-        n = len(holes)
-        self.hole_of = list(range(n)) if hole_of is None else [int(h) for h in hole_of]
-        self.tool_mass = ([float(conf.task.tool_mass)] * n if tool_mass is None
-                          else [float(m) for m in tool_mass])
-        # The movement's total [s] (approach, insertion and hold) and the
-        # threshold on e_p, per instance.
-        self.duration = ([conf.task.nominal_duration] * n if duration is None
-                         else [float(d) for d in duration])
-        self.e_c = [float(conf.learner.e_c)] * n if e_c is None else [float(e) for e in e_c]
-        self.summary: list[dict[str, Any]] = []
         mcap_name = "run.mcap"
         if previous is None:
             _set_aside_earlier_run(self.out_dir)
@@ -144,35 +198,23 @@ class RunRecorder:
         self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", EPOCH_COLUMNS)
         self.mcap = None
         if conf.log.mcap:
-            scene = None
-            if conf.log.scene:
-                from cmpx.sim.scene import compile_scene
-
-                scene = compile_scene(conf.robot, conf.task, start_keyframe=False)
-            self.mcap = McapLog(self.out_dir / mcap_name, scene=scene, holes=holes)
-        self.progress = Progress(conf.log.progress)
-        self.logging_seconds = 0.0
+            self.mcap = McapLog(self.out_dir / mcap_name, scene=scene, holes=instances.holes)
         self.started = time.perf_counter()
 
-    def epoch(self, protocol: str, report: EpochReport) -> None:
-        ex = report.execution
-        rows = []
-        for b, hole in enumerate(report.holes):
-            e_c = self.e_c[hole]
-            rows.append({
-                "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[hole],
-                "x": float(self.holes[hole][0]), "y": float(self.holes[hole][1]),
-                "tool_mass": self.tool_mass[hole], "duration": self.duration[hole],
-                "epoch": int(report.epochs[b]), "e_p": float(ex.e_p[b]), "e_c": e_c,
-                "converged": bool(ex.e_p[b] <= e_c and not ex.failed[b]),
-                "mean_error_mm": float(ex.mean_error[b] * 1e3),
-                "max_error_mm": float(ex.max_error[b] * 1e3),
-                "max_contact_force_n": float(ex.max_contact_force[b]),
-                "peak_contact_force_10ms_n": float(ex.peak_contact_force[b]),
-                "final_depth_mm": float(ex.final_depth[b] * 1e3),
-                "saturated_steps": int(ex.saturated_steps[b]),
-                "failed": bool(ex.failed[b]), "reason": ex.reason[b],
-            })
+    @classmethod
+    def of(cls, out_dir: Path, setup, previous: Previous | None = None) -> RunRecorder:
+        """The recorder of a :class:`cmpx.learner.Setup`'s run, with the scene
+        for the 3D view when ``log.scene`` asks for it."""
+        conf = setup.conf
+        scene = None
+        if conf.log.mcap and conf.log.scene:
+            from cmpx.sim.scene import compile_scene
+
+            scene = compile_scene(conf.robot, conf.task, start_keyframe=False)
+        return cls(out_dir, Instances.of(setup), conf, previous, scene)
+
+    def epoch(self, protocol: str, report: EpochReport) -> list[dict[str, Any]]:
+        rows = super().epoch(protocol, report)
         # The table first: if the log's write fails (a full disk: the log is the
         # bulk), the epoch is still in epochs.csv. An interrupt waits until both
         # have the epoch; an epoch in the table that the log lacks is simulated
@@ -181,54 +223,28 @@ class RunRecorder:
             self.epochs_csv.write(rows)
             if self.mcap is not None:
                 start = time.perf_counter()
-                self.mcap.write_execution(report.holes, report.epochs, ex.log, rows,
-                                          report.duration)
+                self.mcap.write_execution(report.holes, report.epochs, report.execution.log,
+                                          rows, report.duration)
                 self.logging_seconds += time.perf_counter() - start
-        learning = len(report.holes) - int(report.converged.sum())
-        self.progress.show(
-            f"[{protocol}] epoch {int(report.epochs.max())}: {len(report.holes)} holes ran, "
-            f"{int(report.converged.sum())} converged, {learning} still learning; "
-            f"mean e_p {ex.e_p.mean():.2f} (e_c {self.conf.learner.e_c:g})")
-        for row in rows:
-            log.debug("%s hole %d epoch %d: e_p %.3f", protocol, row["hole"], row["epoch"],
-                      row["e_p"])
+        return rows
 
     def hole_done(self, protocol: str, r: HoleResult, order: int | None = None,
-                  gp_std: float | None = None) -> None:
-        row = {
-            "protocol": protocol, "seed": self.conf.seed, "hole": self.hole_of[r.hole],
-            "x": float(self.holes[r.hole][0]), "y": float(self.holes[r.hole][1]),
-            "tool_mass": self.tool_mass[r.hole], "duration": self.duration[r.hole],
-            "order": "" if order is None else order, "epochs": r.epochs,
-            "converged": r.converged, "initial": r.initial, "e_p_first": r.e_p[0],
-            "e_p_last": r.e_p[-1], "failed": r.failed, "reason": r.reason,
-        }
-        if gp_std is not None:
-            row["gp_std"] = float(gp_std)
-        self.summary.append(row)
-        # gp_std (protocol (b) with the GP) is a last column only where some hole has one.
-        columns = SUMMARY_COLUMNS + tuple(c for c in EXTRA_SUMMARY_COLUMNS
-                                          if any(row.get(c, "") != "" for row in self.summary))
+                  gp_std: float | None = None) -> dict[str, Any]:
+        row = super().hole_done(protocol, r, order, gp_std)
+        columns = summary_columns(self.summary)
         write_csv_atomic(self.out_dir / "summary.csv",
                          [{c: row.get(c, "") for c in columns} for row in self.summary],
                          columns)
-        log.info("%s: hole %d (%g kg, %g s) %s after %d epoch(s) (initial TP: %s)", protocol,
-                 self.hole_of[r.hole], self.tool_mass[r.hole], self.duration[r.hole],
-                 "converged" if r.converged else "NOT converged", r.epochs, r.initial)
+        return row
 
     def database(self, db: Database) -> None:
+        super().database(db)
         db.save(self.out_dir / DATABASE_FILE)
 
     def close(self) -> None:
-        self.progress.clear()
+        super().close()
         self.epochs_csv.close()
         if self.mcap is not None:
             start = time.perf_counter()
             self.mcap.close()
             self.logging_seconds += time.perf_counter() - start
-
-    def __enter__(self) -> RunRecorder:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()

@@ -50,11 +50,13 @@ SUMMARY_COLUMNS = (
 EXTRA_SUMMARY_COLUMNS = ("gp_std",)
 
 
-def _cell(value: Any) -> Any:
+def cell(value: Any) -> Any:
+    """A value as its CSV cell: floats as ``repr`` (they read back exactly), numpy
+    scalars as Python's."""
     if isinstance(value, float):
         return repr(value)  # round-trips exactly
     if hasattr(value, "item"):
-        return _cell(value.item())
+        return cell(value.item())
     return value
 
 
@@ -91,7 +93,7 @@ class AppendCsv:
         size = self._file.tell()
         try:
             for row in rows:
-                self._writer.writerow({k: _cell(row[k]) for k in self.columns})
+                self._writer.writerow({k: cell(row[k]) for k in self.columns})
             self._sync()
         except OSError as exc:
             self._cut_back(size)
@@ -142,4 +144,4 @@ def write_csv_atomic(path: Path, rows: Iterable[Mapping[str, Any]], columns: Ite
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: _cell(row[k]) for k in columns})
+            writer.writerow({k: cell(row[k]) for k in columns})
