@@ -22,9 +22,9 @@ import sys
 from importlib import resources
 from pathlib import Path
 
-from cmpx.commands import InputError
 from cmpx.config import CONFIG_MODULE, CmpxConf
 from cmpx.database import Database, DatabaseError
+from cmpx.errors import InputError
 
 log = logging.getLogger("cmpx")
 

@@ -502,7 +502,7 @@ class Database:
         Database
             With :attr:`library_versions` from the header (``{}`` if absent)
             and :attr:`robot` (None if absent: the robot is not compared here,
-            see :func:`cmpx.commands.protocols.load_database`).
+            see :func:`cmpx.seeding.load_database`).
 
         Raises
         ------

@@ -7,7 +7,7 @@ zero (a Panda's TPs on the LWR-4 started at e_p 54-56, worse than zero TPs,
 and 2 of 3 holes of ``experiment=quick`` did not converge).  The
 database header therefore records :func:`robot_identity` and ``cmpx loo``,
 ``expand`` and ``rl rl.init=database`` refuse a database of another robot
-(:func:`cmpx.commands.protocols.load_database`).
+(:func:`cmpx.seeding.load_database`).
 
 The fingerprint (:func:`model_fingerprint`) is the SHA-256 of the arm alone
 (:func:`arm_model`: the robot's model function and its motors on an empty world,
