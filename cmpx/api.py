@@ -228,8 +228,10 @@ def _run_protocol(protocol: str, conf: CmpxConf, given, directory: Path | None) 
     # The database of the interrupted run holds exactly its finished holes' TPs.
     db = previous.database if previous is not None else None
     tables: dict[str, list] = {}
-    recorder = (TableRecorder(Instances.of(setup), conf.learner.e_c, conf.log.progress)
-                if directory is None else RunRecorder.of(directory, setup, previous))
+    if directory is None:
+        recorder = TableRecorder(Instances.of(setup), conf.learner.e_c, conf.log.progress)
+    else:
+        recorder = RunRecorder.of(directory, setup, previous, scene=_log_scene(conf))
     with recorder:
         if protocol == "learn":
             tables["learn"], _ = protocols.learn(setup, recorder, done("learn"), db)
@@ -252,6 +254,16 @@ def _run_protocol(protocol: str, conf: CmpxConf, given, directory: Path | None) 
                directory=directory, results=tables, instances=Instances.of(setup),
                info={"wall": time.perf_counter() - start,
                      "logging": recorder.logging_seconds})
+
+
+def _log_scene(conf: CmpxConf):
+    """The scene model the MCAP log draws in Foxglove's 3D panel, or None
+    (``log.mcap`` or ``log.scene`` off)."""
+    if not (conf.log.mcap and conf.log.scene):
+        return None
+    from cmpx.sim.scene import compile_scene
+
+    return compile_scene(conf.robot, conf.task, start_keyframe=False)
 
 
 def _previous(directory: Path):

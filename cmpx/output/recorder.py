@@ -202,16 +202,11 @@ class RunRecorder(TableRecorder):
         self.started = time.perf_counter()
 
     @classmethod
-    def of(cls, out_dir: Path, setup, previous: Previous | None = None) -> RunRecorder:
-        """The recorder of a :class:`cmpx.learner.Setup`'s run, with the scene
-        for the 3D view when ``log.scene`` asks for it."""
-        conf = setup.conf
-        scene = None
-        if conf.log.mcap and conf.log.scene:
-            from cmpx.sim.scene import compile_scene
-
-            scene = compile_scene(conf.robot, conf.task, start_keyframe=False)
-        return cls(out_dir, Instances.of(setup), conf, previous, scene)
+    def of(cls, out_dir: Path, setup, previous: Previous | None = None,
+           scene=None) -> RunRecorder:
+        """The recorder of a :class:`cmpx.learner.Setup`'s run (``scene``: as for
+        the constructor)."""
+        return cls(out_dir, Instances.of(setup), setup.conf, previous, scene)
 
     def epoch(self, protocol: str, report: EpochReport) -> list[dict[str, Any]]:
         rows = super().epoch(protocol, report)
