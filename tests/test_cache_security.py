@@ -123,7 +123,9 @@ def scene():
     from cmpx.sim import compile_scene
     from cmpx.sim.batch import SceneBatch
 
-    return SceneBatch(compile_scene(), np.asarray(default_conf().task.holes)[:1], nthread=1)
+    conf = default_conf()
+    return SceneBatch(compile_scene(conf.robot, conf.task), np.asarray(conf.task.holes)[:1],
+                      nthread=1)
 
 
 @pytest.mark.parametrize("setup", REFUSED.values(), ids=REFUSED.keys())

@@ -13,7 +13,7 @@ from cmpx.config import (
     validate,
 )
 from cmpx.execution import execute
-from cmpx.sim.lwr4 import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
+from cmpx.sim.collision_bits import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
 from cmpx.tasks import collision
 from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains
 

@@ -37,7 +37,8 @@ def _messages(path, topic):
 
 @pytest.fixture(scope="module")
 def model():
-    return compile_scene(start_keyframe=False)
+    conf = default_conf()
+    return compile_scene(conf.robot, conf.task, start_keyframe=False)
 
 
 def test_every_tf_message_has_a_frame_for_every_body_of_every_hole(run, model):
@@ -126,8 +127,10 @@ def test_log_scene_false_leaves_tf_and_scene_out(tmp_path):
            "p_d": np.zeros((1, 3, 3)), "e": np.zeros((1, 3, 3)), "e_rot": np.zeros((1, 3, 3)),
            "contact_force": np.zeros((1, 3)), "depth": np.zeros((1, 3))}
     log["t"][0] = [0.0, 0.01, 0.02]
-    for scene, path in ((None, tmp_path / "off.mcap"), (compile_scene(start_keyframe=False),
-                                                        tmp_path / "on.mcap")):
+    conf = default_conf()
+    for scene, path in ((None, tmp_path / "off.mcap"),
+                        (compile_scene(conf.robot, conf.task, start_keyframe=False),
+                         tmp_path / "on.mcap")):
         with McapLog(path, scene=scene, holes=[[0.5, 0.0]]) as mcap:
             mcap.write_execution(np.array([0]), np.array([1]), log, [{"hole": 0}], 0.03)
         with open(path, "rb") as f:

@@ -17,7 +17,8 @@ import pytest
 
 from cmpx.config import default_conf
 from cmpx.sim import scene as sc
-from cmpx.sim.robots import COLLIDE_ENV, COLLIDE_TOOL, new_spec
+from cmpx.sim.collision_bits import COLLIDE_ENV, COLLIDE_TOOL
+from cmpx.sim.robots import new_spec
 
 TASK = default_conf().task
 
@@ -28,7 +29,7 @@ def block_with_peg(peg_pos) -> tuple[mujoco.MjModel, mujoco.MjData]:
     mocap body: MuJoCo does not collide two bodies that are both static."""
     spec = new_spec(0.001)
     spec.option.gravity = [0.0, 0.0, 0.0]
-    sc._add_hole(spec, TASK, (0.0, 0.0))
+    sc.add_hole(spec, TASK, (0.0, 0.0))
     spec.body(sc.HOLE_BODY).pos = [0.0, 0.0, 0.0]
     peg = spec.worldbody.add_body(name="feeler", pos=list(peg_pos))
     peg.add_freejoint()

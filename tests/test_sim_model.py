@@ -103,8 +103,13 @@ def _saved(m: mujoco.MjModel) -> bytes:
     return buf.tobytes()
 
 
-def test_without_sections_the_scene_is_the_default_configs(model):
-    assert _saved(sc.compile_scene()) == _saved(model)
+def test_a_scene_is_built_from_the_sections_passed_in(model):
+    # nothing under cmpx.sim composes a config: the sections are not optional
+    with pytest.raises(TypeError):
+        sc.compile_scene()
+    with pytest.raises(TypeError):
+        lwr4.build_lwr4_spec()
+    assert _saved(sc.compile_scene(CONF.robot, TASK)) == _saved(model)
 
 
 def test_the_block_is_compiled_at_the_layouts_centre(model):

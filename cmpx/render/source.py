@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from cmpx.commands import InputError
 from cmpx.config import CmpxConf, default_conf, to_conf
+from cmpx.errors import InputError
 
 CONFIG_FILE = Path(".hydra") / "config.yaml"
 EPOCHS_FILE = "epochs.csv"

@@ -4,10 +4,35 @@
   (``robot.module``).
 * :mod:`cmpx.sim.lwr4` -- the KUKA LWR-4 arm (``robot=lwr4``).
 * :mod:`cmpx.sim.panda` -- the Franka Emika Panda arm (``robot=panda``).
-* :mod:`cmpx.sim.scene` -- the peg-in-hole scene around the arm.
+* :mod:`cmpx.sim.scene` -- the peg-in-hole scene around the arm, composed from
+  :mod:`cmpx.sim.tool` (the tool and the peg), :mod:`cmpx.sim.hole` (the hole
+  block and its placement) and :mod:`cmpx.sim.ik` (the start keyframe's inverse
+  kinematics); :mod:`cmpx.sim.collision_bits` says which geoms touch which.
 * :mod:`cmpx.sim.batch` -- many scenes stepped in lockstep (imported on its own).
+
+Every model is built from the config's sections passed in; nothing here
+composes a config.
 """
 
+from cmpx.sim.hole import (
+    HOLE_BODY,
+    HOLE_TOP_SITE,
+    hole_body_id,
+    hole_body_pos,
+    hole_body_positions,
+    hole_top_pos,
+    insertion_depth,
+    set_hole,
+)
+from cmpx.sim.ik import (
+    IKResult,
+    IKSettings,
+    arm_indices,
+    arm_posture,
+    rotation_vector,
+    solve_ik,
+    start_configuration,
+)
 from cmpx.sim.lwr4 import (
     FLANGE_HEIGHT_Q0,
     JOINT_LIMITS,
@@ -20,32 +45,14 @@ from cmpx.sim.lwr4 import (
     dh_flange_pose,
 )
 from cmpx.sim.robots import ArmHandles, RobotModel, registered, robot_model
-from cmpx.sim.scene import (
+from cmpx.sim.scene import START_KEY, TABLE_GEOM, ContactParams, build_scene, compile_scene
+from cmpx.sim.tool import (
     CONTACT_SENSOR,
-    HOLE_BODY,
-    HOLE_TOP_SITE,
     PEG_DOWN_MAT,
     PEG_DOWN_QUAT,
     PEG_GEOM,
     PEG_TIP_SITE,
-    START_KEY,
-    TABLE_GEOM,
     TOOL_BODY,
-    ContactParams,
-    IKResult,
-    arm_indices,
-    arm_posture,
-    build_scene,
-    compile_scene,
-    hole_body_id,
-    hole_body_pos,
-    hole_body_positions,
-    hole_top_pos,
-    insertion_depth,
-    rotation_vector,
-    set_hole,
-    solve_ik,
-    start_configuration,
 )
 
 __all__ = [
@@ -71,6 +78,7 @@ __all__ = [
     "VELOCITY_LIMITS",
     "ContactParams",
     "IKResult",
+    "IKSettings",
     "LWR4Handles",
     "add_lwr4",
     "arm_indices",

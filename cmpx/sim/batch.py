@@ -30,16 +30,9 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from cmpx.sim.scene import (
-    CONTACT_SENSOR,
-    HOLE_TOP_SITE,
-    PEG_TIP_SITE,
-    START_KEY,
-    TOOL_BODY,
-    USERDATA_SLOTS,
-    hole_body_id,
-    hole_body_positions,
-)
+from cmpx.sim.hole import HOLE_TOP_SITE, hole_body_id, hole_body_positions
+from cmpx.sim.scene import START_KEY, USERDATA_SLOTS
+from cmpx.sim.tool import CONTACT_SENSOR, PEG_TIP_SITE, TOOL_BODY
 
 _NONFINITE = "non-finite torque at step {step}"
 _UNSTABLE = ("MuJoCo found the state unstable at step {step} (NaN/Inf or huge qacc/qvel) "
@@ -163,28 +156,11 @@ class SceneBatch:
         self._root = model.body_rootid[model.body(TOOL_BODY).id]
         self._sensor = model.sensor_adr[model.sensor(CONTACT_SENSOR).id]
         self._key = model.key(START_KEY).id
-        # Dense inertia from MuJoCo's sparse lower triangle (CSR, row by row).
         nv = model.nv
-        rows = np.repeat(np.arange(nv), model.M_rownnz)
-        self._m_rows, self._m_cols = rows, np.asarray(model.M_colind)
-        # Each entry (i, j) of the dense M as an index into the sparse one, so that
-        # one take fills it; when the lower triangle has structural zeros (not a
-        # serial chain) the two scatters below fill it instead.
-        where = np.full((nv, nv), -1)
-        where[rows, self._m_cols] = np.arange(len(rows))
-        where[self._m_cols, rows] = np.arange(len(rows))
-        self._m_take = where.ravel() if np.all(where >= 0) else None
-        # Jacobian work arrays. cdof rows are (angular, linear) motions; with o the
-        # tip's offset from the subtree's centre of mass, each dof's columns of
-        # J^T are (lin + ang x o, ang) = cdof @ X, X = [[[o]x, I], [I, 0]], and the
-        # entries of X are the rows of [o, 1] @ _x_map: one matmul builds X.
+        self._m_rows, self._m_cols, self._m_take = _dense_inertia_index(model)
+        # Jacobian work arrays: [o, 1] @ _X_MAP builds X (see _X_MAP).
         self._offset1 = np.ones((self.nsim, 4))
-        x_map = np.zeros((4, 6, 6))
-        for (r, c), (k, sign) in {(0, 1): (2, -1.0), (0, 2): (1, 1.0), (1, 0): (2, 1.0),
-                                  (1, 2): (0, -1.0), (2, 0): (1, -1.0), (2, 1): (0, 1.0)}.items():
-            x_map[k, r, c] = sign  # [o]x, so that ang @ [o]x = ang x o
-        x_map[3, 3:, :3] = x_map[3, :3, 3:] = np.eye(3)
-        self._x_map = x_map.reshape(4, 36)
+        self._x_map = _X_MAP
         self._X = np.zeros((self.nsim, 6, 6))
         self._Jt = np.zeros((self.nsim, nv, 6))  # J^T: linear columns first
         self._v = np.zeros((self.nsim, 1, 6))
@@ -387,3 +363,38 @@ class SceneBatch:
 
 
 _PLAIN_STEP = SceneBatch.step
+
+
+def _jacobian_offset_map() -> np.ndarray:
+    """The (4, 36) map whose product with [o, 1] is X (6, 6), flattened.
+
+    cdof rows are (angular, linear) motions; with o the tip's offset from the
+    subtree's centre of mass, each dof's columns of J^T are (lin + ang x o, ang)
+    = cdof @ X, X = [[[o]x, I], [I, 0]]: one matmul builds X from o."""
+    x_map = np.zeros((4, 6, 6))
+    for (r, c), (k, sign) in {(0, 1): (2, -1.0), (0, 2): (1, 1.0), (1, 0): (2, 1.0),
+                              (1, 2): (0, -1.0), (2, 0): (1, -1.0), (2, 1): (0, 1.0)}.items():
+        x_map[k, r, c] = sign  # [o]x, so that ang @ [o]x = ang x o
+    x_map[3, 3:, :3] = x_map[3, :3, 3:] = np.eye(3)
+    return x_map.reshape(4, 36)
+
+
+#: See :func:`_jacobian_offset_map`; read-only, shared by every batch.
+_X_MAP = _jacobian_offset_map()
+_X_MAP.flags.writeable = False
+
+
+def _dense_inertia_index(model: mujoco.MjModel
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """How the dense M (n, n) is filled from MuJoCo's sparse lower triangle
+    (CSR, row by row): the rows and columns of its entries, and each entry (i, j)
+    of the dense M as an index into the sparse one (flattened), so that one take
+    fills it; None when the lower triangle has structural zeros (not a serial
+    chain), and the two scatters of :meth:`SceneBatch.state` fill it instead."""
+    nv = model.nv
+    rows = np.repeat(np.arange(nv), model.M_rownnz)
+    cols = np.asarray(model.M_colind)
+    where = np.full((nv, nv), -1)
+    where[rows, cols] = np.arange(len(rows))
+    where[cols, rows] = np.arange(len(rows))
+    return rows, cols, (where.ravel() if np.all(where >= 0) else None)

@@ -40,8 +40,9 @@ Actuation
     are uncompensated, as on the real robot.
 
 Collision
-    Simple capsules per link, in the collision group ``COLLIDE_ARM``: they touch the
-    environment (table, hole block) but not each other nor the tool.
+    Simple capsules per link, in the collision group ``COLLIDE_ARM``
+    (:mod:`cmpx.sim.collision_bits`): they touch the environment (table, hole block)
+    but not each other nor the tool.
 
 References
 ----------
@@ -66,15 +67,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from cmpx.sim.robots import (  # noqa: F401  (COLLIDE_TOOL, new_spec: re-exported)
-    COLLIDE_ARM,
-    COLLIDE_ENV,
-    COLLIDE_TOOL,
-    ArmHandles,
-    RobotModel,
-    actuate,
-    new_spec,
-)
+from cmpx.sim.collision_bits import COLLIDE_ARM, COLLIDE_ENV
+from cmpx.sim.robots import ArmHandles, RobotModel, actuate, new_spec
 
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
@@ -172,7 +166,7 @@ PREFIX = "lwr_"
 LWR4Handles = ArmHandles
 
 #: Elbow-up null-space posture [rad]: joints 1, 3, 5, 7 at 0 (joint 1 is aimed at the
-#: target by :func:`cmpx.sim.scene.posture_for`), shoulder forward, elbow and wrist bent
+#: target by :func:`cmpx.sim.ik.posture_for`), shoulder forward, elbow and wrist bent
 #: so the peg points down in the comfortable workspace; every joint at least 28 deg from
 #: its hard limit.
 ELBOW_UP_POSTURE = np.array([0.0, -0.5, 0.0, 1.6, 0.0, -1.05, 0.0])
@@ -274,15 +268,14 @@ def add_lwr4(spec: mujoco.MjSpec, robot: RobotConf, *, parent: mujoco.MjsBody | 
     return h
 
 
-def build_lwr4_spec(robot: RobotConf | None = None, *,
+def build_lwr4_spec(robot: RobotConf, *,
                     total_mass: float | None = DATASHEET_MASS) -> mujoco.MjSpec:
     """A spec with only the arm on the world (no tool, no scene), base at the origin.
 
     Parameters
     ----------
-    robot : RobotConf, optional
-        The ``robot`` section of the config (its ``timestep`` too); default the
-        composed default configuration's (:func:`cmpx.config.default_conf`).
+    robot : RobotConf
+        The ``robot`` section of the config (its ``timestep`` too).
     total_mass : float or None
         As for :func:`add_lwr4`.
 
@@ -290,10 +283,6 @@ def build_lwr4_spec(robot: RobotConf | None = None, *,
     -------
     mujoco.MjSpec
     """
-    if robot is None:
-        from cmpx.config import default_conf
-
-        robot = default_conf().robot
     spec = new_spec(robot.timestep)
     spec.modelname = "lwr4"
     actuate(spec, robot, ROBOT, add_lwr4(spec, robot, total_mass=total_mass))

@@ -48,7 +48,8 @@ Actuation and gravity
     uncompensated.
 
 Collision
-    Simple capsules along each link's offsets, in the collision group ``COLLIDE_ARM``.
+    Simple capsules along each link's offsets, in the collision group ``COLLIDE_ARM``
+    (:mod:`cmpx.sim.collision_bits`).
 
 References
 ----------
@@ -71,7 +72,8 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from cmpx.sim.robots import COLLIDE_ARM, COLLIDE_ENV, ArmHandles, RobotModel, actuate, new_spec
+from cmpx.sim.collision_bits import COLLIDE_ARM, COLLIDE_ENV
+from cmpx.sim.robots import ArmHandles, RobotModel, actuate, new_spec
 
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
@@ -141,7 +143,7 @@ FRICTION_LOSS = FRICTION_PHI[0] / 2
 POSTURE = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 1.9, -0.785])
 #: The tool is mounted on the flange turned by this angle about the flange's z axis
 #: [rad] (as Franka's hand is, by -pi/4): with it the scene's peg-down orientation
-#: (cmpx.sim.scene.PEG_DOWN_QUAT) lies at joint 7 ~ -pi/4, mid-range; on the bare
+#: (cmpx.sim.tool.PEG_DOWN_QUAT) lies at joint 7 ~ -pi/4, mid-range; on the bare
 #: flange it would need joint 7 at +-pi, beyond its limits.
 TOOL_MOUNT_ANGLE = -3 * np.pi / 4
 

@@ -15,8 +15,8 @@ cannot pass over it without lifting the tip by that much (as the reference
 goes on down, the peg slides down the face until the tool holder, wider than
 the peg, rests on the box's top edge). It is added to the
 ordinary peg-in-hole scene with MjSpec (:func:`add_obstacle`), collision bit
-COLLIDE_ENV (it touches the arm's links and the tool, not the table or the
-hole block).
+COLLIDE_ENV (:mod:`cmpx.sim.collision_bits`: it touches the arm's links and the
+tool, not the table or the hole block).
 
 Its contact uses its own parameters (geom ``priority`` 1, so MuJoCo takes the
 obstacle's solref, solimp and friction for every contact with it, unmixed
@@ -52,14 +52,19 @@ Shapes: B simulations, T steps.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from cmpx.config import RobotConf, TaskConf
 from cmpx.sim.batch import SceneBatch
-from cmpx.sim.lwr4 import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
-from cmpx.sim.scene import CONTACT_SENSOR, TOOL_BODY, build_scene, table_z
+from cmpx.sim.collision_bits import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
+from cmpx.sim.hole import table_z
+from cmpx.sim.scene import build_scene
+from cmpx.sim.tool import CONTACT_SENSOR, TOOL_BODY
+
+if TYPE_CHECKING:
+    from cmpx.config import RobotConf, TaskConf
 
 OBSTACLE_BODY = "obstacle"
 OBSTACLE_GEOM = "obstacle"

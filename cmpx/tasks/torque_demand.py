@@ -93,7 +93,9 @@ def joint_path(model: mujoco.MjModel, p: np.ndarray, pd: np.ndarray, h: float,
     ndarray, shape (K, n)
         Joint angles [rad].
     """
-    from cmpx.sim.scene import PEG_DOWN_MAT, PEG_TIP_SITE, START_KEY, rotation_vector
+    from cmpx.sim.ik import rotation_vector
+    from cmpx.sim.scene import START_KEY
+    from cmpx.sim.tool import PEG_DOWN_MAT, PEG_TIP_SITE
 
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key(START_KEY).id)
