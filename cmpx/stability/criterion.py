@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cmpx import qfilter
-from cmpx.stability import store
+from cmpx.qfilter import magnitude
 from cmpx.stability.fit import Fit
 from cmpx.stability.identify import (
     SIGNAL_SEED,
@@ -42,6 +41,7 @@ from cmpx.stability.lti import (
     learning_gain,
     plant_from_closed_loop,
 )
+from cmpx.stability.store import load_plant, load_regression, save_plant, save_regression
 
 if TYPE_CHECKING:
     from cmpx.config import CmpxConf
@@ -67,7 +67,7 @@ def cached_plant(conf: CmpxConf) -> tuple[TransferFunction, TransferFunction] | 
     key = plant_fingerprint(conf)
     if key in _PLANTS:
         return _PLANTS[key]
-    found = store.load_plant(key)
+    found = load_plant(key)
     if found is None:
         return None
     T, C = found
@@ -106,9 +106,9 @@ def store_plant(ident: PlantIdentification) -> Path | None:
     pathlib.Path or None
         The file written, or None when it could not be (a warning says why).
     """
-    return store.save_plant(ident.fingerprint, ident.closed_loop, ident.controller,
-                     axis=ident.axis, plant=ident.plant.to_dict(),
-                     task_inertia=ident.task_inertia)
+    return save_plant(ident.fingerprint, ident.closed_loop, ident.controller,
+                      axis=ident.axis, plant=ident.plant.to_dict(),
+                      task_inertia=ident.task_inertia)
 
 
 def cached_regression(settings: RegressionSettings, bandwidth: float = 50.0,
@@ -124,7 +124,7 @@ def cached_regression(settings: RegressionSettings, bandwidth: float = 50.0,
         Of the signal.
     """
     key = regression_key(settings, bandwidth, seed)
-    return _REGRESSIONS.get(key) or store.load_regression(key)
+    return _REGRESSIONS.get(key) or load_regression(key)
 
 
 def regression_for(settings: RegressionSettings, bandwidth: float = 50.0,
@@ -165,7 +165,7 @@ def store_regression(settings: RegressionSettings, bandwidth: float, seed: int,
     """
     key = regression_key(settings, bandwidth, seed)
     _REGRESSIONS[key] = fit.tf
-    return store.save_regression(key, settings, bandwidth, seed, fit)
+    return save_regression(key, settings, bandwidth, seed, fit)
 
 
 @dataclass(frozen=True)
@@ -262,7 +262,7 @@ def filter_gain(conf: CmpxConf) -> Callable[[np.ndarray], np.ndarray] | None:
     if lc.q_filter_cutoff is None:
         return None
     cutoff, order, dt = lc.q_filter_cutoff, lc.q_filter_order, conf.robot.timestep
-    return functools.partial(qfilter.magnitude, cutoff=cutoff, order=order, dt=dt)
+    return functools.partial(magnitude, cutoff=cutoff, order=order, dt=dt)
 
 
 def law_name(conf: CmpxConf) -> str:
