@@ -18,6 +18,10 @@ once, and the errors are written in place. It computes what the plain
 sequence of :func:`orientation_error`, :meth:`TorquePrimitive.predict`,
 :func:`impedance_torque`, :func:`feedback_error` and
 :meth:`TorquePrimitive.update` computes, up to floating-point rounding.
+
+The loop knows no task: what it follows is a :class:`DesiredMotion`, which
+the task builds (the reference of a :class:`cmpx.task_model.TaskModel`), its
+orientation target included.
 """
 
 from __future__ import annotations
@@ -25,18 +29,22 @@ from __future__ import annotations
 import itertools
 import sys
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import mujoco
 import numpy as np
 
-from cmpx import native
+import cmpx.native as native
 from cmpx.config import ENGINES
-from cmpx.control import ImpedanceGains, impedance_torque
-from cmpx.control.impedance import ImpedanceWork, OrientationError, _gain_vectors
+from cmpx.control import (
+    ImpedanceGains,
+    ImpedanceWork,
+    OrientationError,
+    gain_vectors,
+    impedance_torque,
+)
 from cmpx.primitives import TorquePrimitive
 from cmpx.sim.batch import SceneBatch
-from cmpx.sim.scene import PEG_DOWN_MAT
-from cmpx.tasks.peg_in_hole import Reference
 
 #: The per-step signals an execution records, with their per-simulation shapes
 #: ("n": the arm's number of joints, the model's nu).
@@ -57,6 +65,42 @@ LOG_FIELDS = {
 
 #: The window of Execution.peak_contact_force [s].
 PEAK_WINDOW = 0.01
+
+
+class DesiredMotion(Protocol):
+    """What an execution follows: the desired motion of B simulations over T steps.
+
+    A task builds it (:attr:`cmpx.task_model.TaskModel.reference`; the
+    peg-in-hole task's is one DMP rollout per hole); the loop reads these
+    attributes only, and the learner :meth:`take`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Time [s].
+    s : ndarray, shape (T,)
+        The phase of eq 6, which the torque primitive's kernels are placed on.
+    p, pd : ndarray, shape (B, T, 3)
+        Desired tip position [m] and velocity [m/s] (eq 11).
+    R_d : ndarray, shape (3, 3)
+        The desired tip orientation, held over the movement and shared by
+        the batch (eq 11's orientation error is taken against it).
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    p: np.ndarray
+    pd: np.ndarray
+    R_d: np.ndarray
+
+    @property
+    def n_steps(self) -> int:
+        """T, the steps of one execution."""
+        ...
+
+    def take(self, index) -> DesiredMotion:
+        """The motion of some simulations only (``index`` into the B axis)."""
+        ...
 
 
 def windowed_peak(signal: np.ndarray, window: int) -> np.ndarray:
@@ -149,7 +193,7 @@ class Execution:
 
 def execute(
     sim: SceneBatch,
-    ref: Reference,
+    ref: DesiredMotion,
     gains: ImpedanceGains,
     tp: TorquePrimitive | None = None,
     learning: LearningGains | None = None,
@@ -163,8 +207,9 @@ def execute(
     ----------
     sim : SceneBatch
         The batch of B simulations; reset here.
-    ref : Reference
-        The desired motion, each signal (B, T, 3).
+    ref : DesiredMotion
+        The desired motion, each signal (B, T, 3), and its orientation
+        target ``R_d``.
     gains : ImpedanceGains
         The impedance gains of eq 11.
     tp : TorquePrimitive, optional
@@ -206,58 +251,98 @@ def execute(
         raise ValueError(f"reference has {ref.p.shape[0]} simulations, the batch {B}")
     if learning is not None and tp is None:
         raise ValueError("learning needs a torque primitive")
-    n_log = (T + log_stride - 1) // log_stride
-    logged = slice(0, T, log_stride)
-    # Logged at every log step (copies of state the next step overwrites); the
-    # rest of LOG_FIELDS comes from the reference and from `errors` at the end.
-    nu = sim.model.nu
-    log = {k: np.zeros((B, n_log, *(nu if d == "n" else d for d in LOG_FIELDS[k])))
-           for k in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth")}
-    # Per step, step-major: the pose errors [p_d - p, orientation error] (each
-    # step's e is a row of it), the contact force and the saturated joints.
-    errors = np.zeros((T, B, 6))
-    force = np.zeros((T, B))
-    saturated = np.zeros((B, nu), dtype=np.int64)
+    records = _Records.allocate(B, T, sim.model.nu, log_stride)
     phase = tp.phase_features(ref.s) if tp is not None else None
     # eq 14 does not depend on the errors: run it ahead when P allows
     schedule = tp.gain_schedule(*phase[1:]) if learning is not None else None
-    records = (errors, force, saturated, log)
-    loop = _native_loop if native_run else _numpy_loop
+    run = _Run(sim, ref, gains, tp, learning, log_stride, noise, phase,
+               None if schedule is None else schedule[0])
     sim.reset()
-    loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase,
-         None if schedule is None else schedule[0])
+    (_native_loop if native_run else _numpy_loop)(run, records)
     final = sim.state()
     if schedule is not None:
         tp.set_covariance_after(schedule[1])
+    return _outcome(sim, ref, records, log_stride, final.depth)
+
+
+@dataclass
+class _Run:
+    """What one execution's loop is given (see :func:`execute`'s parameters);
+    ``phase`` is the TP's :meth:`~TorquePrimitive.phase_features` of ``ref.s``
+    and ``step_gains`` eq 14's gains run ahead, or None."""
+
+    sim: SceneBatch
+    ref: DesiredMotion
+    gains: ImpedanceGains
+    tp: TorquePrimitive | None
+    learning: LearningGains | None
+    log_stride: int
+    noise: tuple[np.ndarray, np.ndarray] | None
+    phase: tuple | None
+    step_gains: np.ndarray | None
+
+
+@dataclass
+class _Records:
+    """What a loop fills in, step-major: the pose errors ``errors`` (T, B, 6)
+    [p_d - p, orientation error] (each step's e is a row of it), the contact
+    force ``force`` (T, B), the saturated joint-steps ``saturated`` (B, n),
+    and ``log``: the fields of :data:`LOG_FIELDS` that are copies of state
+    the next step overwrites, (B, K, ...) at every log step (the rest comes
+    from the reference and from ``errors`` at the end)."""
+
+    errors: np.ndarray
+    force: np.ndarray
+    saturated: np.ndarray
+    log: dict[str, np.ndarray]
+
+    @classmethod
+    def allocate(cls, B: int, T: int, nu: int, log_stride: int) -> _Records:
+        """Zeroed records of B simulations over T steps, n = ``nu`` joints."""
+        n_log = (T + log_stride - 1) // log_stride
+        log = {k: np.zeros((B, n_log, *(nu if d == "n" else d for d in LOG_FIELDS[k])))
+               for k in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth")}
+        return cls(errors=np.zeros((T, B, 6)), force=np.zeros((T, B)),
+                   saturated=np.zeros((B, nu), dtype=np.int64), log=log)
+
+
+def _outcome(sim: SceneBatch, ref: DesiredMotion, records: _Records, log_stride: int,
+             final_depth: np.ndarray) -> Execution:
+    """The :class:`Execution` of filled ``records``: e_p, the error and force
+    summaries, the failures and the whole log."""
+    B, T = sim.nsim, ref.n_steps
+    errors, force, log = records.errors, records.force, records.log
+    n_log = log["q"].shape[1]
+    logged = slice(0, T, log_stride)
     e_p, norms = tracking_error(errors[:, :, :3])
     log["t"] = np.broadcast_to(ref.t[logged], (B, n_log)).copy()
     log["p_d"] = ref.p[:, logged].copy()
     log["e"] = np.swapaxes(errors[logged, :, :3], 0, 1).copy()
     log["e_rot"] = np.swapaxes(errors[logged, :, 3:], 0, 1).copy()
-    log = {k: log[k] for k in LOG_FIELDS}
     return Execution(
         e_p=e_p,
         mean_error=e_p / T,
         max_error=norms.max(axis=0, initial=0.0),
         max_contact_force=force.max(axis=0, initial=0.0),
         peak_contact_force=windowed_peak(force, round(PEAK_WINDOW / sim.model.opt.timestep)),
-        final_depth=final.depth,
-        saturated_steps=saturated.sum(axis=1),
+        final_depth=final_depth,
+        saturated_steps=records.saturated.sum(axis=1),
         failed=sim.failed.copy(),
         reason=list(sim.reason),
-        log=log,
+        log={k: log[k] for k in LOG_FIELDS},
     )
 
 
-def _numpy_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase,
-                step_gains) -> None:
+def _numpy_loop(run: _Run, records: _Records) -> None:
     """The 1 kHz loop in numpy over the batch (see the module docstring): fills
-    ``records`` = (errors, force, saturated, log) and updates ``tp`` in place."""
-    errors, force, saturated, log = records
+    ``records`` and updates ``run.tp`` in place."""
+    sim, ref, gains, tp, learning = run.sim, run.ref, run.gains, run.tp, run.learning
+    log_stride, noise, step_gains = run.log_stride, run.noise, run.step_gains
+    errors, force, saturated, log = records.errors, records.force, records.saturated, records.log
     B, T, nu = sim.nsim, ref.n_steps, sim.model.nu
     zeros6 = np.zeros((B, 6))
     tau_zero = np.zeros((B, nu))
-    orientation = OrientationError(PEG_DOWN_MAT)
+    orientation = OrientationError(ref.R_d)
     work = ImpedanceWork((B,), nu)
     # The desired velocity [dp_d, 0] step-major, so that e_dot = it - v in one call.
     ref_v = np.zeros((T, B, 6))
@@ -265,7 +350,7 @@ def _numpy_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase
     ref_p = np.ascontiguousarray(np.swapaxes(ref.p, 0, 1))
     e_dot = np.zeros((B, 6))
     if tp is not None:
-        psi_n, psi, active = phase
+        psi_n, psi, active = run.phase
         tau_f_out = np.zeros((B, 1, nu))
         tp_work = np.empty_like(tp.covariance)
     # The rows of J^T the feedback error uses: the position's, and the
@@ -351,67 +436,32 @@ def _pointer(a: np.ndarray | None, dtype, writable: bool = True) -> int | None:
     return a.ctypes.data
 
 
-def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phase,
-                 step_gains) -> None:
+def _native_loop(run: _Run, records: _Records) -> None:
     """One execution in :mod:`cmpx.native`'s loop: the same records as the numpy
-    loop of :func:`execute` (``errors``, ``force``, ``saturated``, ``log``), the
-    TP updated in place; the batch stepped through the whole reference in one
-    call, MuJoCo calling the loop's control callback at every step."""
-    errors, force, saturated, log = records
-    B, T, nu = sim.nsim, ref.n_steps, sim.model.nu
-    n_log = log["q"].shape[1]
+    loop of :func:`execute`, the TP updated in place; the batch stepped through
+    the whole reference in one call, MuJoCo calling the loop's control callback
+    at every step."""
+    sim, T = run.sim, run.ref.n_steps
+    B, nu = sim.nsim, sim.model.nu
     if nu > native.NMAX:
         raise ValueError(f"native loop: at most {native.NMAX} joints, got {nu}")
-    f64, i32 = np.float64, np.int32
-    keep = []  # every array the struct points into, alive until the call returns
-
-    def arr(a, dtype=f64, writable=False):  # the loop's inputs are const
-        a = np.ascontiguousarray(a, dtype=dtype)
-        keep.append(a)
-        return _pointer(a, dtype, writable)
-
+    keep: list[np.ndarray] = []  # every array the struct points into, alive until the call
     L = native.Loop()
     L.cookie = float(next(_cookies))
     # loop.c takes n from the model (m->nv) and steps only a model of this size
-    L.nsim, L.nv, L.nsteps, L.log_stride, L.nlog = B, sim.model.nv, T, log_stride, n_log
+    L.nsim, L.nv, L.nsteps, L.log_stride = B, sim.model.nv, T, run.log_stride
+    L.nlog = records.log["q"].shape[1]
     L.tip_site, L.hole_top_site, L.root_body, L.sensor_adr = sim.native_ids
-    k, root, damping = _gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
-    L.kp[:], L.root[:], L.damping[:], L.kn = list(k), list(root), list(damping), gains.kn
-    L.tau_limit[:nu] = [float(x) for x in sim.tau_limit]
-    L.orient_map[:] = OrientationError(PEG_DOWN_MAT)._map.ravel().tolist()
-    L.ref_p = arr(np.swapaxes(ref.p, 0, 1))
-    L.ref_v = arr(np.swapaxes(ref.pd, 0, 1))
-    if noise is not None:
-        L.noise_p, L.noise_v = arr(noise[0]), arr(noise[1])
-    if tp is not None:
-        psi_n, psi, active = phase
-        L.nkernels = tp.n_kernels
-        L.psi_n, L.active, L.psi = arr(psi_n), arr(active, np.uint8), arr(psi)
-        L.weights = _pointer(tp.weights, f64)
-        L.covariance = _pointer(tp.covariance, f64)
-        if learning is not None:
-            L.learn = 1
-            # scalars or per-simulation (B, 1) gains (a gain sweep in one batch)
-            L.alpha = arr(np.broadcast_to(np.asarray(learning.alpha_t, dtype=f64), (B, 3)))
-            L.beta = arr(np.broadcast_to(np.asarray(learning.beta_t, dtype=f64), (B, 3)))
-            if learning.rotational:  # else NULL: loop.c skips the rotational rows
-                L.alpha_r = arr(np.broadcast_to(np.asarray(learning.alpha_r, dtype=f64), (B, 3)))
-                L.beta_r = arr(np.broadcast_to(np.asarray(learning.beta_r, dtype=f64), (B, 3)))
-            L.forgetting = tp.forgetting
-            L.has_cap = tp.max_covariance is not None
-            L.cap = tp.max_covariance or 0.0
-            if step_gains is not None:
-                L.gain = arr(step_gains)
-    L.errors, L.force = _pointer(errors, f64), _pointer(force, f64)
-    L.saturated = _pointer(saturated, np.int64)
-    for name in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth"):
-        setattr(L, "log_" + {"q_dot": "qd", "contact_force": "force"}.get(name, name),
-                _pointer(log[name], f64))
-    step, fail_kind, fail_step = np.zeros(B, i32), np.zeros(B, i32), np.zeros(B, i32)
+    _fill_control(L, run, keep)
+    if run.tp is not None:
+        _fill_primitive(L, run, keep)
+    _fill_records(L, records)
+    step, fail_kind, fail_step = (np.zeros(B, np.int32) for _ in range(3))
     expected = np.zeros(B)
-    L.step, L.fail_kind, L.fail_step = (_pointer(a, i32) for a in (step, fail_kind, fail_step))
-    L.expected_time, L.warnings = _pointer(expected, f64), arr(np.zeros(B, i32), i32, True)
-    L.basis = arr(np.zeros((B, 36)), f64, True)
+    L.step, L.fail_kind, L.fail_step = (_pointer(a, np.int32) for a in (step, fail_kind, fail_step))
+    L.expected_time = _pointer(expected, np.float64)
+    L.warnings = _held(keep, np.zeros(B, np.int32), np.int32, True)
+    L.basis = _held(keep, np.zeros((B, 36)), np.float64, True)
 
     sim.userdata[:, 0] = np.arange(B)
     sim.userdata[:, 1] = L.cookie
@@ -420,3 +470,63 @@ def _native_loop(sim, ref, gains, tp, learning, log_stride, noise, records, phas
             sim.batch.step(nstep=T, stage=mujoco.mjtStage.mjSTAGE_VEL)
     sim.userdata[:, 1] = 0.0
     sim.stepped_natively(T, step, fail_kind, fail_step, expected)
+
+
+def _held(keep: list[np.ndarray], a, dtype=np.float64, writable: bool = False) -> int:
+    """The address of ``a`` as a C-contiguous ``dtype`` array, kept alive in
+    ``keep`` (the loop's inputs are const unless ``writable``)."""
+    a = np.ascontiguousarray(a, dtype=dtype)
+    keep.append(a)
+    return _pointer(a, dtype, writable)
+
+
+def _fill_control(L, run: _Run, keep: list[np.ndarray]) -> None:
+    """The struct's reference, sensor noise and eq 11's gains, limits and
+    orientation target."""
+    gains, ref, noise = run.gains, run.ref, run.noise
+    k, root, damping = gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
+    L.kp[:], L.root[:], L.damping[:], L.kn = list(k), list(root), list(damping), gains.kn
+    L.tau_limit[:run.sim.model.nu] = [float(x) for x in run.sim.tau_limit]
+    L.orient_map[:] = OrientationError(ref.R_d).map.ravel().tolist()
+    L.ref_p = _held(keep, np.swapaxes(ref.p, 0, 1))
+    L.ref_v = _held(keep, np.swapaxes(ref.pd, 0, 1))
+    if noise is not None:
+        L.noise_p, L.noise_v = _held(keep, noise[0]), _held(keep, noise[1])
+
+
+def _fill_primitive(L, run: _Run, keep: list[np.ndarray]) -> None:
+    """The struct's TP (eq 12, updated in place through its arrays) and, when
+    learning, eq 15's gains and eqs 13-14's settings."""
+    tp, learning, B = run.tp, run.learning, run.sim.nsim
+    f64 = np.float64
+    psi_n, psi, active = run.phase
+    L.nkernels = tp.n_kernels
+    L.psi_n, L.active, L.psi = (_held(keep, psi_n), _held(keep, active, np.uint8),
+                                _held(keep, psi))
+    L.weights = _pointer(tp.weights, f64)
+    L.covariance = _pointer(tp.covariance, f64)
+    if learning is None:
+        return
+    L.learn = 1
+
+    def per_sim(g):  # scalars or per-simulation (B, 1) gains (a gain sweep in one batch)
+        return _held(keep, np.broadcast_to(np.asarray(g, dtype=f64), (B, 3)))
+
+    L.alpha, L.beta = per_sim(learning.alpha_t), per_sim(learning.beta_t)
+    if learning.rotational:  # else NULL: loop.c skips the rotational rows
+        L.alpha_r, L.beta_r = per_sim(learning.alpha_r), per_sim(learning.beta_r)
+    L.forgetting = tp.forgetting
+    L.has_cap = tp.max_covariance is not None
+    L.cap = tp.max_covariance or 0.0
+    if run.step_gains is not None:
+        L.gain = _held(keep, run.step_gains)
+
+
+def _fill_records(L, records: _Records) -> None:
+    """The struct's pointers into the records the loop writes."""
+    f64 = np.float64
+    L.errors, L.force = _pointer(records.errors, f64), _pointer(records.force, f64)
+    L.saturated = _pointer(records.saturated, np.int64)
+    for name in ("q", "q_dot", "tau_u", "tau_f", "p", "contact_force", "depth"):
+        setattr(L, "log_" + {"q_dot": "qd", "contact_force": "force"}.get(name, name),
+                _pointer(records.log[name], f64))

@@ -16,6 +16,10 @@ Holes that do not depend on each other run in one lockstep batch; a hole that
 converges leaves the batch, which is rebuilt for the next epoch from the holes
 still learning (a hole's numbers do not depend on its batch-mates: the tests
 check batched == alone bit for bit).
+
+The task is what the config's ``task.name`` names (:func:`cmpx.task_model.find_task`):
+it gives each instance's reference and the controller's gains; the learner
+knows no task of its own.
 """
 
 from __future__ import annotations
@@ -29,12 +33,13 @@ import numpy as np
 from cmpx.config import CmpxConf
 from cmpx.control import ImpedanceGains
 from cmpx.convergence import epochs_to_threshold
-from cmpx.execution import Execution, LearningGains, execute
+from cmpx.execution import DesiredMotion, Execution, LearningGains, execute
 from cmpx.primitives import TorquePrimitive
 from cmpx.qfilter import QFilter
 from cmpx.sim.batch import SceneBatch
 from cmpx.sim.scene import compile_scene
-from cmpx.tasks.peg_in_hole import Reference, hole_reference, impedance_gains
+from cmpx.sim.tool import TOOL_BODY
+from cmpx.task_model import TaskModel, find_task
 
 #: Stream id of the per-seed friction draw (sensor noise uses (seed, hole, epoch)).
 _FRICTION_STREAM = 0xF41C
@@ -124,7 +129,7 @@ class Setup:
     holes: np.ndarray  # (I, 2) [m], the hole position of every task instance
     # (I, T, 3): every instance at the first of task.duration_list (with one
     # duration, the reference of every instance); see reference_for
-    reference: Reference
+    reference: DesiredMotion
     gains: ImpedanceGains
     learning: LearningGains
     log_stride: int
@@ -175,7 +180,7 @@ class Setup:
                    "duration": self.duration}
         return np.column_stack([columns[name] for name in self.query_names])
 
-    def reference_for(self, instances) -> Reference:
+    def reference_for(self, instances) -> DesiredMotion:
         """The desired motion of these instances (indices into :attr:`holes`), which
         must share one duration: (n, T, 3), T that duration's steps."""
         instances = np.asarray(instances, dtype=int)
@@ -203,7 +208,8 @@ class Setup:
         return self.conf.learner.e_c * (steps / nominal)
 
     @classmethod
-    def from_conf(cls, conf: CmpxConf, query_names: tuple[str, ...] | None = None) -> Setup:
+    def from_conf(cls, conf: CmpxConf, query_names: tuple[str, ...] | None = None, *,
+                  task_model: TaskModel | None = None) -> Setup:
         """The run's setup.
 
         Parameters
@@ -212,7 +218,11 @@ class Setup:
         query_names : tuple of str, optional
             The database query's names (:func:`query_names`); default the
             task's own.
+        task_model : TaskModel, optional
+            The task, which builds the references and the gains; default the
+            one ``task.name`` names (:func:`cmpx.task_model.find_task`).
         """
+        task_model = find_task(conf.task) if task_model is None else task_model
         holes = np.asarray(conf.task.holes, dtype=float)
         masses = conf.task.masses
         durations = conf.task.duration_list
@@ -223,10 +233,10 @@ class Setup:
         duration = np.repeat(np.asarray(durations, dtype=float), H * M)
         references = {}
         if conf.task.durations is None:
-            reference, dmp = hole_reference(conf.task, holes, dt)
+            reference, dmp = task_model.reference(conf.task, holes, dt)
         else:
             for d in durations:
-                references[d], dmp = hole_reference(conf.task, holes, dt, duration=d)
+                references[d], dmp = task_model.reference(conf.task, holes, dt, duration=d)
             reference = references[durations[0]]
         stride = max(1, int(round(1.0 / (conf.log.rate_hz * dt))))
         # The scene is compiled at the first mass; each simulation of a batch
@@ -242,7 +252,7 @@ class Setup:
         # time constant, not its shape, changes.
         return cls(conf=conf, model=model, holes=holes[hole_of],
                    reference=reference.take(hole_of),
-                   gains=impedance_gains(conf.controller),
+                   gains=task_model.gains(conf.controller),
                    dmp_weights=np.array(dmp.weights_)[hole_of], friction=friction,
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t,
                                           conf.learner.alpha_r, conf.learner.beta_r),
@@ -277,8 +287,6 @@ class Setup:
     def tool_inertia(self, mass: float) -> np.ndarray:
         """The tool's principal inertia (3,) [kg m^2] at ``mass`` [kg], as the scene
         compiled at that mass has it (so a batch simulation matches that scene)."""
-        from cmpx.sim.scene import TOOL_BODY
-
         if mass not in self._inertia:
             task = replace(self.conf.task, tool_mass=float(mass))
             model = compile_scene(self.conf.robot, task)
@@ -290,7 +298,7 @@ class Setup:
         """The tool mass [kg] :attr:`model` was compiled with (the first of task.masses)."""
         return self.conf.task.masses[0]
 
-    def torque_primitive(self, batch_size: int, reference: Reference | None = None
+    def torque_primitive(self, batch_size: int, reference: DesiredMotion | None = None
                          ) -> TorquePrimitive:
         """``batch_size`` zero TPs (eq 12) over ``reference``'s phase (default
         :attr:`reference`'s): its final phase is the TP's ``s_eps``."""
@@ -302,7 +310,7 @@ class Setup:
                                s_eps=float(reference.s[-1]),
                                max_covariance=lc.max_covariance)
 
-    def q_filter(self, reference: Reference | None = None) -> QFilter | None:
+    def q_filter(self, reference: DesiredMotion | None = None) -> QFilter | None:
         """The between-epoch Q-filter of the robust law (:mod:`cmpx.qfilter`) on the
         time grid of ``reference`` (default :attr:`reference`), or None for the
         paper's law (``learner.q_filter_cutoff`` null)."""

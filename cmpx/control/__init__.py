@@ -3,7 +3,10 @@
 from cmpx.control.impedance import (
     ControlOutput,
     ImpedanceGains,
+    ImpedanceWork,
+    OrientationError,
     critical_damping,
+    gain_vectors,
     impedance_torque,
     null_space_projector,
     orientation_error,
@@ -13,7 +16,10 @@ from cmpx.control.impedance import (
 __all__ = [
     "ControlOutput",
     "ImpedanceGains",
+    "ImpedanceWork",
+    "OrientationError",
     "critical_damping",
+    "gain_vectors",
     "impedance_torque",
     "null_space_projector",
     "orientation_error",

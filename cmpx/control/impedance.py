@@ -169,6 +169,19 @@ class OrientationError:
         cols = [0.5 * (dE[2, 1] - dE[1, 2]), 0.5 * (dE[0, 2] - dE[2, 0]),
                 0.5 * (dE[1, 0] - dE[0, 1]), 0.5 * (dE[0, 0] + dE[1, 1] + dE[2, 2])]
         self._map = np.stack(cols, axis=1)  # (9, 4)
+        self._map.flags.writeable = False
+
+    @property
+    def map(self) -> np.ndarray:
+        """The linear map of the flattened ``R`` onto (vee, half the trace).
+
+        Returns
+        -------
+        ndarray, shape (9, 4)
+            Read-only; the native loop (:mod:`cmpx.native`) evaluates the
+            same map.
+        """
+        return self._map
 
     def __call__(self, R: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Rotation vector taking ``R`` to ``R_d``.
@@ -384,9 +397,35 @@ class ImpedanceWork:
 
 
 @lru_cache(maxsize=16)
-def _gain_vectors(kp_pos: float, kp_rot: float, zeta: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For :func:`impedance_torque`: K_p's diagonal k, S = sqrt(k) and 2 zeta S, read-only."""
+def gain_vectors(kp_pos: float, kp_rot: float, zeta: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The per-axis gains :func:`impedance_torque` works with.
+
+    The native loop (:mod:`cmpx.native`) takes the same three vectors, so both
+    loops start from the same numbers.
+
+    Parameters
+    ----------
+    kp_pos : float
+        Translational stiffness [N/m] (:attr:`ImpedanceGains.kp_pos`).
+    kp_rot : float
+        Rotational stiffness [Nm/rad] (:attr:`ImpedanceGains.kp_rot`).
+    zeta : float
+        Damping ratio (:attr:`ImpedanceGains.damping_ratio`).
+
+    Returns
+    -------
+    k : ndarray, shape (6,)
+        K_p's diagonal [N/m] x 3 then [Nm/rad] x 3.
+    root : ndarray, shape (6,)
+        S = sqrt(k).
+    damping : ndarray, shape (6,)
+        2 zeta S.
+
+    Notes
+    -----
+    Cached and read-only: the 1 kHz loop asks for them at every step.
+    """
     k = np.array([kp_pos] * 3 + [kp_rot] * 3)
     root = np.sqrt(k)
     damping = 2.0 * zeta * root
@@ -473,7 +512,7 @@ def impedance_torque(
     n = J.shape[-1]
     if work is None or not work.fits(J):
         work = ImpedanceWork(J.shape[:-2], n)
-    k, root, damping = _gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
+    k, root, damping = gain_vectors(gains.kp_pos, gains.kp_rot, gains.damping_ratio)
     w = work
     w.A_M[...] = M  # only the lower triangle is read
     np.multiply(J, root[:, None], out=w.A_SJ)  # S J

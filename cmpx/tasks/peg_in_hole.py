@@ -7,22 +7,32 @@ encoded in a Cartesian position DMP (eqs 2-4) whose rollout is the desired
 p_d, p_dot_d, p_ddot_d of eq 11 (the paper assumes the kinematics known).
 
 Shapes: H holes, T steps of dt; positions in metres in the robot base frame.
+
+The learner finds the task by ``task.name`` (:data:`TASK`,
+:mod:`cmpx.task_model`); the loop follows its :class:`Reference`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+import mujoco
 import numpy as np
 
 from cmpx.config import CmpxConf, ConfigError, ControllerConf, TaskConf
 from cmpx.control import ImpedanceGains
 from cmpx.primitives import DMP
+from cmpx.sim.hole import hole_body_id, set_hole
+from cmpx.sim.ik import solve_ik
+from cmpx.sim.scene import START_KEY, TABLE_GEOM, compile_scene
+from cmpx.sim.tool import PEG_DOWN_MAT
+from cmpx.task_model import TaskModel
 
 
 @dataclass
 class Reference:
-    """Desired motion of every simulation of a batch.
+    """Desired motion of every simulation of a batch (a
+    :class:`cmpx.execution.DesiredMotion`).
 
     Attributes
     ----------
@@ -34,6 +44,9 @@ class Reference:
         Desired tip position [m], velocity [m/s], acceleration [m/s^2] (eq 11).
     hole_top : ndarray, shape (H, 3)
         The top centre of each hole [m].
+    R_d : ndarray, shape (3, 3)
+        The desired tip orientation, held throughout: peg down
+        (:data:`cmpx.sim.tool.PEG_DOWN_MAT`).
     """
 
     t: np.ndarray
@@ -42,6 +55,7 @@ class Reference:
     pd: np.ndarray
     pdd: np.ndarray
     hole_top: np.ndarray
+    R_d: np.ndarray = field(default_factory=PEG_DOWN_MAT.copy)
 
     @property
     def n_steps(self) -> int:
@@ -61,7 +75,7 @@ class Reference:
         Reference
         """
         return Reference(self.t, self.s, self.p[index], self.pd[index], self.pdd[index],
-                         self.hole_top[index])
+                         self.hole_top[index], self.R_d)
 
 
 def minimum_jerk(p0: np.ndarray, p1: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -168,17 +182,15 @@ def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
     dmp.fit(t, y)
     if duration is None or float(duration) == task.nominal_duration:
         t_roll, p, pd, pdd = dmp.rollout(dt)
+        s = dmp.kernels.phase(t_roll, dmp.duration_)
     else:
         # tau scales with the duration; the demonstration's own time constant
         # (its sampled length) times the ratio, so the nominal one is the fit's
         tau = dmp.duration_ * float(duration) / task.nominal_duration
         t_roll, p, pd, pdd = dmp.rollout(dt, duration=tau, v=tau)
         s = dmp.kernels.phase(t_roll, tau)
-        top = np.column_stack([np.atleast_2d(holes), np.full(len(y), task.hole_top_z)])
-        return Reference(t_roll, s, p, pd, pdd, top), dmp
-    s = dmp.kernels.phase(t_roll, dmp.duration_)
     top = np.column_stack([np.atleast_2d(holes), np.full(len(y), task.hole_top_z)])
-    return Reference(t_roll, s, p, pd, pdd, top), dmp
+    return Reference(t_roll, s, p, pd, pdd, top, PEG_DOWN_MAT.copy()), dmp
 
 
 def impedance_gains(controller: ControllerConf) -> ImpedanceGains:
@@ -222,17 +234,6 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
     ConfigError
         ``task.start`` has no IK solution.
     """
-    import mujoco
-
-    from cmpx.sim.scene import (
-        START_KEY,
-        TABLE_GEOM,
-        compile_scene,
-        hole_body_id,
-        set_hole,
-        solve_ik,
-    )
-
     if model is None:
         try:
             model = compile_scene(conf.robot, conf.task)
@@ -265,3 +266,7 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
                                "the peg down within the joint limits)"))
                 break
     return bad
+
+
+#: The task as the learner finds it (``task.name: peg_in_hole``).
+TASK = TaskModel(name="peg_in_hole", reference=hole_reference, gains=impedance_gains)
