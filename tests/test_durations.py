@@ -242,22 +242,26 @@ RESULTS = Path(__file__).resolve().parents[1] / "results" / "generalization"
 
 @pytest.mark.skipif(not (RESULTS / "runs" / "dur_learn" / "summary.csv").exists(),
                     reason="no committed runs")
-def test_the_duration_section_is_what_the_script_writes(tmp_path):
+def test_the_duration_section_is_what_the_library_makes(tmp_path):
     import shutil
 
-    from conftest import load_experiment
+    from cmpx.analysis.generalization_tables import (
+        DUR_BEGIN,
+        DUR_END,
+        duration_section,
+        with_section,
+    )
 
-    gen = load_experiment("generalization")
     out = tmp_path / "generalization"
     shutil.copytree(RESULTS / "runs", out / "runs",
                     ignore=shutil.ignore_patterns("*.mcap", "learn", "loo_*", "seed",
                                                   "expand_*", "order_*"))
-    doc = tmp_path / "generalization.md"
-    shutil.copy(gen.DOC, doc)
-    gen.write_duration_tables(out, doc)
-    assert doc.read_text() == gen.DOC.read_text()
+    doc = RESULTS.parents[1] / "docs" / "generalization.md"
+    section = duration_section(out)
+    assert with_section(doc.read_text(), DUR_BEGIN, DUR_END, section.text) == doc.read_text()
     for name in ("duration_loo.csv", "duration_expand.csv"):
-        pd.testing.assert_frame_equal(pd.read_csv(out / name), pd.read_csv(RESULTS / name))
+        section.tables[name].to_csv(tmp_path / name, index=False)  # as the script writes it
+        pd.testing.assert_frame_equal(pd.read_csv(tmp_path / name), pd.read_csv(RESULTS / name))
     # the nominal duration's instances are the default task's (Fig. 5's learn) bit for
     # bit: one computation (the scene is the default one, compiled at the default mass,
     # hole_reference takes the default path at the nominal duration, and e_c's factor

@@ -1,5 +1,6 @@
-"""experiments/generalization.py: its tables from the runs' summaries, and the
-committed docs section is what it writes from the committed runs."""
+"""cmpx.analysis.generalization_tables (experiments/generalization.py's tables): its
+tables from the runs' summaries, and the committed docs section is what it makes
+from the committed runs."""
 
 import shutil
 from pathlib import Path
@@ -7,11 +8,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import load_experiment
+
+from cmpx.analysis.generalization_tables import BEGIN, END, payload_section, table, with_section
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "generalization"
-gen = load_experiment("generalization")
+DOC = ROOT / "docs" / "generalization.md"
 
 
 def test_table_means_per_run_initial_and_mass():
@@ -19,7 +21,7 @@ def test_table_means_per_run_initial_and_mass():
         "run": ["loo_gpr"] * 4, "initial": ["gpr"] * 4, "tool_mass": [0.5, 0.5, 2.5, 2.5],
         "converged": [True, True, True, False], "e_p_first": [10.0, 20.0, 30.0, 50.0],
         "epochs": [1, 1, 2, 20]})
-    t = gen.table(summary).set_index("tool_mass")
+    t = table(summary).set_index("tool_mass")
     assert t.loc["all", "instances"] == 4 and t.loc["all", "converged"] == 3
     assert t.loc["all", "e_p_first_mean"] == pytest.approx(27.5)
     assert t.loc[2.5, "epochs_mean"] == pytest.approx(11.0)
@@ -28,16 +30,15 @@ def test_table_means_per_run_initial_and_mass():
 
 @pytest.mark.skipif(not (RESULTS / "runs" / "learn" / "summary.csv").exists(),
                     reason="no committed runs")
-def test_the_docs_section_is_what_the_script_writes(tmp_path):
+def test_the_docs_section_is_what_the_library_makes(tmp_path):
     out = tmp_path / "generalization"
     shutil.copytree(RESULTS / "runs", out / "runs",
                     ignore=shutil.ignore_patterns("*.mcap"))
-    doc = tmp_path / "generalization.md"
-    shutil.copy(gen.DOC, doc)
-    gen.write_tables(out, doc)
-    assert doc.read_text() == gen.DOC.read_text()
+    section = payload_section(out)
+    assert with_section(DOC.read_text(), BEGIN, END, section.text) == DOC.read_text()
     for name in ("payload_loo.csv", "seeded_expand.csv", "orders.csv"):
-        pd.testing.assert_frame_equal(pd.read_csv(out / name), pd.read_csv(RESULTS / name))
+        section.tables[name].to_csv(tmp_path / name, index=False)  # as the script writes it
+        pd.testing.assert_frame_equal(pd.read_csv(tmp_path / name), pd.read_csv(RESULTS / name))
     # the 39 instances of the payload runs, each at its own mass
     summary = pd.read_csv(RESULTS / "runs" / "loo_gpr" / "summary.csv")
     assert len(summary) == 39

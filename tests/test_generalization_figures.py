@@ -1,5 +1,5 @@
 """The epochs-against-e_c sweep, the tips table and the GP's uncertainty
-(cmpx.analysis.generalization and experiments/generalization.py's sweep block):
+(cmpx.analysis.generalization, generalization_sweep and figures_generalization):
 counts from hand-made e_p curves, the figure's lines against its CSV, the GP
 standard deviation of protocol (b) against the analytic posterior, and the
 Spearman table read back. No simulation: the learner is replaced where one
@@ -10,12 +10,12 @@ import pandas as pd
 import pytest
 import scipy.linalg
 import scipy.stats
-from conftest import load_experiment
 
 from cmpx.analysis import generalization as ga
+from cmpx.analysis.figures_generalization import plot_epochs_vs_e_c, plot_uncertainty
+from cmpx.analysis.generalization_sweep import SWEEP_BEGIN, SWEEP_END, sweep_section
+from cmpx.analysis.generalization_tables import with_section
 from cmpx.learner import HoleResult
-
-generalization = load_experiment("generalization")
 
 E_C = 10.0
 #: e_p curves (epochs 1..4) of four instances, (hole, tool_mass) -> e_p.
@@ -80,7 +80,7 @@ def sweep_for(tasks=("payload", "one mass")) -> pd.DataFrame:
 
 def test_the_e_c_figure_draws_what_its_table_holds():
     sweep = sweep_for()
-    fig = generalization.plot_epochs_vs_e_c(sweep)
+    fig = plot_epochs_vs_e_c(sweep)
     axes = fig.axes
     assert [ax.get_title().split(":")[0] for ax in axes] == ["payload", "one mass"]
     for ax, task in zip(axes, ["payload", "one mass"], strict=True):
@@ -252,13 +252,15 @@ def test_sweep_tables_and_section_read_back(tmp_path):
     _write_run(tmp_path, "sweep_learn", "learn", curves, "zero")
     _write_run(tmp_path, "sweep_loo_gpr", "loo", {k: [e / 3 for e in v]
                                                   for k, v in curves.items()}, "gpr", std)
-    doc = tmp_path / "doc.md"
-    doc.write_text("# Title\n\ntext\n")
-    text = generalization.write_sweep(tmp_path, doc)
+    section = sweep_section(tmp_path)
+    text = section.text
+    for name, frame in section.tables.items():  # as the script writes them
+        frame.to_csv(tmp_path / name, index=False)
     out = {name: pd.read_csv(tmp_path / f"{name}.csv")
            for name in ("epochs_vs_e_c", "uncertainty", "tips", "uncertainty_spearman")}
-    assert (tmp_path / "epochs_vs_e_c.png").stat().st_size > 0
-    assert (tmp_path / "uncertainty.png").stat().st_size > 0
+    # one panel per task: the payload's runs alone here
+    assert len(plot_epochs_vs_e_c(section.tables["epochs_vs_e_c.csv"]).axes) == 1
+    assert len(plot_uncertainty(section.tables["uncertainty.csv"]).axes) == 1
     # Spearman read back against scipy on the per-instance columns it was computed from
     inst = out["uncertainty"]
     gp = inst[inst["initial"] == "gpr"]
@@ -281,11 +283,12 @@ def test_sweep_tables_and_section_read_back(tmp_path):
         np.mean([curves[(6, m)][0] for m in (0.5, 1.5, 2.5)]))
     assert tips.loc[("zero", "extreme masses"), "instances"] == 8
     # the section, appended between its markers, quotes the table's numbers
-    body = doc.read_text()
-    assert body.startswith("# Title") and generalization.SWEEP_BEGIN in body
+    body = with_section("# Title\n\ntext\n", SWEEP_BEGIN, SWEEP_END, text, append=True)
+    assert body.startswith("# Title") and SWEEP_BEGIN in body
     assert f"rho = {rho:.2f}" in text and text in body
-    again = generalization.write_sweep(tmp_path, doc)
-    assert doc.read_text() == body and again == text  # rewritten in place, not appended
+    again = sweep_section(tmp_path).text
+    assert again == text
+    assert with_section(body, SWEEP_BEGIN, SWEEP_END, again, append=True) == body  # in place
 
 
 def test_committed_spearman_table_matches_its_instances():
