@@ -1,10 +1,12 @@
-"""experiments/fig4.py and fig5.py: the figures and the table from summary CSVs only.
+"""The figures and the table of Figs 4 and 5 from summary CSVs only
+(cmpx.analysis.summaries, figures_fig4, figures_fig5: what experiments/fig4.py and
+fig5.py call).
 
 Small synthetic runs (4 holes, two seeds, learn / loo with two generalizers /
-expand) are written into tmp_path; the scripts' ``main`` must reproduce a hand
+expand) are written into tmp_path; the library must reproduce a hand
 computation of the means and standard errors, keep every input row, draw PNGs
 that are not blank and Figures whose bars, markers, circles and numbers are the
-ones the CSVs imply, and refuse inputs lacking a column with one line and exit 2.
+ones the CSVs imply, and refuse inputs lacking a column with one line naming it.
 """
 
 import csv
@@ -16,19 +18,19 @@ import matplotlib.image as mpimg
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import load_experiment
 from matplotlib.container import BarContainer, ErrorbarContainer
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+
+from cmpx.analysis import figures_fig4 as fig4
+from cmpx.analysis import figures_fig5 as fig5
+from cmpx.analysis.summaries import InputError, epochs_table, load_summaries, write_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = ("protocol", "seed", "hole", "x", "y", "order", "epochs", "converged", "initial",
            "e_p_first", "e_p_last", "failed", "reason")
 HOLES = {0: (0.45, 0.0), 1: (0.5, -0.05), 2: (0.5, 0.05), 3: (0.55, 0.0)}
 
-
-fig4 = load_experiment("fig4")
-fig5 = load_experiment("fig5")
 
 # epochs per (protocol, generalizer, seed), holes 0..3; None marks a not-converged
 # hole, which the learner records at max_epochs (10 here)
@@ -85,6 +87,17 @@ def runs(tmp_path) -> list[str]:
         _write(tmp_path / f"expand{seed}" / "summary.csv", _rows("expand", "gpr", seed))
         expand.append(str(tmp_path / f"expand{seed}"))
     return [str(learn), str(loo_gpr), str(loo_mean), *expand]
+
+
+def _fig5(inputs: list[str], out: Path) -> pd.DataFrame:
+    """summary.csv, table.csv and fig5.png into ``out``, as experiments/fig5.py writes them."""
+    raw, df = load_summaries(inputs, fig5.REQUIRED)
+    table = epochs_table(df)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(raw, out / "summary.csv")
+    write_csv(table, out / "table.csv")
+    fig5.plot_fig5(table, out / "fig5.png")
+    return table
 
 
 def _hand(protocol: str, generalizer: str) -> tuple[int, float, float, int]:
@@ -152,11 +165,9 @@ def _assert_fig5_draws_the_table(saved: list[Figure], table: pd.DataFrame) -> No
         "(a) without", "(b) leave-one-out,", "(b) leave-one-out,", "(c) gradually building"]
 
 
-def test_fig5_table_summary_and_png(runs, tmp_path, capsys, saved):
+def test_fig5_table_summary_and_png(runs, tmp_path, saved):
     out = tmp_path / "figs"
-    assert fig5.main([*runs, "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "mean_epochs" in printed and "expand" in printed
+    _fig5(runs, out)
 
     table = pd.read_csv(out / "table.csv", keep_default_na=False)
     assert list(table["protocol"]) == ["learn", "loo", "loo", "expand"]
@@ -197,7 +208,7 @@ def test_fig5_single_seed_pooled_se(tmp_path, saved):
     rows = _rows("learn", "zero", 0) + _rows("loo", "gpr", 0)[:1]
     path = _write(tmp_path / "one.csv", rows)
     out = tmp_path / "out"
-    assert fig5.main([str(path), "--out", str(out)]) == 0
+    _fig5([str(path)], out)
     table = pd.read_csv(out / "table.csv")
     learn = table[table["protocol"] == "learn"].iloc[0]
     assert learn["mean_epochs"] == pytest.approx(5.0)
@@ -213,10 +224,10 @@ def test_fig5_single_seed_pooled_se(tmp_path, saved):
         [2 * learn["se_epochs"], 0.0])
 
 
-def test_fig4_png_draws_each_hole_of_each_panel_with_its_epochs(runs, tmp_path, capsys, saved):
+def test_fig4_png_draws_each_hole_of_each_panel_with_its_epochs(runs, tmp_path, saved):
     out = tmp_path / "figs"
-    assert fig4.main([*runs, "--out", str(out)]) == 0
-    assert capsys.readouterr().out.strip().endswith("fig4.png")
+    out.mkdir()
+    fig4.plot_fig4(load_summaries(runs, fig4.REQUIRED)[1], out / "fig4.png", "gpr", "gpr")
     _assert_png(out / "fig4.png")
     assert sorted(p.name for p in out.iterdir()) == ["fig4.png"]
     (figure,) = saved
@@ -260,25 +271,20 @@ def test_fig4_per_hole_mean_over_seeds():
     assert list(holes.sort_values("order").index) == EXPAND_ORDER
 
 
-@pytest.mark.parametrize("script, dropped", [(fig5, "epochs"), (fig4, "order"), (fig4, "x")])
-def test_missing_column_exits_2_and_writes_nothing(script, dropped, runs, tmp_path, capsys):
+@pytest.mark.parametrize("figure, dropped", [(fig5, "epochs"), (fig4, "order"), (fig4, "x")])
+def test_a_missing_column_is_one_line_naming_it(figure, dropped, runs, tmp_path):
     bad = _write(tmp_path / "bad" / "summary.csv", _rows("learn", "zero", 0),
                  columns=[c for c in COLUMNS if c != dropped])
-    out = tmp_path / "out"
-    assert script.main([runs[0], str(bad.parent), "--out", str(out)]) == 2
-    captured = capsys.readouterr()
-    lines = captured.err.strip().splitlines()
-    assert len(lines) == 1, captured.err
-    assert str(bad) in lines[0] and dropped in lines[0] and "missing column" in lines[0]
-    assert captured.out == ""
-    assert not out.exists()
+    with pytest.raises(InputError) as error:
+        load_summaries([runs[0], str(bad.parent)], figure.REQUIRED)
+    line = str(error.value)
+    assert "\n" not in line
+    assert str(bad) in line and dropped in line and "missing column" in line
 
 
-@pytest.mark.parametrize("script", [fig5, fig4])
-def test_missing_file_exits_2_and_writes_nothing(script, runs, tmp_path, capsys):
-    out = tmp_path / "out"
+@pytest.mark.parametrize("figure", [fig5, fig4])
+def test_a_missing_file_is_one_line_naming_it(figure, runs, tmp_path):
     absent = tmp_path / "nowhere" / "summary.csv"
-    assert script.main([*runs, str(absent), "--out", str(out)]) == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and str(absent) in lines[0]
-    assert not out.exists()
+    with pytest.raises(InputError) as error:
+        load_summaries([*runs, str(absent)], figure.REQUIRED)
+    assert "\n" not in str(error.value) and str(absent) in str(error.value)
