@@ -287,6 +287,7 @@ def test_a_miss_logs_one_line_naming_the_command_and_never_identifies(cache, mon
 def test_a_learning_command_reads_the_check_before_anything_else(cache, monkeypatch, caplog,
                                                                   tmp_path):
     from cmpx.commands import protocols
+    from cmpx.learner import Setup
 
     class Stop(Exception):
         pass
@@ -295,7 +296,7 @@ def test_a_learning_command_reads_the_check_before_anything_else(cache, monkeypa
         raise Stop
 
     _forget_the_process(monkeypatch)
-    monkeypatch.setattr(protocols.Setup, "from_conf", stop)  # what comes after the check
+    monkeypatch.setattr(Setup, "from_conf", stop)  # what comes after the check
     with caplog.at_level(logging.INFO, logger="cmpx"), pytest.raises(Stop):
         protocols.learn(CONF, tmp_path / "run")
     assert [r.getMessage() for r in caplog.records] == [st.NOT_CACHED]
@@ -303,7 +304,7 @@ def test_a_learning_command_reads_the_check_before_anything_else(cache, monkeypa
     _identify_as_known(monkeypatch)
     st.check(CONF)  # as `cmpx stability` leaves the cache
     _forget_the_process(monkeypatch)
-    monkeypatch.setattr(protocols.Setup, "from_conf", stop)
+    monkeypatch.setattr(Setup, "from_conf", stop)
     caplog.clear()
     with caplog.at_level(logging.INFO, logger="cmpx"), pytest.raises(Stop):
         protocols.learn(CONF, tmp_path / "run")
