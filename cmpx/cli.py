@@ -28,8 +28,7 @@ from cmpx.blas import one_blas_thread
 from cmpx.commands import COMMANDS, InputError
 from cmpx.errors import one_line as _one_line
 from cmpx.provenance import library_versions
-
-CONFIG_MODULE = "cmpx.configs"
+from cmpx.registry import CONFIG_MODULE
 
 # Hydra's own flags (hydra/_internal/utils.py get_args_parser), so that the
 # overrides can be told apart from them; "-m" may sit first or last.

@@ -22,9 +22,9 @@ from typing import Protocol
 
 import numpy as np
 
-from cmpx.config import spanning_order
 from cmpx.database import Database
 from cmpx.learner import EpochReport, HoleResult, Setup, learn_holes
+from cmpx.order import spanning_order
 
 
 class Recorder(Protocol):
@@ -82,7 +82,7 @@ def expansion_order(setup: Setup) -> list[int]:
         Instance indices, the holes' order once per tool mass (and
         duration), in ``task.masses``' order (durations outermost). The
         holes' order: ``task.order`` null or ``spanning``,
-        :func:`cmpx.config.spanning_order` of the selected holes;
+        :func:`cmpx.order.spanning_order` of the selected holes;
         ``random``, a permutation drawn from ``seed``; a list, that list
         restricted to ``task.only``, selected holes missing from it last, by
         index. With ``uncertainty`` this is the spanning order, from
@@ -243,18 +243,16 @@ def query_scale(setup: Setup, db: Database) -> np.ndarray | None:
 
 def generalizer(setup: Setup, db: Database | None = None):
     """The generalizer F of eq 23 that ``database.generalizer`` names, unfitted,
-    its query scaling (:func:`query_scale`) from ``db`` (the database it will fit)."""
-    from cmpx.database.generalize import make_generalizer  # scikit-learn, on first use
+    its query scaling (:func:`query_scale`) from ``db`` (the database it will fit).
 
-    d = setup.conf.database
+    The name is looked up in :data:`cmpx.registry.GENERALIZERS` (or imported,
+    a ``module:Class`` of your own), and the class builds itself from the
+    ``database`` section (``from_conf``)."""
+    from cmpx.registry import GENERALIZERS  # the class: scikit-learn, on first use
+
     scale = None if db is None else query_scale(setup, db)
-    params = {"gpr": {"n_restarts_optimizer": d.gpr_restarts, "random_state": setup.conf.seed},
-              "lwr": {"bandwidth": d.lwr_bandwidth}, "mean": {}}[d.generalizer]
-    if scale is not None and d.generalizer == "gpr":
-        params["query_scale"] = scale.tolist()
-    if scale is not None and d.generalizer == "lwr":
-        params["bandwidth"] = (d.lwr_bandwidth * scale).tolist()
-    return make_generalizer(d.generalizer, **params)
+    return GENERALIZERS.load(setup.conf.database.generalizer).from_conf(
+        setup.conf.database, seed=setup.conf.seed, query_scale=scale)
 
 
 def zeros(setup: Setup, n: int) -> np.ndarray:

@@ -13,10 +13,10 @@ from cmpx.config import (
     ConfigError,
     default_conf,
     register,
-    spanning_order,
     to_conf,
     validate,
 )
+from cmpx.order import spanning_order
 
 
 @pytest.fixture(scope="module")

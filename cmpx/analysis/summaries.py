@@ -31,6 +31,7 @@ from pathlib import Path
 import pandas as pd
 
 from cmpx.output.atomic import atomic_open
+from cmpx.registry import GENERALIZERS
 
 SUMMARY_FILE = "summary.csv"
 
@@ -41,13 +42,12 @@ PROTOCOL_LABELS = {
     "loo": "(b) leave-one-out",
     "expand": "(c) gradually building the database",
 }
-#: The order generalizers are drawn in within a protocol, and their names.
-GENERALIZER_ORDER = ("none", "gpr", "lwr", "mean", "zero")
+#: The order the initial TPs' sources are drawn in within a protocol, and their
+#: names: none (protocol (a)), the registered generalizers in their order, a zero TP.
+GENERALIZER_ORDER = ("none", *GENERALIZERS.names(), "zero")
 GENERALIZER_LABELS = {
     "none": "",
-    "gpr": "GPR",
-    "lwr": "LWR",
-    "mean": "mean baseline",
+    **{name: GENERALIZERS.label(name) for name in GENERALIZERS.names()},
     "zero": "zero TP",
 }
 #: The paper's required epochs as read from its text (Section V and Fig. 4's caption):

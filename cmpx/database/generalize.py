@@ -37,10 +37,13 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C_
 
+from cmpx.registry import GENERALIZERS
+
 __all__ = [
     "GENERALIZERS",
     "Estimate",
     "GPRGeneralizer",
+    "Generalizer",
     "LWRGeneralizer",
     "MeanGeneralizer",
     "estimate_initial",
@@ -62,11 +65,13 @@ def _check_fit(C, W) -> tuple[np.ndarray, np.ndarray]:
     return C, W
 
 
-class _Generalizer(BaseEstimator):
+class Generalizer(BaseEstimator):
     """Base of the generalizers F of eq 23: validation and the L = 0 / L = 1 cases.
 
     Subclasses implement ``_fit`` and ``_predict``, called only with L >= 2
-    examples.
+    examples, and :meth:`from_conf` when they take settings from the
+    ``database`` section; each is registered by name in
+    :data:`cmpx.registry.GENERALIZERS` (or named by its ``module:Class``).
 
     Attributes
     ----------
@@ -77,6 +82,28 @@ class _Generalizer(BaseEstimator):
     n_outputs_ : int
         ``K``, the number of weights per example.
     """
+
+    @classmethod
+    def from_conf(cls, database, seed: int, query_scale: np.ndarray | None = None):
+        """The generalizer a run uses, from the config: here ``cls()``, no settings.
+
+        Parameters
+        ----------
+        database : cmpx.config.DatabaseConf
+            The config's ``database`` section.
+        seed : int
+            The run's seed (``seed``).
+        query_scale : ndarray, shape (Dc,), or None
+            What each query component is divided by so that it spans the
+            layout's extent in metres (:func:`cmpx.protocols.query_scale`);
+            None: the queries are positions [m].
+
+        Returns
+        -------
+        Generalizer
+            Unfitted.
+        """
+        return cls()
 
     def fit(self, C, W):
         """Fit F on the database's examples.
@@ -164,7 +191,7 @@ class _Generalizer(BaseEstimator):
         raise NotImplementedError
 
 
-class MeanGeneralizer(_Generalizer):
+class MeanGeneralizer(Generalizer):
     """Baseline F: the mean of the database's examples, whatever the query.
 
     ``predict`` gives the column mean of W, (Q, K); the std is the sample
@@ -187,7 +214,7 @@ class MeanGeneralizer(_Generalizer):
         return np.tile(self.mean_, (q, 1)), np.tile(self.std_, (q, 1))
 
 
-class GPRGeneralizer(_Generalizer):
+class GPRGeneralizer(Generalizer):
     """F of eq 23 by Gaussian process regression (the paper's choice, ref [7]).
 
     Kernel ``ConstantKernel * RBF(anisotropic, one length scale per query
@@ -279,6 +306,15 @@ class GPRGeneralizer(_Generalizer):
         self.std_includes_noise = std_includes_noise
         self.alpha = alpha
         self.query_scale = query_scale
+
+    @classmethod
+    def from_conf(cls, database, seed: int, query_scale: np.ndarray | None = None):
+        """``database.gpr_restarts`` extra starts drawn from ``seed``, and the query
+        scale (see :meth:`Generalizer.from_conf`)."""
+        params = {"n_restarts_optimizer": database.gpr_restarts, "random_state": seed}
+        if query_scale is not None:
+            params["query_scale"] = np.asarray(query_scale).tolist()
+        return cls(**params)
 
     def _scaled(self, C: np.ndarray) -> np.ndarray:
         if self.query_scale is None:
@@ -383,7 +419,7 @@ class GPRGeneralizer(_Generalizer):
         return mean, std
 
 
-class LWRGeneralizer(_Generalizer):
+class LWRGeneralizer(Generalizer):
     """F of eq 23 by locally weighted regression (ref [1], Ude et al. 2010).
 
     For a query q each example k gets the Gaussian weight
@@ -424,6 +460,14 @@ class LWRGeneralizer(_Generalizer):
         self.bandwidth = bandwidth
         self.ridge = ridge
 
+    @classmethod
+    def from_conf(cls, database, seed: int, query_scale: np.ndarray | None = None):
+        """``database.lwr_bandwidth`` [m], times the query scale per component
+        (see :meth:`Generalizer.from_conf`)."""
+        if query_scale is None:
+            return cls(bandwidth=database.lwr_bandwidth)
+        return cls(bandwidth=(database.lwr_bandwidth * np.asarray(query_scale)).tolist())
+
     def _fit(self, C, W):
         h = np.broadcast_to(np.asarray(self.bandwidth, dtype=np.float64), (C.shape[1],)).copy()
         if not np.all(h > 0):
@@ -453,34 +497,28 @@ class LWRGeneralizer(_Generalizer):
         return mean, std
 
 
-GENERALIZERS = {"gpr": GPRGeneralizer, "lwr": LWRGeneralizer, "mean": MeanGeneralizer}
-
-
-def make_generalizer(name: str, **params) -> _Generalizer:
+def make_generalizer(name: str, **params) -> Generalizer:
     """The generalizer called ``name``, built with ``params``.
 
     Parameters
     ----------
-    name : {"gpr", "lwr", "mean"}
-        A key of ``GENERALIZERS``.
+    name : str
+        A name of :data:`cmpx.registry.GENERALIZERS` (``"gpr"``, ``"lwr"``,
+        ``"mean"``), or the ``"module:Class"`` of a generalizer of your own.
     **params
         Constructor parameters of that class.
 
     Returns
     -------
-    GPRGeneralizer, LWRGeneralizer or MeanGeneralizer
+    Generalizer
+        Unfitted.
 
     Raises
     ------
-    ValueError
-        If ``name`` is not a known generalizer.
+    cmpx.errors.ConfigError
+        If ``name`` is not a known generalizer (a ValueError).
     """
-    try:
-        cls = GENERALIZERS[name]
-    except (KeyError, TypeError):
-        valid = ", ".join(repr(n) for n in GENERALIZERS)
-        raise ValueError(f"unknown generalizer {name!r}; valid names: {valid}") from None
-    return cls(**params)
+    return GENERALIZERS.load(name)(**params)
 
 
 class Estimate(NamedTuple):

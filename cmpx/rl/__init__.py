@@ -8,6 +8,8 @@ controller and cost e_p (eq 21) as the learner:
 * :mod:`cmpx.rl.cmaes`: CMA-ES through pycma, the reference implementation;
 * :mod:`cmpx.rl.pibb`: PI^BB (Stulp & Sigaud 2012), reward-weighted averaging
   with covariance adaptation, in numpy;
+* :mod:`cmpx.rl.methods`: each built from the ``rl`` section, the entries
+  ``rl.method`` names (:data:`cmpx.registry.RL_METHODS`);
 * :mod:`cmpx.rl.rollouts`: a population of fixed TPs executed as one batch;
 * :mod:`cmpx.rl.search`: the generations, the budget, the count of
   rollouts to e_c and the replay of an interrupted run's generations.

@@ -1,7 +1,8 @@
 """Black-box search for torque primitives, many holes at once, by rollouts alone.
 
-Each hole (an *instance*) has its own optimiser (CMA-ES or PI^BB) over its TP
-weights flattened to a vector of N x M = 175 values [Nm]. Rollout 1 executes
+Each hole (an *instance*) has its own optimiser (CMA-ES or PI^BB, ``rl.method``,
+:mod:`cmpx.rl.methods`) over its TP weights flattened to a vector of N x M =
+175 values [Nm]. Rollout 1 executes
 the initial TP (zero, or a generalizer's estimate), as ILC's first epoch
 does. Then, generation by generation, every hole still searching asks its
 optimiser for ``rl.population`` samples, all holes' samples run as one batch
@@ -39,8 +40,7 @@ import numpy as np
 
 from cmpx.convergence import epochs_to_threshold
 from cmpx.learner import Setup
-from cmpx.rl.cmaes import CmaEs
-from cmpx.rl.pibb import PiBB
+from cmpx.registry import RL_METHODS
 from cmpx.rl.rollouts import run_rollouts
 
 #: Stream id of the optimisers' samples (with the seed and the hole).
@@ -117,13 +117,10 @@ class SearchResult:
 
 
 def make_optimizer(setup: Setup, initial: np.ndarray, rng: np.random.Generator):
-    """The optimiser ``rl.method`` names, its mean at ``initial`` (N, M) flattened."""
+    """The optimiser ``rl.method`` names (:data:`cmpx.registry.RL_METHODS`), its
+    mean at ``initial`` (N, M) flattened."""
     rc = setup.conf.rl
-    if rc.method == "cmaes":
-        return CmaEs(initial.ravel(), rc.sigma0, rc.population, rng)
-    return PiBB(initial.ravel(), rc.sigma0, rc.population, rng,
-                eliteness=rc.pibb_eliteness, covariance_rate=rc.pibb_covariance_rate,
-                min_relative_variance=rc.pibb_min_relative_variance)
+    return RL_METHODS.load(rc.method)(rc, initial.ravel(), rng)
 
 
 class _HoleSearch:

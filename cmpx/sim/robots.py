@@ -15,9 +15,8 @@ defines ``ROBOT``, a :class:`RobotModel` with
 The arm's own gravity is compensated when ``robot.gravcomp`` is true: :func:`actuate`
 sets ``gravcomp`` on its links (as the robot's controller compensates them), never on
 the tool.  :func:`add_arm` does all of it for the scene; :func:`robot_model` imports
-the module the config names.  The
-robots that ship are the option files of the ``robot`` config group
-(:func:`registered`).
+the module the config names.  The robots that ship are the option files of the
+``robot`` config group (:data:`cmpx.registry.ROBOTS`, :func:`registered`).
 
 Collision groups (:data:`COLLIDE_ENV`, :data:`COLLIDE_ARM`, :data:`COLLIDE_TOOL`)
 and :func:`new_spec` are shared by every robot and the scene.
@@ -25,14 +24,14 @@ and :func:`new_spec` are shared by every robot and the scene.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
+
+from cmpx.registry import ROBOTS
 
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
@@ -138,17 +137,11 @@ def robot_model(robot: RobotConf) -> RobotModel:
 
     Raises
     ------
-    ImportError
-        The module cannot be imported.
-    TypeError
-        It has no ``ROBOT`` of type :class:`RobotModel`.
+    cmpx.errors.ConfigError
+        The module cannot be imported or has no ``ROBOT`` of type
+        :class:`RobotModel` (:meth:`cmpx.registry.ConfigGroup.declared`).
     """
-    module = importlib.import_module(robot.module)
-    found = getattr(module, "ROBOT", None)
-    if not isinstance(found, RobotModel):
-        raise TypeError(f"robot.module: {robot.module} defines no ROBOT (a "
-                        "cmpx.sim.robots.RobotModel)")
-    return found
+    return ROBOTS.declared("robot.module", robot.module)
 
 
 def actuate(spec: mujoco.MjSpec, robot: RobotConf, model: RobotModel,
@@ -205,18 +198,15 @@ def add_arm(spec: mujoco.MjSpec, robot: RobotConf) -> tuple[RobotModel, ArmHandl
 
 
 def registered() -> list[str]:
-    """The robots that ship: the option files of the ``robot`` config group.
+    """The robots that ship: the option files of the ``robot`` config group
+    (:data:`cmpx.registry.ROBOTS`).
 
     Returns
     -------
     list of str
         Sorted names (``robot=<name>``).
     """
-    import cmpx.config
-
-    package = importlib.import_module(cmpx.config.CONFIG_MODULE)
-    folder = Path(next(iter(package.__path__))) / "robot"
-    return sorted(p.stem for p in folder.glob("*.yaml"))
+    return ROBOTS.names()
 
 
 def new_spec(timestep: float) -> mujoco.MjSpec:

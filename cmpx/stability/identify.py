@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cmpx.provenance import library_versions
+from cmpx.registry import STABILITY_AXES as AXES  # axis -> its row of the task space
 from cmpx.stability.fit import (
     Fit,
     band_limited_noise,
@@ -53,10 +54,6 @@ from cmpx.stability.lti import (
 
 if TYPE_CHECKING:
     from cmpx.config import CmpxConf
-
-#: The 1-DOF loop's axis -> its row of the task space [position; orientation]:
-#: the tip's position along x, y, z, or its rotation about them (rx, ry, rz).
-AXES = {"x": 0, "y": 1, "z": 2, "rx": 3, "ry": 4, "rz": 5}
 
 
 def is_rotational(axis: str) -> bool:

@@ -1,0 +1,375 @@
+"""The typed schema of the configuration, section by section: the arm, its
+controller, the learner, the database, the task, the noise, and the whole.
+
+Every field is typed and has no default (omegaconf's ``MISSING``): the values
+are in ``configs/``. Each section's ``check`` tests the ranges no type
+expresses and names the offending key; the checks across sections are
+:func:`cmpx.config.validate.validate`'s. The sections only some commands read
+(log, render, collide, stability, bench, rl) are in
+:mod:`cmpx.config.sections`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from omegaconf import MISSING
+
+from cmpx.config.ranges import check_indices, distinct_positive, non_negative, positive
+from cmpx.config.sections import (
+    BenchConf,
+    CollideConf,
+    LogConf,
+    RenderConf,
+    RlConf,
+    StabilityConf,
+)
+from cmpx.errors import ConfigError
+from cmpx.registry import GENERALIZERS, ROBOTS
+
+#: The implementations of the 1 kHz loop (cmpx.execution.execute's ``engine``).
+ENGINES = ("auto", "native", "numpy")
+
+#: The learning-order policies of protocol (c) besides an explicit list (task.order).
+ORDER_POLICIES = ("spanning", "uncertainty", "random")
+
+
+@dataclass
+class RobotConf:
+    """The arm (``configs/robot/``): the module that builds it, its rated
+    payload [kg] (the most a tool may weigh), its joints' damping, friction and
+    armature, which with the tool the torque primitives learn; the arm's own
+    gravity is compensated (gravcomp), as the robot's own controller does
+    (cmpx/sim/robots.py, docs/adding-a-robot.md)."""
+
+    name: str = MISSING
+    module: str = MISSING
+    rated_payload: float = MISSING
+    joint_damping: float = MISSING
+    frictionloss: float | None = MISSING
+    armature: float = MISSING
+    gravcomp: bool = MISSING
+    timestep: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range; ``prefix`` is
+        the section's key with its dot (``"robot."``).
+
+        ``name`` must be the name the module's ``ROBOT`` declares
+        (:class:`cmpx.sim.robots.RobotModel`), so that a run is labelled with
+        the arm it simulates. The module is imported (with MuJoCo, ~0.1 s;
+        :meth:`cmpx.registry.ConfigGroup.declared`); no model is built.
+        """
+        positive(prefix, self, "timestep")
+        positive(prefix, self, "rated_payload")
+        for name in ("joint_damping", "armature"):
+            non_negative(prefix, self, name)
+        if self.frictionloss is not None:
+            non_negative(prefix, self, "frictionloss")
+        declared = ROBOTS.declared(f"{prefix}module", self.module).name
+        if self.name != declared:
+            raise ConfigError(f"{prefix}name", f"must be '{declared}', the name "
+                              f"{self.module}.ROBOT declares, got '{self.name}'")
+
+
+@dataclass
+class ControllerConf:
+    """Gains of the impedance law, eq 11 (``configs/controller/``)."""
+
+    name: str = MISSING
+    kp_pos: float = MISSING
+    kp_rot: float = MISSING
+    damping_ratio: float = MISSING
+    ki: float = MISSING
+    kn: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
+        for name in ("kp_pos", "kp_rot", "damping_ratio"):
+            positive(prefix, self, name)
+        for name in ("ki", "kn"):
+            non_negative(prefix, self, name)
+
+
+@dataclass
+class LearnerConf:
+    """The torque-primitive learner, eqs 12-15, and its stop rule, eq 21
+    (``configs/learner/``)."""
+
+    n_kernels: int = MISSING
+    forgetting: float = MISSING
+    alpha_t: float = MISSING
+    beta_t: float = MISSING
+    alpha_r: float = MISSING
+    beta_r: float = MISSING
+    kernel_width: float | None = MISSING
+    e_c: float = MISSING
+    max_epochs: int = MISSING
+    stop_at_e_c: bool = MISSING
+    reset_covariance: bool = MISSING
+    max_covariance: float | None = MISSING
+    q_filter_cutoff: float | None = MISSING
+    q_filter_order: int = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
+        if self.q_filter_cutoff is not None:
+            positive(prefix, self, "q_filter_cutoff")
+        if self.q_filter_order < 1:
+            raise ConfigError(f"{prefix}q_filter_order",
+                              f"must be >= 1, got {self.q_filter_order}")
+        if self.n_kernels < 2:
+            raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
+        if not (0.0 < self.forgetting <= 1.0):
+            raise ConfigError(f"{prefix}forgetting", f"must be in (0, 1], got {self.forgetting}")
+        for name in ("alpha_t", "e_c"):
+            positive(prefix, self, name)
+        for name in ("beta_t", "alpha_r", "beta_r"):
+            non_negative(prefix, self, name)
+        if self.kernel_width is not None:
+            positive(prefix, self, "kernel_width")
+        if self.max_epochs < 1:
+            raise ConfigError(f"{prefix}max_epochs", f"must be >= 1, got {self.max_epochs}")
+        if self.max_covariance is not None:
+            positive(prefix, self, "max_covariance")
+
+    def check_sampling(self, prefix: str, timestep: float, durations: Sequence[float]) -> None:
+        """Raise :class:`ConfigError` for a Q-filter cutoff the epoch's record
+        cannot realise: at or above the Nyquist frequency ``pi / timestep``, or
+        below ``2 pi / T`` for the shortest movement ``T`` [s].
+
+        The filter (:func:`cmpx.qfilter.zero_phase_lowpass`) runs a Butterworth
+        forwards and backwards over the epoch's ``T / timestep + 1`` steps, each
+        end padded by its odd reflection over the whole record (``padlen`` =
+        steps - 1, T seconds), the filter started in the steady state of the
+        first sample (scipy's ``sosfilt_zi``). Below ``2 pi / T`` the record
+        holds no frequency under the cutoff but its mean, and the filter's
+        transient (a few ``1 / cutoff``) outlasts the padding: the TP's end
+        values and slopes are lost. Measured at 1 kHz, order 2, on a ramp (which
+        the filter should pass), the largest error relative to the ramp, the
+        same for T = 2, 4 and 30 s: 0.06-0.07 % at ``cutoff T = 2 pi``,
+        1.8-2.0 % at 4, 3.6-4.1 % at 2, 53-60 % at 1.
+
+        Where the filter fails outright ("Singular matrix") is far below: each
+        second-order section's denominator sums to
+        ``a(1) ~ (cutoff timestep)^2``, which rounds to 0 once it is under
+        half an ulp of 1, ``(cutoff timestep)^2 < eps / 2``, and
+        ``sosfilt_zi``'s solve of ``(I - A) zi = B`` fails with "Singular
+        matrix": below ``sqrt(eps / 2) / timestep = 1.05e-5 rad/s`` at 1 kHz
+        (bisected: 1.0537e-5 rad/s for the default 4 s at order 2). With
+        ``T`` at most
+        :data:`cmpx.config.validate.MAX_EXECUTION_STEPS` steps, ``2 pi / T >=
+        2 pi / MAX_EXECUTION_STEPS / timestep``, ~2e4 times that, so the
+        record bound implies it.
+
+        Parameters
+        ----------
+        prefix : str
+            ``"learner."``.
+        timestep : float
+            ``robot.timestep`` [s].
+        durations : sequence of float
+            Every instance's movement duration [s] (``task.duration_list``).
+        """
+        if self.q_filter_cutoff is None:
+            return
+        key, cutoff = f"{prefix}q_filter_cutoff", self.q_filter_cutoff
+        nyquist = math.pi / timestep
+        if cutoff >= nyquist:
+            raise ConfigError(key, f"must be below the Nyquist frequency {nyquist:.6g} rad/s "
+                              f"(robot.timestep {timestep:g} s), got {cutoff}")
+        shortest = min(durations)
+        lowest = 2.0 * math.pi / shortest
+        if cutoff < lowest:
+            raise ConfigError(key, f"must be >= 2 pi / T = {lowest:.4g} rad/s for the shortest "
+                              f"movement, T = {shortest:g} s (task.durations or t_approach + "
+                              f"t_insert + t_hold): a lower cutoff's transient outlasts the "
+                              f"epoch's record, got {cutoff}")
+
+
+@dataclass
+class DatabaseConf:
+    """The database H of eq 22 and its generalizer F of eq 23 (``configs/database/``)."""
+
+    path: str | None = MISSING
+    generalizer: str = MISSING
+    lwr_bandwidth: float = MISSING
+    gpr_restarts: int = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range, or a generalizer
+        :data:`cmpx.registry.GENERALIZERS` does not find."""
+        GENERALIZERS.check(self.generalizer)  # a generalizer of your own: imported
+        positive(prefix, self, "lwr_bandwidth")
+        if self.gpr_restarts < 0:
+            raise ConfigError(f"{prefix}gpr_restarts", f"must be >= 0, got {self.gpr_restarts}")
+
+
+@dataclass
+class DmpConf:
+    """The Cartesian position DMP, eqs 2-6 (``task.dmp``)."""
+
+    n_kernels: int = MISSING
+    alpha_z: float = MISSING
+    beta_z: float = MISSING
+    alpha_s: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
+        if self.n_kernels < 2:
+            raise ConfigError(f"{prefix}n_kernels", f"must be >= 2, got {self.n_kernels}")
+        for name in ("alpha_z", "beta_z", "alpha_s"):
+            positive(prefix, self, name)
+
+
+@dataclass
+class TaskConf:
+    """Peg-in-hole at a set of hole positions, the task parameter c of eq 23
+    (``configs/task/``): the holes, the start pose, the hole block, the tool
+    and the timing of the demonstrated movement."""
+
+    name: str = MISSING
+    holes: list[list[float]] = MISSING
+    only: list[int] | None = MISSING
+    # null | spanning | uncertainty | random | a list of hole indices (checked in check())
+    order: Any = MISSING
+    hole_top_z: float = MISSING
+    start: list[float] = MISSING
+    approach_height: float = MISSING
+    insertion_depth: float = MISSING
+    hole_depth: float = MISSING
+    clearance: float = MISSING
+    chamfer: float = MISSING
+    peg_size: float = MISSING
+    tool_mass: float = MISSING
+    tool_masses: list[float] | None = MISSING
+    t_approach: float = MISSING
+    t_insert: float = MISSING
+    t_hold: float = MISSING
+    durations: list[float] | None = MISSING
+    dmp: DmpConf = MISSING
+
+    @property
+    def masses(self) -> list[float]:
+        """The tool masses of the task's instances [kg]: ``tool_masses``, or
+        ``[tool_mass]`` when it is null."""
+        return [float(m) for m in self.tool_masses] if self.tool_masses is not None \
+            else [float(self.tool_mass)]
+
+    @property
+    def nominal_duration(self) -> float:
+        """The demonstrated movement's total [s]: ``t_approach + t_insert + t_hold``."""
+        return float(self.t_approach + self.t_insert + self.t_hold)
+
+    @property
+    def duration_list(self) -> list[float]:
+        """The movement durations of the task's instances [s]: ``durations``, or
+        the nominal one (:attr:`nominal_duration`) when it is null."""
+        return [float(d) for d in self.durations] if self.durations is not None \
+            else [self.nominal_duration]
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range (the dmp too)."""
+        if not self.holes:
+            raise ConfigError(f"{prefix}holes", "is empty: give at least one [x, y]")
+        for k, hole in enumerate(self.holes):
+            if len(hole) != 2 or not all(math.isfinite(v) for v in hole):
+                raise ConfigError(f"{prefix}holes[{k}]", f"must be a finite [x, y], got {hole}")
+        check_indices(f"{prefix}only", self.only, len(self.holes))
+        if isinstance(self.order, str):
+            if self.order not in ORDER_POLICIES:
+                raise ConfigError(f"{prefix}order", f"unknown order '{self.order}', valid: "
+                                  f"{', '.join(ORDER_POLICIES)} or a list of hole indices")
+        elif self.order is not None:
+            if not isinstance(self.order, list) or not all(
+                    isinstance(i, int) and not isinstance(i, bool) for i in self.order):
+                raise ConfigError(f"{prefix}order", f"must be {', '.join(ORDER_POLICIES)}, "
+                                  f"a list of hole indices or null, got {self.order!r}")
+            check_indices(f"{prefix}order", self.order, len(self.holes))
+            self._check_permutation(f"{prefix}order")
+        if len(self.start) != 3:
+            raise ConfigError(f"{prefix}start", f"must be [x, y, z], got {self.start}")
+        for name in (
+            "hole_depth",
+            "insertion_depth",
+            "peg_size",
+            "t_approach",
+            "t_insert",
+        ):
+            positive(prefix, self, name)
+        for name in ("approach_height", "clearance", "chamfer", "tool_mass", "t_hold"):
+            non_negative(prefix, self, name)
+        distinct_positive(f"{prefix}tool_masses", self.tool_masses, "kg", "mass",
+                           "[tool_mass]")
+        distinct_positive(f"{prefix}durations", self.durations, "s", "duration",
+                           "the nominal t_approach + t_insert + t_hold")
+        if self.insertion_depth > self.hole_depth:
+            raise ConfigError(
+                f"{prefix}insertion_depth",
+                f"{self.insertion_depth} is deeper than hole_depth={self.hole_depth}",
+            )
+        self.dmp.check(f"{prefix}dmp.")
+
+    def _check_permutation(self, key: str) -> None:
+        """An explicit ``order`` lists every selected hole (``only``, or all) once:
+        ``expand`` would append a hole left out and drop one not selected."""
+        selected = list(range(len(self.holes))) if self.only is None else list(self.only)
+        missing = [k for k in selected if k not in self.order]
+        extra = [k for k in self.order if k not in selected]
+        if not (missing or extra):
+            return
+        which = "task.only" if self.only is not None else f"all {len(self.holes)} holes"
+        wrong = [f"missing {missing}"] if missing else []
+        wrong += [f"{extra} not selected"] if extra else []
+        raise ConfigError(key, f"{self.order} must order the selected holes {selected} "
+                               f"({which}), each once: {', '.join(wrong)}")
+
+
+@dataclass
+class NoiseConf:
+    """What differs from seed to seed: sensor noise and the arm's joint friction
+    (``noise`` in ``configs/common.yaml``).
+
+    Each simulation draws its noise from its own generator, seeded by (seed,
+    hole, epoch), so a hole's numbers do not depend on its batch; the friction
+    is drawn once per seed (one robot) for all holes.
+    """
+
+    position_std: float = MISSING
+    velocity_std: float = MISSING
+    friction_spread: float = MISSING
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range."""
+        for name in ("position_std", "velocity_std", "friction_spread"):
+            non_negative(prefix, self, name)
+
+
+@dataclass
+class CmpxConf:
+    """The whole configuration of one cmpx command (``configs/common.yaml``
+    and the groups it names)."""
+
+    seed: int = MISSING
+    nthread: int = MISSING
+    engine: str = MISSING
+    resume: bool = MISSING
+    robot: RobotConf = MISSING
+    controller: ControllerConf = MISSING
+    learner: LearnerConf = MISSING
+    database: DatabaseConf = MISSING
+    task: TaskConf = MISSING
+    log: LogConf = MISSING
+    noise: NoiseConf = MISSING
+    collide: CollideConf = MISSING
+    stability: StabilityConf = MISSING
+    bench: BenchConf = MISSING
+    render: RenderConf = MISSING
+    rl: RlConf = MISSING
+
+
+SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",
+            "stability", "bench", "noise", "render", "rl")
