@@ -409,21 +409,10 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
         In the order of ``holes``.
     """
     lc = setup.conf.learner
-    holes = list(holes)
-    n = len(holes)
-    learning = setup.learning if learning is None else learning
-    per_hole = [np.ndim(g) > 0 for g in learning.values()]
-    weights = np.array(initial, dtype=float, copy=True)
-    covariance = np.ones_like(weights)
-    e_c = setup.e_c_of(holes) if n else np.zeros(0)
-    e_p: list[list[float]] = [[] for _ in range(n)]
-    first_converged = [0] * n
-    learned = [None] * n  # weights when e_c was first met
-    failed, reasons = [False] * n, [""] * n
+    state = LearningState.start(setup, holes, initial, learning)
+    n = len(state.holes)
     results: list[HoleResult | None] = [None] * n
     active = list(range(n))
-    limit = lc.max_epochs
-    q_filters: dict[float, QFilter | None] = {}
     epoch = 0
     while active:
         epoch += 1
@@ -431,71 +420,138 @@ def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_nam
         # numbers of steps), in the order of the instances' first appearance.
         groups: dict[float, list[int]] = {}
         for k in active:
-            groups.setdefault(float(setup.duration[holes[k]]), []).append(k)
+            groups.setdefault(float(setup.duration[state.holes[k]]), []).append(k)
         for duration, members in groups.items():
-            _epoch_of(setup, holes, members, epoch, duration, weights, covariance, learning,
-                      per_hole, e_c, e_p, first_converged, learned, failed, reasons, q_filters,
-                      on_epoch)
+            _epoch_of(setup, state, members, epoch, duration, on_epoch)
         still = []
         for k in active:
-            stop = failed[k] or epoch >= limit or (lc.stop_at_e_c and bool(first_converged[k]))
+            stop = (state.failed[k] or epoch >= lc.max_epochs
+                    or (lc.stop_at_e_c and bool(state.first_converged[k])))
             if not stop:
                 still.append(k)
                 continue
-            curve = np.array(e_p[k])
-            if failed[k]:
-                curve[-1] = np.nan  # a failed execution never meets e_c
-            count, ok = epochs_to_threshold(curve, e_c[k])
-            results[k] = HoleResult(
-                hole=holes[k], epochs=int(count), converged=bool(ok),
-                e_p=e_p[k], weights=learned[k] if ok else weights[k].copy(),
-                initial=initial_name, failed=failed[k], reason=reasons[k],
-                last_weights=weights[k].copy())
+            results[k] = state.result(k, initial_name)
             if on_done is not None:
                 on_done(results[k])
         active = still
     return results  # every entry is set: a hole leaves `active` only when finished
 
 
-def _epoch_of(setup: Setup, holes, active, epoch, duration, weights, covariance, learning,
-              per_hole, e_c, e_p, first_converged, learned, failed, reasons, q_filters,
-              on_epoch) -> None:
-    """One epoch of the instances ``active`` (positions in ``holes``) that share one
-    ``duration``, in one batch; updates :func:`learn_holes`' state in place."""
+@dataclass
+class LearningState:
+    """What :func:`learn_holes` carries from epoch to epoch, per instance k.
+
+    Attributes
+    ----------
+    holes : list of int, length n
+        Indices into ``setup.holes`` (one may repeat).
+    weights, covariance : ndarray, shape (n, N, M)
+        The TPs [Nm] the next epoch executes, and eq 14's diagonal covariance.
+    learning : LearningGains
+        eq 15's gains, scalars or (n, 1) per instance; ``per_hole`` says which.
+    per_hole : list of bool
+    e_c : ndarray, shape (n,)
+        Each instance's threshold on e_p.
+    e_p : list of list of float
+        Each instance's e_p per epoch so far.
+    first_converged : list of int
+        The epoch count to the first e_p <= e_c, 0 while not met.
+    learned : list of ndarray or None
+        The weights when e_c was first met.
+    failed, reasons : list of bool, list of str
+        Whether an execution failed, and why.
+    q_filters : dict of float to QFilter or None
+        The robust law's filter per movement duration [s], made once.
+    """
+
+    holes: list[int]
+    weights: np.ndarray
+    covariance: np.ndarray
+    learning: LearningGains
+    per_hole: list[bool]
+    e_c: np.ndarray
+    e_p: list[list[float]]
+    first_converged: list[int]
+    learned: list
+    failed: list[bool]
+    reasons: list[str]
+    q_filters: dict = field(default_factory=dict)
+
+    @classmethod
+    def start(cls, setup: Setup, holes, initial: np.ndarray,
+              learning: LearningGains | None = None) -> LearningState:
+        """The state before the first epoch: the initial TPs, a unit covariance."""
+        holes = list(holes)
+        n = len(holes)
+        learning = setup.learning if learning is None else learning
+        weights = np.array(initial, dtype=float, copy=True)
+        return cls(holes=holes, weights=weights, covariance=np.ones_like(weights),
+                   learning=learning, per_hole=[np.ndim(g) > 0 for g in learning.values()],
+                   e_c=setup.e_c_of(holes) if n else np.zeros(0),
+                   e_p=[[] for _ in range(n)], first_converged=[0] * n, learned=[None] * n,
+                   failed=[False] * n, reasons=[""] * n)
+
+    def gains_of(self, idx: np.ndarray) -> LearningGains:
+        """eq 15's gains of the instances ``idx``."""
+        return LearningGains(*(np.asarray(g)[idx] if split else g
+                               for g, split in zip(self.learning.values(), self.per_hole,
+                                                   strict=True)))
+
+    def result(self, k: int, initial_name: str) -> HoleResult:
+        """Instance k's result, counted by the one rule of cmpx.convergence."""
+        curve = np.array(self.e_p[k])
+        if self.failed[k]:
+            curve[-1] = np.nan  # a failed execution never meets e_c
+        count, ok = epochs_to_threshold(curve, self.e_c[k])
+        return HoleResult(
+            hole=self.holes[k], epochs=int(count), converged=bool(ok),
+            e_p=self.e_p[k], weights=self.learned[k] if ok else self.weights[k].copy(),
+            initial=initial_name, failed=self.failed[k], reason=self.reasons[k],
+            last_weights=self.weights[k].copy())
+
+
+def _epoch_of(setup: Setup, state: LearningState, active: list[int], epoch: int,
+              duration: float, on_epoch) -> None:
+    """One epoch of the instances ``active`` (positions in ``state.holes``) that share
+    one ``duration`` [s], in one batch; updates ``state`` in place."""
     lc = setup.conf.learner
     idx = np.array(active)
-    batch_holes = [holes[k] for k in active]
+    batch_holes = [state.holes[k] for k in active]
     ref = setup.reference_for(batch_holes)
-    if duration not in q_filters:
-        q_filters[duration] = setup.q_filter(ref)
-    q_filter = q_filters[duration]
+    if duration not in state.q_filters:
+        state.q_filters[duration] = setup.q_filter(ref)
+    q_filter = state.q_filters[duration]
     sim = setup.scene_batch(batch_holes)
     tp = setup.torque_primitive(len(active), ref)
-    tp.weights = weights[idx]
+    tp.weights = state.weights[idx]
     if not lc.reset_covariance:
-        tp.covariance = covariance[idx]
-    gains = LearningGains(*(np.asarray(g)[idx] if split else g
-                            for g, split in zip(learning.values(), per_hole, strict=True)))
-    ex = execute(sim, ref, setup.gains, tp, gains, setup.log_stride,
+        tp.covariance = state.covariance[idx]
+    ex = execute(sim, ref, setup.gains, tp, state.gains_of(idx), setup.log_stride,
                  noise=setup.sensor_noise(batch_holes, epoch), engine=setup.engine)
     # The robust law: the next epoch starts from the filtered TP, u_{i+1} = F[u_i].
-    weights[idx] = tp.weights if q_filter is None else q_filter.apply(tp.weights)
-    covariance[idx] = tp.covariance
-    now_converged = np.zeros(len(active), dtype=bool)
-    for b, k in enumerate(active):
-        e_p[k].append(float(ex.e_p[b]))
-        if ex.failed[b]:
-            failed[k], reasons[k] = True, ex.reason[b]
-        elif not first_converged[k]:
-            count, met = epochs_to_threshold(e_p[k], e_c[k])
-            if met:
-                first_converged[k] = int(count)
-                learned[k] = weights[k].copy()
-                now_converged[b] = True
+    state.weights[idx] = tp.weights if q_filter is None else q_filter.apply(tp.weights)
+    state.covariance[idx] = tp.covariance
+    now_converged = _record(state, active, ex)
     if on_epoch is not None:
         on_epoch(EpochReport(holes=np.array(batch_holes),
                              epochs=np.full(len(active), epoch), execution=ex,
                              converged=now_converged, duration=float(ref.t[-1]),
-                             learned={holes[k]: learned[k] for b, k in enumerate(active)
-                                      if now_converged[b]},
+                             learned={state.holes[k]: state.learned[k]
+                                      for b, k in enumerate(active) if now_converged[b]},
                              index=idx))
+
+
+def _record(state: LearningState, active: list[int], ex) -> np.ndarray:
+    """An execution's e_p into ``state``; which of ``active`` met e_c for the first time."""
+    now_converged = np.zeros(len(active), dtype=bool)
+    for b, k in enumerate(active):
+        state.e_p[k].append(float(ex.e_p[b]))
+        if ex.failed[b]:
+            state.failed[k], state.reasons[k] = True, ex.reason[b]
+        elif not state.first_converged[k]:
+            count, met = epochs_to_threshold(state.e_p[k], state.e_c[k])
+            if met:
+                state.first_converged[k] = int(count)
+                state.learned[k] = state.weights[k].copy()
+                now_converged[b] = True
+    return now_converged
