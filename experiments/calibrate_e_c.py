@@ -1,4 +1,4 @@
-"""Calibrate e_c, the convergence threshold on e_p (eq 21), once.
+"""The value of ``learner.e_c``, the convergence threshold on e_p (eq 21), calibrated once.
 
 The paper's Fig. 5(a): learning from an empty database needs about five
 epochs on average over the 13 holes. Learning does not depend on e_c (it only
@@ -24,9 +24,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cmpx.analysis.calibration import CurvesError, calibrate, curves_from
+from cmpx.analysis.calibration import CurvesError, curves_from, format_calibration
 from cmpx.analysis.compose import OverrideError, compose_conf
-from cmpx.convergence import epochs_to_threshold
 
 
 def main(argv=None) -> int:
@@ -57,16 +56,7 @@ def main(argv=None) -> int:
     except CurvesError as exc:
         print(f"calibrate_e_c.py: error: {exc}", file=sys.stderr)
         return 2
-    e_c, mean, lo, hi = calibrate(curves)
-    counts, _ = epochs_to_threshold(curves, e_c)
-    print(f"e_c = {e_c:.4f} (any value in [{lo:.4f}, {hi:.4f}) gives the same counts)")
-    print(f"mean epochs at e_c: {mean:.2f} over {len(holes)} holes; per hole:",
-          dict(zip(holes, counts.tolist(), strict=True)))
-    print(f"e_p is summed over {steps:.0f} steps: e_c is a mean tracking error of "
-          f"{1e3 * e_c / steps:.2f} mm")
-    inside = lo <= frozen < hi
-    print(f"the config's e_c = {frozen:g} {'lies' if inside else 'does NOT lie'} in "
-          f"[{lo:.4f}, {hi:.4f})")
+    print(format_calibration(curves, holes, steps, frozen))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""The measured effect of each deviation from the paper's printed parameters.
+"""The measured effect of each deviation from the paper's parameters: ``results/deviations/``.
 
 Protocol (a) (every selected hole learned from an empty database, all in one
 batch) under a few variants of the learner (``cmpx.analysis.deviations.VARIANTS``):
@@ -32,70 +32,23 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import pandas as pd
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from cmpx.analysis.compose import OverrideError, compose_conf  # noqa: E402
-from cmpx.analysis.deviations import (  # noqa: E402
-    CURVE_COLUMNS,
+from cmpx.analysis.compose import OverrideError, compose_conf
+from cmpx.analysis.deviations import (
     VARIANTS,
     format_table,
+    readme,
     run_variants,
     summary_columns,
 )
-from cmpx.output.atomic import atomic_open, atomic_write  # noqa: E402
-
-__all__ = ["CURVE_COLUMNS", "main", "summary_columns"]
-
-README = """# The measured effect of each deviation from the paper's parameters
-
-Written by `{command}` (this file included): protocol (a),
-all {holes} holes from an empty database, {epochs} epochs each without stopping
-(`learner.stop_at_e_c=false`), the required epochs counted from the curves
-against the frozen e_c = {e_c:g} (learning does not depend on e_c).
-`deviations.csv`: one row per variant; `curves.csv`: variant, hole, epoch,
-e_p (and final depth, saturation); `deviations.png`: mean e_p per epoch. The
-table the script printed:
-
-```
-{printed}
-```
-"""
-
-
-def plot(curves: pd.DataFrame, summary: pd.DataFrame, path: Path) -> None:
-    """Mean e_p per epoch and variant (band: min-max over the holes), e_c."""
-    e_c = float(summary["e_c"].iloc[0])
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    for k, r in enumerate(summary.to_dict("records")):
-        g = curves[curves["variant"] == r["variant"]]
-        stats = g.groupby("epoch")["e_p"].agg(["mean", "min", "max"])
-        ax.plot(stats.index, stats["mean"], "-o", ms=3, color=f"C{k}",
-                label=f"{r['variant']}: {r['description']}")
-        ax.fill_between(stats.index, stats["min"], stats["max"], color=f"C{k}", alpha=0.12)
-    ax.axhline(e_c, color="k", ls="--", lw=1, label=f"e_c = {e_c:g}")
-    ax.set_yscale("log")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("mean e_p over the holes (band: min-max)")
-    ax.set_title(f"Protocol (a), {summary['holes'].iloc[0]} holes from an empty database: "
-                 "deviations from the paper's parameters", fontsize=10)
-    ax.legend(fontsize=7)
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png", dpi=110)
-    plt.close(fig)
+from cmpx.analysis.figures_deviations import plot_deviations
+from cmpx.output.atomic import atomic_open, atomic_write
 
 
 def write_readme(out: Path, summary: pd.DataFrame, command: str) -> None:
-    """``out/README.md``: what the files are, and :func:`format_table` of ``summary``."""
-    atomic_write(out / "README.md", README.format(
-        holes=int(summary["holes"].iloc[0]), epochs=int(summary["epochs_run"].iloc[0]),
-        e_c=float(summary["e_c"].iloc[0]), printed=format_table(summary), command=command))
+    """``out/README.md``: what the files are, and the printed table of ``summary``."""
+    atomic_write(out / "README.md", readme(summary, command))
 
 
 def from_csv(out: Path) -> int:
@@ -112,7 +65,7 @@ def from_csv(out: Path) -> int:
         print(f"deviations.py: error: {out / 'deviations.csv'}: missing column(s) "
               f"{', '.join(missing)}", file=sys.stderr)
         return 2
-    plot(curves, summary, out / "deviations.png")
+    plot_deviations(curves, summary, out / "deviations.png")
     print(format_table(summary))
     if summary["variant"].tolist() == list(VARIANTS):
         write_readme(out, summary, "python experiments/deviations.py")
@@ -152,7 +105,7 @@ def main(argv=None) -> int:
         summary.to_csv(f, index=False)
     with atomic_open(args.out / "curves.csv", newline="") as f:
         curves.to_csv(f, index=False)
-    plot(curves, summary, args.out / "deviations.png")
+    plot_deviations(curves, summary, args.out / "deviations.png")
     written = ["deviations.csv", "curves.csv", "deviations.png"]
     if args.variants == list(VARIANTS):
         write_readme(args.out, summary, " ".join(["python experiments/deviations.py",

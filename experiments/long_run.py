@@ -1,4 +1,4 @@
-"""Long-run behaviour of the learner: keep learning 30 epochs past convergence.
+"""Long-run behaviour of the learner, 30 epochs past convergence: ``results/long_run/``.
 
 At a few holes (default 0, 6, 12: the near tip, the centre, the far tip) each
 hole is learned from an empty database (initial TP zero) and, once e_p <= e_c
@@ -33,86 +33,19 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import pandas as pd
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import pandas as pd  # noqa: E402
-
-from cmpx.analysis.compose import OverrideError, compose_conf  # noqa: E402
-from cmpx.analysis.long_run import (  # noqa: E402
-    COLUMNS,
+from cmpx.analysis.compose import OverrideError, compose_conf
+from cmpx.analysis.figures_long_run import plot_setting
+from cmpx.analysis.long_run import (
     SETTINGS,
-    SUMMARY_COLUMNS,
+    check_holes,
     collect,
     format_table,
+    readme,
     summarize,
 )
-from cmpx.output.atomic import atomic_open, atomic_write  # noqa: E402
-
-__all__ = ["COLUMNS", "SUMMARY_COLUMNS", "main", "run"]
-
-README = """# Long-run behaviour: {extra} epochs past convergence
-
-Written by `{command}` (this file included),
-at holes {holes}, e_c = {e_c:g}: each hole learned from an empty database
-and, after its first e_p <= e_c, {extra} epochs more (`learner.stop_at_e_c=false`).
-Each CSV row: one epoch of one hole (e_p, max error, final depth, max contact
-force, the RMS of the 1-10 Hz tracking error "osc", its frequency, max |tau_f|,
-saturated steps); each PNG: e_p per hole (star: convergence, cross: peg not
-inserted) above the oscillation. The tables the script printed:
-
-```
-{printed}
-```
-"""
-
-
-def plot(df: pd.DataFrame, path: Path, title: str, insertion_depth_mm: float = 35.0) -> None:
-    """Top: e_p per hole (log y), e_c, the convergence epochs (stars), the
-    executions whose peg did not go in (crosses). Bottom: the 1-10 Hz
-    oscillation of the tracking error."""
-    e_c = float(df["e_c"].iloc[0])
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True,
-                                  gridspec_kw={"height_ratios": [2.2, 1]})
-    for k, (hole, g) in enumerate(df.groupby("hole", sort=True)):
-        color = f"C{k}"
-        ax.plot(g["epoch"], g["e_p"], "-o", ms=3, color=color, label=f"hole {hole}")
-        ax2.plot(g["epoch"], g["osc_mm"], "-", color=color)
-        c = int(g["converged_at"].iloc[0])
-        if c:
-            y = float(g.loc[g["epoch"] == c, "e_p"].iloc[0])
-            ax.plot([c], [y], marker="*", ms=14, color=color, mec="k", zorder=5)
-            for a in (ax, ax2):
-                a.axvline(c, color=color, lw=0.8, ls=":")
-        miss = g[g["final_depth_mm"] < 0.5 * insertion_depth_mm]
-        ax.plot(miss["epoch"], miss["e_p"], "x", ms=9, mew=2, color=color, zorder=6)
-    ax.axhline(e_c, color="k", ls="--", lw=1, label=f"e_c = {e_c:g}")
-    ax.set_yscale("log")
-    ax.set_ylabel("e_p (eq 21) [m, summed over steps]")
-    ax.set_title(title, fontsize=9)
-    ax.plot([], [], "k*", ms=10, ls="none", label="first e_p <= e_c")
-    ax.plot([], [], "kx", ms=8, mew=2, ls="none", label="peg not inserted")
-    ax.legend(fontsize=8)
-    ax.grid(True, which="both", alpha=0.3)
-    ax2.set_xlabel("epoch")
-    ax2.set_yscale("log")
-    ax2.set_ylabel("1-10 Hz error RMS [mm]")
-    ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png", dpi=110)
-    plt.close(fig)
-
-
-def draw(df: pd.DataFrame, conf, png: Path, label: str, extra_epochs: int) -> None:
-    """:func:`plot` with the setting's title."""
-    lc = conf.learner
-    plot(df, png, f"long run ({label}), {extra_epochs} epochs past convergence\n"
-         f"alpha_t={lc.alpha_t:g}, beta_t={lc.beta_t:g}, max_covariance={lc.max_covariance}, "
-         f"kernel_width={lc.kernel_width}",
-         1e3 * conf.task.insertion_depth)
+from cmpx.output.atomic import atomic_open, atomic_write
 
 
 def run(overrides: list[str], holes: list[int], extra_epochs: int, out: Path,
@@ -146,7 +79,7 @@ def run(overrides: list[str], holes: list[int], extra_epochs: int, out: Path,
     csv, png = _paths(out, suffix)
     with atomic_open(csv, newline="") as f:
         df.to_csv(f, index=False)
-    draw(df, conf, png, label or " ".join(overrides) or "defaults", extra_epochs)
+    plot_setting(df, conf, png, label or " ".join(overrides) or "defaults", extra_epochs)
     return df, summarize(df, tail, 1e3 * conf.task.insertion_depth), csv, png
 
 
@@ -186,10 +119,7 @@ def main(argv=None) -> int:
                 for s in chosen]
     try:
         for _, overrides, _ in runs:
-            conf = compose_conf(overrides)
-            if any(not 0 <= h < len(conf.task.holes) for h in args.holes):
-                raise OverrideError(f"--holes: an index is out of range for "
-                                    f"{len(conf.task.holes)} holes")
+            check_holes(compose_conf(overrides), args.holes)
     except OverrideError as exc:
         print(f"long_run.py: error: {exc}", file=sys.stderr)
         return 2
@@ -205,7 +135,7 @@ def main(argv=None) -> int:
                 print(f"long_run.py: error: {csv}: {type(exc).__name__}", file=sys.stderr)
                 return 2
             conf = compose_conf(overrides)
-            draw(df, conf, png, label, args.extra_epochs)
+            plot_setting(df, conf, png, label, args.extra_epochs)
             summary = summarize(df, args.tail, 1e3 * conf.task.insertion_depth)
         else:
             df, summary, csv, png = run(overrides, args.holes, args.extra_epochs, args.out,
@@ -216,14 +146,12 @@ def main(argv=None) -> int:
         print(table)
         print(f"wall time {time.perf_counter() - start:.1f} s; wrote {csv} and {png}", flush=True)
     if args.suffix is None and not args.settings:
-        readme = args.out / "README.md"
+        path = args.out / "README.md"
         command = ["python experiments/long_run.py", *(a for a in given if a != "--from-csv")]
         holes = sorted(df["hole"].unique().tolist()) if args.from_csv else args.holes
-        atomic_write(readme, README.format(
-            extra=args.extra_epochs, holes=", ".join(map(str, holes)),
-            e_c=float(df["e_c"].iloc[0]), printed="\n".join(tables),
-            command=" ".join(command)))
-        print(f"wrote {readme}")
+        atomic_write(path, readme(" ".join(command), holes, float(df["e_c"].iloc[0]),
+                                  args.extra_epochs, tables))
+        print(f"wrote {path}")
     return 0
 
 

@@ -1,31 +1,33 @@
-"""The experiment scripts on a reduced task: long_run.py, deviations.py,
-calibrate_e_c.py write their CSVs, figures and READMEs, with the numbers the
-CSVs hold; bad input exits 2 before anything is written."""
+"""What the experiment scripts call, on a reduced task (cmpx.analysis): the long
+run, the deviations, the e_c calibration, the stability grid, the runner of
+reproduce_fig5.py and the robust law's checks; their tables, figures and README
+texts hold the numbers computed, and bad input is one line naming it."""
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import load_experiment
 
-from cmpx.analysis import robust
-from cmpx.analysis.compose import compose_conf
+from cmpx.analysis import deviations, long_run, robust
+from cmpx.analysis.compose import OverrideError, compose_conf
 from cmpx.convergence import epochs_to_threshold
 
 QUICK = ["experiment=quick", "task.only=[0]", "log.mcap=false", "nthread=1"]
 
 
-long_run = load_experiment("long_run")
-deviations = load_experiment("deviations")
-calibrate_e_c = load_experiment("calibrate_e_c")
+def _long_run(overrides, extra, tail=15):
+    """Curves, summary and config of long_run.py's one setting."""
+    df, conf = long_run.collect(overrides, [0], extra)
+    return df, long_run.summarize(df, tail, 1e3 * conf.task.insertion_depth), conf
 
 
 @pytest.mark.slow
 def test_long_run_writes_curves_past_convergence(tmp_path):
+    from cmpx.analysis.figures_long_run import plot_setting
+
     # e_c huge: converged at epoch 1, then 2 epochs more
-    df, summary, csv, png = long_run.run([*QUICK, "learner.e_c=1e9"], [0], 2, tmp_path,
-                                         suffix="test", tail=2)
-    assert csv == tmp_path / "long_run_test.csv" and png.stat().st_size > 0
-    back = pd.read_csv(csv)
+    df, summary, conf = _long_run([*QUICK, "learner.e_c=1e9"], 2, tail=2)
+    df.to_csv(tmp_path / "long_run_test.csv", index=False)  # as long_run.py writes it
+    back = pd.read_csv(tmp_path / "long_run_test.csv")
     assert list(back.columns) == long_run.COLUMNS
     assert back["epoch"].tolist() == [1, 2, 3]
     assert (back["hole"] == 0).all() and (back["converged_at"] == 1).all()
@@ -34,73 +36,64 @@ def test_long_run_writes_curves_past_convergence(tmp_path):
     row = summary.iloc[0]
     assert row["epochs_after"] == 2 and bool(row["stayed_below"])
     assert row["final"] == back["e_p"].iloc[-1]
+    plot_setting(df, conf, tmp_path / "long_run_test.png", "test", 2)
+    assert (tmp_path / "long_run_test.png").stat().st_size > 0
 
 
 @pytest.mark.slow
-def test_long_run_keeps_each_hole_to_its_convergence_plus_extra(tmp_path):
+def test_long_run_keeps_each_hole_to_its_convergence_plus_extra():
     # e_c between the curve's values: converged at a later epoch, the rows end
     # extra epochs after it, and the count follows the one rule
-    df, *_ = long_run.run([*QUICK, "learner.e_c=1e9"], [0], 3, tmp_path)
+    df, _ = long_run.collect([*QUICK, "learner.e_c=1e9"], [0], 3)
     e_c = float(np.mean(df["e_p"].iloc[1:3]))  # met at epoch 2 or 3, not at 1
-    df, summary, csv, _ = long_run.run([*QUICK, f"learner.e_c={e_c}"], [0], 1, tmp_path)
-    back = pd.read_csv(csv)
+    back, _ = long_run.collect([*QUICK, f"learner.e_c={e_c}"], [0], 1)
     conv = int(epochs_to_threshold(back["e_p"].to_numpy(), e_c)[0])
     assert conv in (2, 3) and (back["converged_at"] == conv).all()
     assert back["epoch"].tolist() == list(range(1, conv + 2))
 
 
 @pytest.mark.slow
-def test_long_run_main_never_converged(tmp_path, capsys):
+def test_long_run_never_converged():
     # e_c tiny: never converges, stops at max_epochs = 2
-    out = tmp_path / "lr"
-    assert long_run.main(["--holes", "0", "--extra-epochs", "3", "--out", str(out),
-                          "--settings", "defaults", "--overrides", *QUICK, "learner.e_c=1e-9",
-                          "learner.max_epochs=2"]) == 0
-    back = pd.read_csv(out / "long_run.csv")
-    assert len(back) == 2 and (back["converged_at"] == 0).all()
-    assert (out / "long_run.png").exists()
-    assert not (out / "README.md").exists()  # only when every setting ran
-    assert "never" in capsys.readouterr().out
+    df, summary, _ = _long_run([*QUICK, "learner.e_c=1e-9", "learner.max_epochs=2"], 3)
+    assert len(df) == 2 and (df["converged_at"] == 0).all()
+    assert "never" in long_run.format_table(summary, 1e-9, 3, 15, "defaults")
 
 
 @pytest.mark.slow
-def test_long_run_readme_holds_the_printed_tables(tmp_path, capsys):
-    out = tmp_path / "lr"
-    assert long_run.main(["--holes", "0", "--extra-epochs", "1", "--tail", "2", "--out",
-                          str(out), "--overrides", *QUICK, "learner.max_epochs=2"]) == 0
-    printed = capsys.readouterr().out
-    readme = (out / "README.md").read_text()
-    for suffix in long_run.SETTINGS:
-        name = "long_run" + (f"_{suffix}" if suffix else "")
-        assert (out / f"{name}.csv").exists() and (out / f"{name}.png").exists()
-        final = pd.read_csv(out / f"{name}.csv")["e_p"].iloc[-1]
-        assert f"{final:7.2f}".strip() in readme
-    tables = [line for line in printed.splitlines() if not line.startswith(("wall", "wrote"))]
-    assert "\n".join(tables) in readme
+def test_long_run_readme_holds_the_printed_tables():
+    tables, finals = [], []
+    for overrides in long_run.SETTINGS.values():
+        df, summary, _ = _long_run([*QUICK, "learner.max_epochs=2", *overrides], 1, tail=2)
+        tables.append(long_run.format_table(summary, float(df["e_c"].iloc[0]), 1, 2,
+                                            " ".join(overrides) or "defaults"))
+        finals.append(df["e_p"].iloc[-1])
+    text = long_run.readme("python experiments/long_run.py", [0], 23.59, 1, tables)
+    assert "\n".join(tables) in text and "at holes 0, e_c = 23.59" in text
+    for final in finals:
+        assert f"{final:7.2f}".strip() in text
+
+
+def test_bad_input_is_one_line_naming_it():
+    for overrides, key in ((["learner.nope=1"], "nope"), (["learner.max_epochs=x"], "max_epochs")):
+        with pytest.raises(OverrideError) as bad:
+            compose_conf(overrides)
+        assert key in str(bad.value) and "\n" not in str(bad.value)
+    with pytest.raises(OverrideError, match="--holes"):
+        long_run.check_holes(compose_conf(QUICK), [99])
+    long_run.check_holes(compose_conf(QUICK), [0, 12])
 
 
 @pytest.mark.slow
-def test_bad_override_exits_2_before_writing(tmp_path, capsys):
-    out = tmp_path / "never"
-    assert long_run.main(["--out", str(out), "--overrides", "learner.nope=1"]) == 2
-    assert deviations.main(["--out", str(out), "--overrides", "learner.max_epochs=x"]) == 2
-    assert long_run.main(["--out", str(out), "--holes", "99", "--overrides", *QUICK]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and "nope" in err[0] and "max_epochs" in err[1] and "--holes" in err[2]
-    assert not out.exists()
+def test_deviations_one_row_per_variant(tmp_path):
+    from cmpx.analysis.figures_deviations import plot_deviations
 
-
-@pytest.mark.slow
-def test_deviations_writes_one_row_per_variant(tmp_path, capsys):
-    assert deviations.main(["--variants", "defaults", "uncapped_b5", "--epochs", "2",
-                            "--out", str(tmp_path), "--overrides", *QUICK]) == 0
-    summary = pd.read_csv(tmp_path / "deviations.csv")
+    summary, curves = deviations.run_variants(["defaults", "uncapped_b5"], 2, QUICK)
     assert list(summary.columns) == deviations.summary_columns()
     assert summary["variant"].tolist() == ["defaults", "uncapped_b5"]
     assert (summary["epochs_run"] == 2).all() and (summary["holes"] == 1).all()
     e_c = compose_conf(QUICK).learner.e_c
     assert (summary["e_c"] == e_c).all()  # the config's e_c: the run does not stop at it
-    curves = pd.read_csv(tmp_path / "curves.csv")
     assert list(curves.columns) == deviations.CURVE_COLUMNS
     assert len(curves) == 2 * 1 * 2
     first = curves[curves["epoch"] == 1].set_index("variant")["e_p"]
@@ -109,19 +102,16 @@ def test_deviations_writes_one_row_per_variant(tmp_path, capsys):
         count, ok = epochs_to_threshold(g.sort_values("epoch")["e_p"].to_numpy(), e_c)
         row = summary.set_index("variant").loc[variant]
         assert row["epochs_mean"] == count and row["converged"] == int(ok)
+    plot_deviations(curves, summary, tmp_path / "deviations.png")
     assert (tmp_path / "deviations.png").stat().st_size > 0
-    assert not (tmp_path / "README.md").exists()  # only when every variant ran
-    assert "uncapped_b5" in capsys.readouterr().out
+    assert "uncapped_b5" in deviations.format_table(summary)
 
 
 @pytest.mark.slow
-def test_deviations_readme_holds_the_printed_table(tmp_path, capsys):
-    assert deviations.main(["--epochs", "1", "--out", str(tmp_path), "--overrides", *QUICK]) == 0
-    readme = (tmp_path / "README.md").read_text()
-    summary = pd.read_csv(tmp_path / "deviations.csv")
+def test_deviations_readme_holds_the_printed_table():
+    summary, _ = deviations.run_variants(list(deviations.VARIANTS), 1, QUICK)
     assert summary["variant"].tolist() == list(deviations.VARIANTS)
-    table = deviations.format_table(summary)
-    assert table in readme and table in capsys.readouterr().out
+    assert deviations.format_table(summary) in deviations.readme(summary, "command")
 
 
 def _epochs_csv(path, curves):
@@ -131,22 +121,26 @@ def _epochs_csv(path, curves):
     pd.DataFrame(rows).to_csv(path, index=False)
 
 
-def test_calibrate_from_an_epochs_csv(tmp_path, capsys):
+def test_calibrate_from_an_epochs_csv(tmp_path):
+    from cmpx.analysis.calibration import curves_from, format_calibration
+
     csv = tmp_path / "epochs.csv"
     _epochs_csv(csv, np.arange(9.0, 1.0, -1.0)[None, :] + np.array([0, 1, 1, 2])[:, None])
-    assert calibrate_e_c.main(["--epochs-csv", str(csv)]) == 0
-    out = capsys.readouterr().out
+    out = format_calibration(*curves_from(csv), frozen=23.59)
     assert "e_c = 6.5000 (any value in [6.0000, 7.0000)" in out
     assert "mean epochs at e_c: 5.00 over 4 holes" in out
     assert "steps" in out and "does NOT lie in [6.0000, 7.0000)" in out  # 23.59 is not
 
 
-def test_calibrate_rejects_a_run_that_stopped(tmp_path, capsys):
+def test_calibrate_rejects_a_run_that_stopped(tmp_path):
+    from cmpx.analysis.calibration import CurvesError, curves_from
+
     csv = tmp_path / "epochs.csv"
     _epochs_csv(csv, [[9.0, 8.0, 7.0], [9.0, 8.0, 7.0]])
     pd.read_csv(csv).iloc[:-1].to_csv(csv, index=False)  # hole 1 one epoch short
-    assert calibrate_e_c.main(["--epochs-csv", str(csv)]) == 2
-    err = capsys.readouterr().err
+    with pytest.raises(CurvesError) as bad:
+        curves_from(csv)
+    err = str(bad.value)
     assert "stopped early" in err and "stop_at_e_c=false" in err and str(csv) in err
 
 
@@ -177,10 +171,8 @@ def test_stability_grid_learns_each_gain_as_the_learner_does(tmp_path):
 def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, capsys):
     import subprocess
 
-    import pytest
+    from cmpx.analysis.runner import Run, run_all
 
-    repro = load_experiment("reproduce_fig5")
-    Run = repro.Run
     plan = [
         Run("a", ["learn", "--cfg", "job", "seed=7"], None),
         Run("b", ["learn", "seed=-1"], "a"),           # bad input: exits 2
@@ -189,7 +181,7 @@ def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, c
     ]
     timings = {}
     with pytest.raises(subprocess.CalledProcessError) as failed:
-        repro.run_all(plan, 2, timings)
+        run_all(plan, 2, timings)
     assert failed.value.returncode == 2 and "seed=-1" in failed.value.cmd
     out, err = capsys.readouterr()
     starts = [out.index("+ cmpx " + " ".join(run.args) + "\n") for run in plan]

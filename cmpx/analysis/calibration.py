@@ -92,3 +92,38 @@ def curves_from(epochs_csv: Path) -> tuple[np.ndarray, list[int], float]:
                           "run with learner.stop_at_e_c=false")
     steps = float((df["e_p"] / (df["mean_error_mm"] / 1e3)).median())
     return wide.to_numpy(), list(wide.index), steps
+
+
+def format_calibration(curves: np.ndarray, holes: list[int], steps: float,
+                       frozen: float) -> str:
+    """What ``experiments/calibrate_e_c.py`` prints: the calibrated e_c, the interval
+    of e_c that gives the same counts, the counts, and whether ``frozen`` lies in it.
+
+    Parameters
+    ----------
+    curves : ndarray, shape (H, E)
+        :func:`curves_from`'s e_p curves.
+    holes : list of int
+        Their holes.
+    steps : float
+        Steps of one execution.
+    frozen : float
+        The config's e_c.
+
+    Returns
+    -------
+    str
+    """
+    from cmpx.convergence import epochs_to_threshold
+
+    e_c, mean, lo, hi = calibrate(curves)
+    counts, _ = epochs_to_threshold(curves, e_c)
+    inside = lo <= frozen < hi
+    return "\n".join([
+        f"e_c = {e_c:.4f} (any value in [{lo:.4f}, {hi:.4f}) gives the same counts)",
+        f"mean epochs at e_c: {mean:.2f} over {len(holes)} holes; per hole: "
+        f"{dict(zip(holes, counts.tolist(), strict=True))}",
+        f"e_p is summed over {steps:.0f} steps: e_c is a mean tracking error of "
+        f"{1e3 * e_c / steps:.2f} mm",
+        f"the config's e_c = {frozen:g} {'lies' if inside else 'does NOT lie'} in "
+        f"[{lo:.4f}, {hi:.4f})"])

@@ -197,3 +197,38 @@ def format_table(summary: pd.DataFrame, report_epochs: Sequence[int] = REPORT_EP
             f"{r['holes_saturated']:3d}  {r['holes_failed']:4d}  "
             f"{'YES' if r['diverged'] else 'no':>8}")
     return "\n".join(lines)
+
+
+README = """# The measured effect of each deviation from the paper's parameters
+
+Written by `{command}` (this file included): protocol (a),
+all {holes} holes from an empty database, {epochs} epochs each without stopping
+(`learner.stop_at_e_c=false`), the required epochs counted from the curves
+against the frozen e_c = {e_c:g} (learning does not depend on e_c).
+`deviations.csv`: one row per variant; `curves.csv`: variant, hole, epoch,
+e_p (and final depth, saturation); `deviations.png`: mean e_p per epoch. The
+table the script printed:
+
+```
+{printed}
+```
+"""
+
+
+def readme(summary: pd.DataFrame, command: str) -> str:
+    """``results/deviations/README.md``: what the files are, and :func:`format_table`.
+
+    Parameters
+    ----------
+    summary : DataFrame
+        ``deviations.csv``, one row per variant.
+    command : str
+        The command that wrote it.
+
+    Returns
+    -------
+    str
+    """
+    return README.format(
+        holes=int(summary["holes"].iloc[0]), epochs=int(summary["epochs_run"].iloc[0]),
+        e_c=float(summary["e_c"].iloc[0]), printed=format_table(summary), command=command)

@@ -155,3 +155,51 @@ def format_table(summary: pd.DataFrame, e_c: float, extra_epochs: int, tail: int
                      f"{r.osc_hz_final:6.1f}  {r.tau_f_at_conv:5.1f} -> {r.tau_f_final:5.1f}  "
                      f"{r.saturated_epochs:6d}  {'YES' if r.failed else 'no':>6}")
     return "\n".join(lines)
+
+
+def check_holes(conf: CmpxConf, holes: Sequence[int]) -> None:
+    """Raise :class:`cmpx.analysis.compose.OverrideError` (one line naming ``--holes``)
+    when an index of ``holes`` is not one of ``conf.task.holes``."""
+    from cmpx.analysis.compose import OverrideError
+
+    if any(not 0 <= h < len(conf.task.holes) for h in holes):
+        raise OverrideError(f"--holes: an index is out of range for "
+                            f"{len(conf.task.holes)} holes")
+
+
+README = """# Long-run behaviour: {extra} epochs past convergence
+
+Written by `{command}` (this file included),
+at holes {holes}, e_c = {e_c:g}: each hole learned from an empty database
+and, after its first e_p <= e_c, {extra} epochs more (`learner.stop_at_e_c=false`).
+Each CSV row: one epoch of one hole (e_p, max error, final depth, max contact
+force, the RMS of the 1-10 Hz tracking error "osc", its frequency, max |tau_f|,
+saturated steps); each PNG: e_p per hole (star: convergence, cross: peg not
+inserted) above the oscillation. The tables the script printed:
+
+```
+{printed}
+```
+"""
+
+
+def readme(command: str, holes: Sequence[int], e_c: float, extra_epochs: int,
+           tables: Sequence[str]) -> str:
+    """``results/long_run/README.md``.
+
+    Parameters
+    ----------
+    command : str
+        The command that wrote it.
+    holes : sequence of int
+    e_c : float
+    extra_epochs : int
+    tables : sequence of str
+        :func:`format_table` of every setting, in order.
+
+    Returns
+    -------
+    str
+    """
+    return README.format(extra=extra_epochs, holes=", ".join(map(str, holes)), e_c=e_c,
+                         printed="\n".join(tables), command=command)
