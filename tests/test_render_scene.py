@@ -1,12 +1,11 @@
-"""experiments/render_scene.py: the README's scene pictures are written and show something.
+"""cmpx.analysis.scene_pictures (experiments/render_scene.py): the README's scene
+pictures are written and show something.
 
 The MuJoCo render needs an OpenGL context (headless EGL here); where none can be made
 the render tests skip with the reason, the matplotlib top view is tested regardless.
 """
 
-import importlib.util
 import os
-import sys
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported, as the script does
@@ -15,23 +14,11 @@ import matplotlib.image as mpimg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from cmpx.analysis import scene_pictures as rs  # noqa: E402
+from cmpx.config import default_conf  # noqa: E402
+
 # the pictures are rendered at full size (MuJoCo offscreen and matplotlib)
 pytestmark = pytest.mark.slow
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _load_script():
-    spec = importlib.util.spec_from_file_location(
-        "render_scene", ROOT / "experiments" / "render_scene.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while it runs
-    spec.loader.exec_module(module)
-    return module
-
-
-rs = _load_script()
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +49,10 @@ def test_holes_top_png(tmp_path):
     assert (saturation > 0.4).mean() > 0.005
 
 
-def test_main_writes_both_pictures(tmp_path, capsys, gl):
-    assert rs.main(["--out", str(tmp_path)]) == 0
-    printed = capsys.readouterr().out.split()
+def test_both_pictures_are_written(tmp_path, gl):
     scene, top = tmp_path / "scene.png", tmp_path / "holes_top.png"
-    assert printed == [str(scene), str(top)]
+    rs.render_scene(scene)  # as render_scene.py writes them
+    assert rs.plot_holes_top(top) == top
     img = _rgb(scene)
     assert img.shape == (rs.HEIGHT, rs.WIDTH, 3) == (720, 960, 3)
     assert img.std() > 0.1, "blank render"
@@ -102,7 +88,7 @@ def test_all_13_holes_in_the_inset(gl):
     # The inset looks straight down on lookat at the holes' height: pixels per metre.
     cam = rs.INSET_CAMERA
     scale = ih / (2 * cam.distance * np.tan(np.deg2rad(45.0 / 2)))  # fovy 45 deg
-    for k, (x, y) in enumerate(rs.CONF.task.holes):
+    for k, (x, y) in enumerate(default_conf().task.holes):
         u = int(round(iw / 2 + (x - cam.lookat[0]) * scale))
         v = int(round(ih / 2 - (y - cam.lookat[1]) * scale))
         assert diff[v - 1:v + 2, u - 1:u + 2].min() > 25, f"no marker at hole {k}"
