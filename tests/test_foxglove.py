@@ -207,19 +207,20 @@ def test_geoms_become_primitives_of_their_size():
                                                             (1, 0, 0)]
 
 
-def test_the_layout_is_the_scripts_and_names_what_the_run_has(run, tmp_path):
-    """docs/foxglove-layout.json is what experiments/foxglove_layout.py writes, and
-    every message path in it names a topic of run.mcap and a field of its schema."""
+def test_the_layout_is_the_librarys_and_names_what_the_run_has(run):
+    """docs/foxglove-layout.json is cmpx.output.foxglove_layout's (what
+    experiments/foxglove_layout.py writes), and every message path in it names a
+    topic of run.mcap and a field of its schema."""
     import json
     import re
 
-    from conftest import ROOT, load_experiment
+    from conftest import ROOT
 
+    from cmpx.output.foxglove_layout import layout_json
     from cmpx.output.mcap_log import SIGNAL_GROUPS
 
     committed = ROOT / "docs" / "foxglove-layout.json"
-    load_experiment("foxglove_layout").main(["--out", str(tmp_path / "layout.json")])
-    assert (tmp_path / "layout.json").read_text() == committed.read_text()
+    assert layout_json() == committed.read_text()
     text = committed.read_text()
     layout = json.loads(text)
     assert layout["variables"] == {"hole": 6}
