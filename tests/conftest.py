@@ -21,17 +21,6 @@ from cmpx.blas import one_blas_thread  # noqa: E402
 one_blas_thread()
 
 
-def load_experiment(name: str):
-    """An ``experiments/<name>.py`` script as a module (they are scripts, not a package)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def run_cmpx(*args: str, cwd: Path, env: dict | None = None) -> subprocess.CompletedProcess:
     """Run the console script's entry point in a fresh interpreter, as a user would."""
     full_env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}

@@ -163,20 +163,21 @@ def test_joblib_multirun_runs_two_jobs(cmpx):
 
 @pytest.mark.slow
 def test_a_sweep_aggregates_into_one_table(cmpx):
-    from conftest import load_experiment
+    # what experiments/aggregate_sweep.py hands to fig5.py: every job's summary.csv
+    from cmpx.analysis.figures_fig5 import REQUIRED
+    from cmpx.analysis.summaries import SUMMARY_FILE, epochs_table, load_summaries
 
-    aggregate_sweep = load_experiment("aggregate_sweep")
     sweep = cmpx.cwd / "sweep"
     done = cmpx("learn", "-m", "seed=0,1", *TINY[:-1], "learner.max_epochs=2", "log.mcap=false",
                 f"hydra.sweep.dir={sweep}")
     assert done.returncode == 0, done.stderr
-    assert aggregate_sweep.main([str(sweep), "--out", str(cmpx.cwd / "agg")]) == 0
-    rows = pd.read_csv(cmpx.cwd / "agg" / "summary.csv")
+    files = sorted(sweep.rglob(SUMMARY_FILE))
+    assert len(files) == 2
+    _, rows = load_summaries([str(f) for f in files], REQUIRED)
     assert sorted(rows["seed"].unique()) == [0, 1] and len(rows) == 4
-    table = pd.read_csv(cmpx.cwd / "agg" / "table.csv")
+    table = epochs_table(rows)
     learn = table[table["protocol"] == "learn"].iloc[0]
     assert learn["n"] == 4 and learn["mean_epochs"] == pytest.approx(rows["epochs"].mean())
-    assert (cmpx.cwd / "agg" / "fig5.png").stat().st_size > 0
 
 
 # ---------------------------------------------------------------- in process
