@@ -34,6 +34,8 @@ from cmpx.config import CmpxConf
 from cmpx.control import ImpedanceGains
 from cmpx.convergence import epochs_to_threshold
 from cmpx.execution import DesiredMotion, Execution, LearningGains, execute
+from cmpx.layout import QUERY_UNITS, InstanceLayout, instance_index, steps_of  # noqa: F401
+from cmpx.layout import task_query_names as layout_query_names
 from cmpx.primitives import TorquePrimitive
 from cmpx.qfilter import QFilter
 from cmpx.sim.batch import SceneBatch
@@ -158,27 +160,27 @@ class Setup:
         if self.duration is None:
             self.duration = np.full(n, self.conf.task.nominal_duration)
 
+    @property
+    def layout(self) -> InstanceLayout:
+        """The run's task instances (:class:`cmpx.layout.InstanceLayout`): indices,
+        queries and thresholds, without the simulation."""
+        return InstanceLayout(hole_of=self.hole_of, holes=self.holes, tool_mass=self.tool_mass,
+                              duration=self.duration, e_c=self.e_c_of(),
+                              query_names=self.query_names)
+
     def instance_of(self, hole: int, tool_mass: float | None = None,
                     duration: float | None = None) -> int:
         """The instance of hole ``hole`` (index into task.holes) at ``tool_mass`` [kg]
         and ``duration`` [s] (None: the first of each), e.g. to read back a run's
-        tables."""
-        match = ((self.hole_of == hole)
-                 & (self.tool_mass == (self.tool_mass[0] if tool_mass is None else tool_mass))
-                 & (self.duration == (self.duration[0] if duration is None else duration)))
-        if not match.any():
-            raise KeyError(f"no instance of hole {hole} at tool mass {tool_mass} kg, "
-                           f"duration {duration} s")
-        return int(np.flatnonzero(match)[0])
+        tables (:meth:`cmpx.layout.InstanceLayout.instance_of`)."""
+        return self.layout.instance_of(hole, tool_mass, duration)
 
     @property
     def queries(self) -> np.ndarray:
         """The database query c (eq 23) of every instance, (I, Dc): (x, y) [m],
         then ``tool_mass`` [kg] and ``duration`` [s] when :attr:`query_names` has
         them."""
-        columns = {"x": self.holes[:, 0], "y": self.holes[:, 1], "tool_mass": self.tool_mass,
-                   "duration": self.duration}
-        return np.column_stack([columns[name] for name in self.query_names])
+        return self.layout.queries
 
     def reference_for(self, instances) -> DesiredMotion:
         """The desired motion of these instances (indices into :attr:`holes`), which
@@ -227,10 +229,8 @@ class Setup:
         masses = conf.task.masses
         durations = conf.task.duration_list
         dt = conf.robot.timestep
-        H, M = len(holes), len(masses)
-        hole_of = np.tile(np.arange(H), M * len(durations))
-        tool_mass = np.tile(np.repeat(np.asarray(masses, dtype=float), H), len(durations))
-        duration = np.repeat(np.asarray(durations, dtype=float), H * M)
+        layout = InstanceLayout.of(conf.task, conf.learner.e_c, dt, query_names)
+        hole_of = layout.hole_of
         references = {}
         if conf.task.durations is None:
             reference, dmp = task_model.reference(conf.task, holes, dt)
@@ -257,9 +257,8 @@ class Setup:
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t,
                                           conf.learner.alpha_r, conf.learner.beta_r),
                    log_stride=stride, nthread=conf.nthread, engine=conf.engine,
-                   hole_of=hole_of, tool_mass=tool_mass, duration=duration,
-                   query_names=tuple(query_names or task_query_names(conf)),
-                   references=references)
+                   hole_of=hole_of, tool_mass=layout.tool_mass, duration=layout.duration,
+                   query_names=layout.query_names, references=references)
 
     def sensor_noise(self, holes: list[int], epoch: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Position and velocity noise (T, B, 3) for these holes in this epoch, each
@@ -323,49 +322,10 @@ class Setup:
                        dt=self.conf.robot.timestep, features=np.asarray(features))
 
 
-def instance_index(hole: int, mass: int, duration: int, n_holes: int, n_masses: int) -> int:
-    """The index of a task instance in :class:`Setup`'s layout, i = (d M + m) H + h.
-
-    Parameters
-    ----------
-    hole : int
-        h, the index into ``task.holes`` (of H = ``n_holes``).
-    mass : int
-        m, the index into ``task.masses`` (of M = ``n_masses``).
-    duration : int
-        d, the index into ``task.duration_list``.
-    n_holes, n_masses : int
-        H and M.
-
-    Returns
-    -------
-    int
-        i, also the ``hole`` field of a run's MCAP log.
-    """
-    return (duration * n_masses + mass) * n_holes + hole
-
-
 def task_query_names(conf: CmpxConf) -> tuple[str, ...]:
-    """The database query of the task alone: (x, y), plus ``tool_mass`` when
-    ``task.masses`` has more than one value, plus ``duration`` when
-    ``task.duration_list`` has.
-
-    Returns
-    -------
-    tuple of str
-    """
-    return (("x", "y") + (("tool_mass",) if len(conf.task.masses) > 1 else ())
-            + (("duration",) if len(conf.task.duration_list) > 1 else ()))
-
-
-#: Units of the query's components, stored in the database header.
-QUERY_UNITS = {"x": "m", "y": "m", "tool_mass": "kg", "duration": "s"}
-
-
-def steps_of(duration: float, dt: float) -> int:
-    """I, the steps of one execution of a ``duration`` [s] movement at step ``dt``
-    [s] (the DMP's rollout, both ends included)."""
-    return int(round(duration / dt)) + 1
+    """The database query of the task alone (:func:`cmpx.layout.task_query_names`
+    of ``conf.task``)."""
+    return layout_query_names(conf.task)
 
 
 def learn_holes(setup: Setup, holes: list[int], initial: np.ndarray, initial_name: str,

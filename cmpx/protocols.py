@@ -145,7 +145,7 @@ def new_database(setup: Setup) -> Database:
     and the arm it learns on in its ``robot`` record
     (:func:`cmpx.sim.fingerprint.robot_identity`, which a later run's
     ``database.path=`` is checked against)."""
-    from cmpx.learner import QUERY_UNITS
+    from cmpx.layout import QUERY_UNITS
     from cmpx.sim.fingerprint import robot_identity
 
     c = setup.conf

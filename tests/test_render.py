@@ -33,7 +33,7 @@ def _make_run(out, overrides, command="learn"):
 
     conf = default_conf(overrides, command=command)
     COMMANDS[command].run(conf, out)
-    (out / ".hydra").mkdir()
+    (out / ".hydra").mkdir(exist_ok=True)  # cmpx.run records it too
     OmegaConf.save(OmegaConf.structured(conf), out / ".hydra" / "config.yaml")
     return out
 

@@ -67,7 +67,7 @@ def captions(run: Run, instance: Instance, epoch: int, at: np.ndarray) -> list[s
 
 def _steps_ratio(run: Run, instance: Instance) -> float:
     """I / I_0 of :meth:`cmpx.learner.Setup.e_c_of`: exactly 1 at the nominal duration."""
-    from cmpx.learner import steps_of
+    from cmpx.layout import steps_of
 
     dt = run.conf.robot.timestep
     return steps_of(instance.duration, dt) / steps_of(run.conf.task.nominal_duration, dt)

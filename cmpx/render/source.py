@@ -121,7 +121,7 @@ class Run:
         :class:`cmpx.learner.Setup` lays them out (hole h of the H of
         ``task.holes``, the m-th of the M masses, the d-th duration): the
         ``hole`` field of the run's MCAP log."""
-        from cmpx.learner import instance_index
+        from cmpx.layout import instance_index
 
         return instance_index(instance.hole, self.tool_masses.index(instance.tool_mass),
                               self.durations.index(instance.duration),
@@ -347,7 +347,7 @@ def from_mcap(run: Run, instance: Instance, epoch: int) -> Trajectory | None:
     duration has at the run's ``log.rate_hz``, in both ``/joint_state`` and
     ``/task_space``, under the instance's index (:meth:`Run.index_of`).
     """
-    from cmpx.learner import steps_of
+    from cmpx.layout import steps_of
     from cmpx.output.mcap_log import read_log
 
     conf = run.conf
