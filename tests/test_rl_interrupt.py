@@ -17,17 +17,17 @@ import pytest
 
 from cmpx.cli import main
 from cmpx.commands import InputError
+from cmpx.config import default_conf
+from cmpx.database import Database
+from cmpx.learner import Setup
+from cmpx.output.tables import AppendCsv
+from cmpx.rl import ReplayError, run_rollouts, search
 from cmpx.rl.runs import (
     ROLLOUT_COLUMNS,
     SUMMARY_COLUMNS,
     no_run_to_resume,
     read_recorded,
 )
-from cmpx.config import default_conf
-from cmpx.database import Database
-from cmpx.learner import Setup
-from cmpx.output.tables import AppendCsv
-from cmpx.rl import ReplayError, run_rollouts, search
 
 # A short movement (~0.9 s) at three holes: a generation of 3 x 3 rollouts is
 # about 0.1 s, so the 20 generations leave a signal seconds to arrive.
