@@ -18,7 +18,7 @@ holes:                 # [x, y] in m; index: position in the diamond
   - [0.65, 0.00]       # 12  far tip
 only: null             # indices to run; null: all
 # Protocol (c)'s learning order; null: holes that span the layout first
-# (cmpx.config.spanning_order: the extremes in x and y, then farthest-point),
+# (cmpx.order.spanning_order: the extremes in x and y, then farthest-point),
 # so that every later hole is interpolated, as in the paper's Fig. 4(c). For
 # these 13 holes: [0, 8, 12, 4, 6, 1, 3, 9, 11, 2, 5, 7, 10] -- the four tips,
 # the centre, the four off-axis corners, the four inner neighbours.
