@@ -1,5 +1,7 @@
-"""The paper's Figs 4 and 5 (``results/fig5/``): protocols (a) learn, (b) leave-one-out
-and (c) expand at the default settings, then the figures from their CSVs.
+"""The paper's Figs 4 and 5 into ``results/fig5/``: protocols (a), (b), (c), then the figures.
+
+Protocols (a) learn, (b) leave-one-out and (c) expand at the default settings,
+then the figures from their CSVs.
 
     python experiments/reproduce_fig5.py --out results/fig5 [--seeds N] [overrides ...]
 

@@ -1,5 +1,6 @@
-"""The robust law (``learner=robust``) beside the paper's, into ``results/robust/``:
-stability, 50 epochs, Fig. 5, the peg's entry, seeds and noise, a TP held fixed.
+"""The robust law (``learner=robust``) beside the paper's law: ``results/robust/``.
+
+Stability, 50 epochs, Fig. 5, the peg's entry, seeds and noise, a TP held fixed.
 
     python experiments/robust.py             # everything (~15 min here), into results/robust/
     python experiments/robust.py --from-csv  # README.md and long_run.png from the CSVs

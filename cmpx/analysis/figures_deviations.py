@@ -1,5 +1,4 @@
-"""The figure of ``results/deviations/``: mean e_p per epoch under each deviation
-from the paper's parameters."""
+"""The figure of ``results/deviations/``: mean e_p per epoch under each deviation."""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
-"""The paper's Fig. 4 drawn from runs' ``summary.csv`` rows: the hole positions,
-each a circle marked with its required epochs, for (a) learn, (b) leave-one-out
-and (c) expand, whose panel also gives the learning order.
+"""The paper's Fig. 4 (``fig4.png``) drawn from runs' ``summary.csv`` rows.
+
+The hole positions, each a circle marked with its required epochs, for (a)
+learn, (b) leave-one-out and (c) expand, whose panel also gives the learning
+order.
 
 With several seeds each circle holds the hole's mean epochs over the seeds;
 the order drawn in (c) is that of the lowest seed. A hole with a row that did

@@ -1,7 +1,8 @@
-"""The paper's Fig. 5 drawn from its epochs table: the mean and standard error of
-the required epochs per protocol, one bar per generalizer, and the paper's
-values as read from its text. ``experiments/fig5.py`` draws it from the
-command line.
+"""The paper's Fig. 5 (``fig5.png``) drawn from its epochs table.
+
+The mean and standard error of the required epochs per protocol, one bar per
+generalizer, and the paper's values as read from its text.
+``experiments/fig5.py`` draws it from the command line.
 """
 
 from __future__ import annotations

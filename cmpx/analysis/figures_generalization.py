@@ -1,6 +1,8 @@
-"""The figures of the generalization sweep: mean required epochs against e_c
-(``epochs_vs_e_c.png``) and the GP's standard deviation against the
-first-execution e_p (``uncertainty.png``)."""
+"""The figures of the generalization sweep: ``epochs_vs_e_c.png``, ``uncertainty.png``.
+
+Mean required epochs against e_c, and the GP's standard deviation against the
+first-execution e_p.
+"""
 
 from __future__ import annotations
 

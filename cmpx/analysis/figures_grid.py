@@ -1,6 +1,9 @@
-"""The stability grid's figure (``grid.png``): gamma and the learner's outcome per
-gain, the rebound against gamma, the predicted against the observed frequency
-and early convergence."""
+"""The stability grid's figure, ``grid.png``.
+
+Per variant of the regression: gamma and the learner's outcome per gain, the
+rebound against gamma, the predicted against the observed frequency and early
+convergence.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,8 @@
-"""The long-run figures (``results/long_run/long_run*.png``): e_p per hole and epoch
-past convergence, above the oscillation of the tracking error."""
+"""The long-run figures, ``results/long_run/long_run*.png``.
+
+e_p per hole and epoch past convergence, above the oscillation of the tracking
+error.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
-"""The figures of ``results/rl/``: e_p against the number of executions
-(``curves.png``) and the leave-one-out from RL-learned TPs (``loo.png``)."""
+"""The figures of ``results/rl/``: ``curves.png`` and ``loo.png``.
+
+e_p against the number of executions, and the leave-one-out from RL-learned TPs.
+"""
 
 from __future__ import annotations
 

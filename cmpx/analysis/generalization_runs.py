@@ -1,5 +1,4 @@
-"""The runs of ``experiments/generalization.py``: each one's name and ``cmpx``
-arguments, under ``OUT/runs/``.
+"""The runs of ``experiments/generalization.py``: each one's name and ``cmpx`` arguments.
 
 The payload (holes x ``task.tool_masses``): protocol (a) at three masses and
 protocol (b) from its database with each generalizer; a seed database at the

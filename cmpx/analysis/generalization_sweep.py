@@ -1,7 +1,9 @@
-"""The sweep of ``experiments/generalization.py``: the required epochs against e_c,
-the layout's tips against its interior and the GP's uncertainty against its
-error, from the runs that learn past e_c, and their section of
-``docs/generalization.md`` (the metrics: :mod:`cmpx.analysis.generalization`).
+"""The generalization sweep's tables and its section of ``docs/generalization.md``.
+
+The required epochs against e_c, the layout's tips against its interior and
+the GP's uncertainty against its error, from the runs of
+``experiments/generalization.py`` that learn past e_c (the metrics:
+:mod:`cmpx.analysis.generalization`).
 """
 
 from __future__ import annotations

@@ -1,7 +1,9 @@
-"""The tables of ``experiments/generalization.py``'s payload and duration runs and
-their sections of ``docs/generalization.md``: mean first-execution e_p and
-epochs per run and initial TP, by tool mass or duration, and the order
-policies' total epochs.
+"""The payload and duration tables of the generalization runs, and their docs sections.
+
+Mean first-execution e_p and epochs per run and initial TP, by tool mass or
+duration, and the order policies' total epochs, from the runs of
+``experiments/generalization.py``; the sections go between the markers of
+``docs/generalization.md``.
 """
 
 from __future__ import annotations

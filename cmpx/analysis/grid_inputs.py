@@ -1,5 +1,8 @@
-"""The inputs of the stability grid's README: the grid's CSVs and the models
-``cmpx stability`` identified (``identification.json``), checked as they are read."""
+"""The stability grid README's inputs, checked as they are read.
+
+The grid's CSVs and the models ``cmpx stability`` identified
+(``identification.json``).
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
-"""The stability grid's README (``results/stability/README.md``): does gamma < 1
-(eq 19) predict which learning gains keep converging? Every number computed
-from the grid's tables and the identified models."""
+"""The stability grid's README, ``results/stability/README.md``.
+
+Does gamma < 1 (eq 19) predict which learning gains keep converging? Every
+number computed from the grid's tables and the identified models.
+"""
 
 from __future__ import annotations
 

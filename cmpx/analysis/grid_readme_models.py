@@ -1,5 +1,8 @@
-"""The stability grid README's sections on the models ``cmpx stability`` identified:
-the loop, P and Q, and gamma of eq 19 at the paper's gains and over a sweep of gains."""
+"""The stability grid README's sections on the models ``cmpx stability`` identified.
+
+The loop, P and Q, and gamma of eq 19 at the paper's gains and over a sweep of
+gains.
+"""
 
 from __future__ import annotations
 

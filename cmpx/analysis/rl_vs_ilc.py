@@ -1,5 +1,4 @@
-"""ILC against reinforcement learning on the same torque primitive: the runs of
-``experiments/rl_vs_ilc.py`` and the tables made from their run directories.
+"""ILC against reinforcement learning: the runs of ``experiments/rl_vs_ilc.py``, their tables.
 
 Section V of the paper claims that explorative methods need "one or two
 orders of magnitude" more executions than its iterative learning, and that

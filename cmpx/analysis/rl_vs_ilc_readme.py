@@ -1,5 +1,8 @@
-"""The README of ``results/rl/`` (``experiments/rl_vs_ilc.py``): executions to e_c
-per method, the leave-one-out from RL-learned TPs, and the speed."""
+"""The README of ``results/rl/``.
+
+Executions to e_c per method, the leave-one-out from RL-learned TPs, and the
+speed (``experiments/rl_vs_ilc.py``).
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,4 @@
-"""The robust law (``learner=robust``) beside the paper's: the long-run checks and the
-filter's floor in the model of eq 18.
+"""The robust law's long-run checks, and the filter's floor in the model of eq 18.
 
 The checks of a law's long run, fixed before the runs: after a hole's first
 e_p <= e_c, does any later epoch exceed e_c (``relapsed``)? Is e_p at the last

@@ -1,5 +1,4 @@
-"""The README of ``results/robust/`` (``experiments/robust.py``), every number read
-from the directory's CSVs and JSON.
+"""The README of ``results/robust/``, every number read from the directory's CSVs and JSON.
 
 Sections: the criterion of the configured law on z and about the rotation
 axes (``stability*/identification.json``), the two laws' long runs

@@ -1,5 +1,7 @@
-"""The README's pictures of the peg-in-hole scene with its 13 holes: an offscreen
-MuJoCo render (``scene.png``) and a matplotlib top view (``holes_top.png``).
+"""The README's pictures of the scene: ``scene.png``, ``holes_top.png``.
+
+An offscreen MuJoCo render of the peg-in-hole scene with its 13 holes, and a
+matplotlib top view of the holes.
 
 The compiled scene has ONE hole body, placed by ``body_pos``; for the render the
 other 12 are visual-only copies of its geoms (contype = conaffinity = 0), each
