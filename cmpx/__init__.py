@@ -30,10 +30,14 @@ __all__ = ["Database", "InputError", "Run", "compose", "load_run", "run"]
 def __getattr__(name: str):
     # The API's modules import numpy, MuJoCo and Hydra: loaded on first use, so
     # that `cmpx --help` and a bad command line stay fast.
-    if name in ("Run", "compose", "load_run", "run"):
+    if name in ("compose", "load_run", "run"):
         from cmpx import api
 
         return getattr(api, name)
+    if name == "Run":
+        from cmpx.result import Run
+
+        return Run
     if name == "Database":
         from cmpx.database import Database
 

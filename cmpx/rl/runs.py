@@ -46,6 +46,7 @@ from cmpx.output.atomic import atomic_write, fsync_dir
 from cmpx.output.rows import frame
 from cmpx.output.signals import deferred_interrupts
 from cmpx.output.tables import AppendCsv, write_csv_atomic
+from cmpx.result import Run
 from cmpx.rl.search import Generation, ReplayError, SearchResult, search
 from cmpx.seeding import run_query_names
 
@@ -108,15 +109,13 @@ def run_rl(conf: CmpxConf, given: Database | None, directory: Path | None):
 
     Returns
     -------
-    cmpx.api.Run
+    cmpx.result.Run
         ``rollouts``, ``summary``, ``database`` (every hole's best TP);
         ``results["rl"]`` the searches; ``info``: ``init`` (its name in the
         tables), ``rollouts_run`` (by this process), ``search_seconds`` and
         ``writing_seconds`` [s].
     """
     import pandas as pd
-
-    from cmpx.api import Run
 
     if conf.resume:  # before the minutes a database's estimates may take
         missing = no_run_to_resume(directory)
