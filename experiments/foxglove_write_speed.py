@@ -31,12 +31,14 @@ import mujoco
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from cmpx.config import default_conf
 from cmpx.sim.scene import arm_indices, compile_scene
 
 
 def poses(n_msgs: int, seed: int = 0) -> tuple[list[str], np.ndarray, np.ndarray]:
     """Body names and world poses (n_msgs, nbody-1, 3) [m], (n_msgs, nbody-1, 4) (w, x, y, z)."""
-    model = compile_scene()
+    conf = default_conf()
+    model = compile_scene(conf.robot, conf.task)
     data = mujoco.MjData(model)
     qadr, _ = arm_indices(model)
     rng = np.random.default_rng(seed)

@@ -15,7 +15,7 @@ passed to every run.
 Each run starts as soon as the run it needs has ended (loo needs learn's
 database), at most ``--jobs`` at a time (one per core by default), forked
 from this process once the libraries are imported
-(:func:`cmpx.analysis.runner.run_all`). The figures are drawn in this
+(:func:`cmpx.commands.side_by_side.run_all`). The figures are drawn in this
 process. Each run's output is printed whole, in the order above. The numbers
 do not depend on any of this (nor on ``nthread``).
 """
@@ -31,7 +31,7 @@ import sys
 import time
 from pathlib import Path
 
-from cmpx.analysis.runner import Run, Started, run_all
+from cmpx.commands.side_by_side import Run, Started, run_all
 
 
 def main(argv=None) -> int:

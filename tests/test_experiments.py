@@ -171,7 +171,7 @@ def test_stability_grid_learns_each_gain_as_the_learner_does(tmp_path):
 def test_reproduce_runner_waits_for_a_runs_input_and_keeps_the_order(tmp_path, capsys):
     import subprocess
 
-    from cmpx.analysis.runner import Run, run_all
+    from cmpx.commands.side_by_side import Run, run_all
 
     plan = [
         Run("a", ["learn", "--cfg", "job", "seed=7"], None),

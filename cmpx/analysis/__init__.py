@@ -12,7 +12,7 @@ rule the learner itself stops by.
     (hole, epoch) of what each execution did;
 :mod:`~cmpx.analysis.summaries`
     reading and checking runs' ``summary.csv`` tables, and the epochs table of
-    Fig. 5; :mod:`~cmpx.analysis.runner` runs ``cmpx`` commands side by side;
+    Fig. 5 (:mod:`cmpx.commands.side_by_side` runs ``cmpx`` commands side by side);
 :mod:`~cmpx.analysis.long_run`, :mod:`~cmpx.analysis.deviations`,
 :mod:`~cmpx.analysis.calibration`
     the long run past convergence, the deviations from the paper's

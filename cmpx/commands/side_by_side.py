@@ -1,4 +1,6 @@
-"""Running ``cmpx`` commands side by side, each as soon as the run it needs has ended.
+"""Several ``cmpx`` command lines run side by side (the experiment scripts' runner).
+
+Each starts as soon as the run it needs has ended.
 
 Each run is ``cmpx.cli.main`` in a child forked from this process after the
 libraries are imported, so the imports (MuJoCo, scikit-learn, Hydra: a few
