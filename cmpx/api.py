@@ -1,5 +1,7 @@
-"""The Python API: a run's config composed and checked as the command line does,
-a protocol or ``rl`` run in memory or into a directory, a run directory read back.
+"""The Python API: ``compose``, ``run`` and ``load_run``, as the command line does them.
+
+A run's config is composed and checked as the command line does it, a protocol
+or ``rl`` is run in memory or into a directory, and a run directory is read back.
 
 >>> import cmpx
 >>> learned = cmpx.run("learn", ["experiment=quick"])           # nothing written

@@ -1,5 +1,6 @@
-"""What only the model or a file can tell about a run's config, checked before the
-run starts, so that it is bad input and not a run-time failure.
+"""The checks of a run's config that only the model or a file can make, before it starts.
+
+What fails them is bad input, not a run-time failure.
 
 The command line (:func:`cmpx.cli.preflight`) and the Python API
 (:func:`cmpx.api.compose`) both call :func:`check_run`, after the config's own

@@ -1,5 +1,7 @@
-"""The task instances of a run, holes x tool masses x durations: their indices,
-their task parameters (the database query c of eq 23) and their thresholds e_c.
+"""The task instances of a run (holes x tool masses x durations), their queries and e_c.
+
+Their indices, their task parameters (the database query c of eq 23) and their
+thresholds e_c.
 
 Pure numpy from the ``task`` and ``learner`` sections and the time step: no
 model is compiled, so the recorder, ``cmpx render`` and ``cmpx rl`` can lay a

@@ -1,4 +1,4 @@
-"""What the experiment scripts share, so that each ``experiments/*.py`` is thin.
+"""The experiments' computations, tables and figures, which the scripts in ``experiments/`` call.
 
 A script parses its arguments, runs ``cmpx`` or calls in here, and writes
 the files; everything it computes is here, and so is what the tests test.

@@ -1,4 +1,4 @@
-"""Tasks that use the simulation.
+"""The tasks on the simulated arm: the paper's peg-in-hole, the obstacle of ``cmpx collide``.
 
 * :mod:`cmpx.tasks.peg_in_hole` -- the peg-in-hole kinematics (one DMP of
   eqs 2-4 per hole) and its scene from a config.
