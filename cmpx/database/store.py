@@ -14,53 +14,30 @@
 The paper's eq 22 lists only ``{w_tau,k, c_k}``; eq 23 maps a query to both
 ``[w_q, w_tau]``, so both are kept.
 
-File format (a single ``.npz``, read with ``allow_pickle=False``)::
-
-    header    uint8 (B,)        UTF-8 JSON, see below
-    queries   float64 (L, Dc)   c_k, metres
-    w_tau     float64 (L, N, M) TP weights, Nm
-    w_q       float64 (L, D, Nq) DMP weights (zero-size when absent)
-
-The JSON header holds ``format`` ("cmpx-database"), ``format_version`` (1),
-``n_kernels`` (N), ``n_dofs`` (M), ``query_dim`` (Dc or null for an empty
-database that never saw a query), ``dmp_shape`` ([D, Nq] or null), ``n_entries``
-(L), ``query_names`` and ``query_units`` (one string per query component, e.g.
-["x", "y", "tool_mass"] and ["m", "m", "kg"]; absent in older files, which
-load as ["x", "y"] and ["m", "m"] when Dc = 2 and as null otherwise),
-``metadata`` (database-level dict: kernel width, alpha_s, the config that
-produced it, ...), ``robot`` (the arm the TPs were learned on: a dict with at
-least ``name``, ``n_joints`` (= ``n_dofs``) and ``fingerprint``, see
-:func:`cmpx.sim.fingerprint.robot_identity`; null or absent in files written
-before databases recorded it, which load with :attr:`Database.robot` None;
-readers older than the field ignore it, so ``format_version`` stays 1),
-``entry_meta`` (one dict per entry, from ``add(**meta)``),
-``library_versions`` (:func:`cmpx.provenance.library_versions` of the process
-that saved the file; absent in files of older versions, which load as ``{}``) and
-``sha256``: the SHA-256 over, for each of ``queries``, ``w_tau``, ``w_q`` in that
-order, the array's name, dtype string, shape and C-order bytes.  The header is not
-in the checksum; the zip container's per-member CRC-32 guards it against bit rot,
-and every field is validated on load.
+The file it is saved to and loaded from, and how an untrusted one is checked:
+:mod:`cmpx.database.archive`.
 """
 
 from __future__ import annotations
 
 import copy
-import hashlib
 import json
-import zipfile
-import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from cmpx.database.archive import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    DatabaseError,
+    checksum,
+    file_error,
+    read_archive,
+)
 from cmpx.output.atomic import atomic_open
 from cmpx.provenance import library_versions
-
-FORMAT_NAME = "cmpx-database"
-FORMAT_VERSION = 1
-_ARRAY_KEYS = ("queries", "w_tau", "w_q")
 
 __all__ = [
     "FORMAT_NAME",
@@ -69,10 +46,6 @@ __all__ = [
     "DatabaseError",
     "Entry",
 ]
-
-
-class DatabaseError(ValueError):
-    """A database file cannot be loaded; the message is one line naming the file."""
 
 
 class Entry(NamedTuple):
@@ -103,17 +76,6 @@ def _normalise_json(obj: Any, what: str) -> Any:
         return json.loads(json.dumps(obj, default=_json_default))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{what} is not JSON-serialisable: {exc}") from exc
-
-
-def _checksum(arrays: Mapping[str, np.ndarray]) -> str:
-    h = hashlib.sha256()
-    for key in _ARRAY_KEYS:
-        a = np.ascontiguousarray(arrays[key])
-        h.update(key.encode())
-        h.update(a.dtype.str.encode())
-        h.update(repr(tuple(int(s) for s in a.shape)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
 
 
 def _write_npz(fileobj, arrays: Mapping[str, np.ndarray]) -> None:
@@ -451,7 +413,7 @@ class Database:
             "robot": self.robot,
             "entry_meta": self._meta,
             "library_versions": library_versions(),
-            "sha256": _checksum(arrays),
+            "sha256": checksum(arrays),
         }
 
     def save(self, path) -> Path:
@@ -510,71 +472,10 @@ class Database:
             On every problem, with a one-line message naming the file.
         """
         path = Path(path)
+        header, arrays = read_archive(path)
 
         def fail(msg: str) -> DatabaseError:
-            return DatabaseError(f"database {str(path)!r}: " + " ".join(str(msg).split()))
-
-        if not path.exists():
-            raise fail("no such file")
-        if not path.is_file():
-            raise fail("not a regular file")
-
-        try:
-            with open(path, "rb") as f:
-                magic = f.read(4)
-        except OSError as exc:
-            raise fail(f"cannot read ({exc})") from exc
-        if not magic:
-            raise fail("empty file")
-        if magic != b"PK\x03\x04":
-            # Checked here because np.load would read anything else as a pickle and
-            # answer with advice to unpickle it, which is the wrong advice for a
-            # database that is just not one.
-            raise fail("not an npz archive (no zip signature)")
-
-        members: dict[str, np.ndarray] = {}
-        try:
-            npz = np.load(path, allow_pickle=False)
-        except ValueError as exc:
-            raise fail(f"not an npz archive ({exc})") from exc
-        except (OSError, EOFError, zipfile.BadZipFile) as exc:
-            raise fail(f"not a readable npz archive, truncated or corrupt ({exc})") from exc
-        if not isinstance(npz, np.lib.npyio.NpzFile):
-            raise fail("not an npz archive (a single .npy array)")
-        with npz:
-            for key in ("header", *_ARRAY_KEYS):
-                if key not in npz.files:
-                    raise fail(f"missing archive member {key!r}")
-                try:
-                    members[key] = npz[key]
-                except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
-                    raise fail(f"corrupt archive member {key!r} ({exc})") from exc
-
-        raw = members.pop("header")
-        if raw.dtype != np.uint8 or raw.ndim != 1:
-            raise fail(f"header is {raw.dtype} {raw.shape}, expected a uint8 vector")
-        try:
-            header = json.loads(raw.tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise fail(f"corrupt header ({exc})") from exc
-        if not isinstance(header, dict):
-            raise fail("corrupt header (not a JSON object)")
-
-        fmt = header.get("format")
-        if fmt != FORMAT_NAME:
-            raise fail(f"not a {FORMAT_NAME} file (format {fmt!r})")
-        version = header.get("format_version")
-        if version != FORMAT_VERSION or isinstance(version, bool):
-            raise fail(
-                f"format_version {version!r}, this code reads format_version {FORMAT_VERSION}"
-            )
-        for field in ("n_kernels", "n_dofs", "query_dim", "dmp_shape", "n_entries",
-                      "metadata", "entry_meta", "sha256"):
-            if field not in header:
-                raise fail(f"header lacks field {field!r}")
-
-        if _checksum(members) != header["sha256"]:
-            raise fail("checksum mismatch (the arrays are not those that were saved)")
+            return file_error(path, msg)
 
         try:
             db = cls(header["n_kernels"], header["n_dofs"], header["query_dim"],
@@ -595,7 +496,7 @@ class Database:
             "w_q": (n, *(db.dmp_shape or (0, 0))),
         }
         for key, shape in expected_shapes.items():
-            a = members[key]
+            a = arrays[key]
             if a.dtype != np.float64 or a.shape != shape:
                 raise fail(f"array {key!r} is {a.dtype} {a.shape}, header implies float64 {shape}")
             if not np.all(np.isfinite(a)):
@@ -608,14 +509,14 @@ class Database:
                 # An empty database that never saw a query has no dimension yet.
                 db.query_dim = want
                 db._queries = np.zeros((0, want))
-                members["queries"] = db._queries
+                arrays["queries"] = db._queries
                 continue
             if want is not None and want != have:
                 raise fail(f"expected {name}={want}, file has {have}")
 
-        db._queries = members["queries"].copy()
-        db._w_tau = members["w_tau"].copy()
-        db._w_q = members["w_q"].copy()
+        db._queries = arrays["queries"].copy()
+        db._w_tau = arrays["w_tau"].copy()
+        db._w_q = arrays["w_q"].copy()
         db._meta = meta
         versions = header.get("library_versions", {})
         if not (isinstance(versions, dict)
