@@ -144,10 +144,10 @@ REDUCED = ["task.t_approach=1.0", "task.t_insert=0.8", "task.t_hold=0.2",
 
 @pytest.mark.slow
 def test_collide_command_writes_its_table_and_figure(tmp_path):
-    from conftest import run_cmpx
+    from conftest import run_cmpx_here
 
     out = tmp_path / "run"
-    done = run_cmpx("collide", *REDUCED, f"hydra.run.dir={out}", cwd=tmp_path)
+    done = run_cmpx_here("collide", *REDUCED, f"hydra.run.dir={out}", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(out / "collide.csv")
     assert tuple(table.columns) == COLUMNS

@@ -14,6 +14,7 @@ import uuid
 from pathlib import Path
 
 import pytest
+from conftest import run_cmpx_here
 
 from cmpx.cli import BadInput, check_output_dir, preflight, split_overrides
 
@@ -30,9 +31,12 @@ def _user_env(**extra) -> dict:
 
 
 def _cmpx(*args, cwd, env=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "cmpx.cli", *args], cwd=cwd,
-                          env=_user_env() if env is None else env, capture_output=True,
-                          text=True, timeout=timeout)
+    """``cmpx <args>`` in this process (conftest.run_cmpx_here); with ``env``, a
+    process of its own started with exactly that environment."""
+    if env is None:
+        return run_cmpx_here(*args, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "cmpx.cli", *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
 
 
 def _checksums(directory: Path) -> dict[str, str]:

@@ -159,10 +159,10 @@ def test_a_database_file_without_query_names_loads_as_xy(tmp_path):
 
 @pytest.fixture(scope="module")
 def mass_run(tmp_path_factory):
-    from conftest import run_cmpx
+    from conftest import run_cmpx_here
 
     out = tmp_path_factory.mktemp("masses") / "run"
-    done = run_cmpx("learn", *ONE, "task.tool_masses=[0.5,2.5]", f"hydra.run.dir={out}",
+    done = run_cmpx_here("learn", *ONE, "task.tool_masses=[0.5,2.5]", f"hydra.run.dir={out}",
                     cwd=out.parent)
     assert done.returncode == 0, done.stderr
     return out

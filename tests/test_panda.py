@@ -123,13 +123,13 @@ def test_every_hole_is_reached_well_inside_the_joint_limits(scene_model):
 
 
 def test_unknown_robot_is_bad_input_listing_the_robots(tmp_path):
-    from conftest import run_cmpx
+    from conftest import run_cmpx_here
 
     from cmpx.sim.robots import registered
 
     assert registered() == ["lwr4", "panda"]
     out = tmp_path / "run"
-    done = run_cmpx("learn", "robot=nosuch", f"hydra.run.dir={out}", cwd=tmp_path)
+    done = run_cmpx_here("learn", "robot=nosuch", f"hydra.run.dir={out}", cwd=tmp_path)
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "robot/nosuch" in lines[0], done.stderr

@@ -18,10 +18,10 @@ LOGGED = 51  # every 20th step
 
 @pytest.fixture(scope="module")
 def learn_run(tmp_path_factory):
-    from conftest import run_cmpx
+    from conftest import run_cmpx_here
 
     out = tmp_path_factory.mktemp("learn") / "run"
-    done = run_cmpx("learn", *TINY, f"hydra.run.dir={out}", cwd=out.parent)
+    done = run_cmpx_here("learn", *TINY, f"hydra.run.dir={out}", cwd=out.parent)
     assert done.returncode == 0, done.stderr
     return out, done
 

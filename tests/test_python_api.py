@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import run_cmpx
+from conftest import run_cmpx_here
 
 import cmpx
 
@@ -37,7 +37,7 @@ def test_the_python_api_page_runs_as_written(tmp_path, monkeypatch):
 def test_run_summary_is_the_command_lines_summary_csv(tmp_path):
     """The same overrides through `cmpx learn` and through cmpx.run: the CLI's file
     read by pandas is the Run's DataFrame, value for value (one computation)."""
-    done = run_cmpx("learn", *QUICK, "hydra.run.dir=cli", cwd=tmp_path)
+    done = run_cmpx_here("learn", *QUICK, "hydra.run.dir=cli", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     in_memory = cmpx.run("learn", QUICK)
     for table in ("summary", "epochs"):

@@ -51,10 +51,10 @@ def sorted_rows(path):
 
 def _expand_run(tmp_path_factory, name, args):
     """The run directory of one uninterrupted ``cmpx expand`` with ``args``."""
-    from conftest import run_cmpx
+    from conftest import run_cmpx_here
 
     out = tmp_path_factory.mktemp(name) / "run"
-    done = run_cmpx("expand", *args, f"hydra.run.dir={out}", cwd=out.parent)
+    done = run_cmpx_here("expand", *args, f"hydra.run.dir={out}", cwd=out.parent)
     assert done.returncode == 0, done.stderr
     return out
 

@@ -54,10 +54,10 @@ def _generations_done(path) -> int:
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
-    from conftest import run_cmpx
+    from conftest import run_cmpx_here
 
     out = tmp_path_factory.mktemp("rl_full") / "run"
-    done = run_cmpx("rl", *RL, f"hydra.run.dir={out}", cwd=out.parent)
+    done = run_cmpx_here("rl", *RL, f"hydra.run.dir={out}", cwd=out.parent)
     assert done.returncode == 0, done.stderr
     return out
 
