@@ -1,6 +1,8 @@
-"""The structure of cmpx/ as its imports draw it: no cycle (imports inside
-functions counted), the command layer imported by the CLI alone, no private name
-taken across modules, the physics composing no config and knowing no task."""
+"""The structure of cmpx/ as its imports draw it: the layers of
+docs/development.md, each importing only from its own and lower ones; no cycle
+(imports inside functions counted); the command layer imported by the CLI alone;
+no private name taken across modules; the physics composing no config and
+knowing no task."""
 
 import ast
 from pathlib import Path
@@ -103,3 +105,51 @@ def test_the_physics_composes_no_config(where):
 def test_the_loop_and_the_learner_know_no_task(module):
     bad = [mod for mod, _, _ in _imports(MODULES[module]) if mod.startswith("cmpx.tasks")]
     assert not bad, bad
+
+
+#: The layers of docs/development.md, from the bottom up: a module's layer is that
+#: of the longest prefix naming it. A module imports from its own layer and those
+#: below it only.
+LAYERS = (
+    ("foundations", ("cmpx.errors", "cmpx.blas", "cmpx.provenance", "cmpx.cache",
+                     "cmpx.registry", "cmpx.convergence", "cmpx.output.atomic")),
+    ("configuration", ("cmpx.config", "cmpx.order", "cmpx.layout")),
+    ("numerics", ("cmpx.primitives", "cmpx.control", "cmpx.qfilter", "cmpx.database")),
+    ("simulation", ("cmpx.sim", "cmpx.native", "cmpx.execution", "cmpx.task_model")),
+    ("tasks", ("cmpx.tasks",)),
+    ("learning", ("cmpx.learner", "cmpx.stability", "cmpx.protocols", "cmpx.seeding",
+                  "cmpx.rl")),
+    ("output", ("cmpx.output",)),
+    ("runs", ("cmpx.checks", "cmpx.result", "cmpx.rl.runs", "cmpx.api", "cmpx.render",
+              "cmpx.analysis")),
+    ("command line", ("cmpx.commands", "cmpx.cli")),
+)
+
+
+def _layer(module: str) -> int | None:
+    best = None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and (
+                    best is None or len(prefix) > best[1]):
+                best = (i, len(prefix))
+    return None if best is None else best[0]
+
+
+def test_every_module_has_a_layer():
+    assert [m for m in MODULES if m != "cmpx" and _layer(m) is None] == []
+
+
+def test_imports_go_down_the_layers_only():
+    graph = _graph()
+    up = [f"{a} ({LAYERS[_layer(a)][0]}) imports {b} ({LAYERS[_layer(b)][0]})"
+          for a in sorted(graph) if a != "cmpx" for b in sorted(graph[a])
+          if b != "cmpx" and _layer(b) > _layer(a)]
+    assert not up, up
+
+
+def test_the_layers_are_the_ones_the_docs_list():
+    text = (ROOT / "docs" / "development.md").read_text(encoding="utf-8")
+    listed = [line.split("|")[2].strip() for line in text.splitlines()
+              if line.startswith("| ") and line.split("|")[1].strip().isdigit()]
+    assert listed == [name for name, _ in LAYERS]
