@@ -81,4 +81,7 @@ COMMANDS: dict[str, Command] = {
     "render": Command("one execution of a run drawn offscreen to MP4 or GIF",
                       "cmpx.commands.render:run",
                       "the video is written when it finishes; nothing new is in"),
+    "export-robot": Command("the arm alone as an MJCF model file, with a robot=mjcf config",
+                            "cmpx.commands.export_robot:run",
+                            "its files are written when it finishes; what was written is in"),
 }

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from omegaconf import MISSING
@@ -43,16 +43,32 @@ class RobotConf:
     payload [kg] (the most a tool may weigh), its joints' damping, friction and
     armature, which with the tool the torque primitives learn; the arm's own
     gravity is compensated (gravcomp), as the robot's own controller does
-    (cmpx/sim/robots.py, docs/adding-a-robot.md)."""
+    (cmpx/sim/robots.py, docs/adding-a-robot.md).
+
+    ``robot=mjcf`` reads the arm from a model file, ``file`` (an MJCF ``.xml``
+    or a URDF ``.urdf``; :mod:`cmpx.sim.model_file`). Its ``flange``,
+    ``joints``, ``torque_limits`` and ``posture`` (and ``rated_payload``,
+    ``joint_damping``, ``frictionloss`` and ``armature`` when null) default
+    from the file. The file keys have a default (null) in the schema, unlike
+    every other key, so that the built-in arms' and users' own robot files need
+    not name keys that only a model file reads."""
 
     name: str = MISSING
     module: str = MISSING
-    rated_payload: float = MISSING
-    joint_damping: float = MISSING
+    rated_payload: float | None = MISSING
+    joint_damping: float | None = MISSING
     frictionloss: float | None = MISSING
-    armature: float = MISSING
+    armature: float | None = MISSING
     gravcomp: bool = MISSING
     timestep: float = MISSING
+    file: str | None = None
+    flange: str | None = None
+    joints: list[str] | None = None
+    torque_limits: list[float] | None = None
+    posture: list[float] | None = None
+
+    #: The keys only an arm from a model file reads.
+    FILE_KEYS = ("file", "flange", "joints", "torque_limits", "posture")
 
     def check(self, prefix: str) -> None:
         """Raise :class:`ConfigError` for a value out of range; ``prefix`` is
@@ -61,18 +77,45 @@ class RobotConf:
         ``name`` must be the name the module's ``ROBOT`` declares
         (:class:`cmpx.sim.robots.RobotModel`), so that a run is labelled with
         the arm it simulates. The module is imported (with MuJoCo, ~0.1 s;
-        :meth:`cmpx.registry.ConfigGroup.declared`); no model is built.
+        :meth:`cmpx.registry.ConfigGroup.declared`); no model is built, except
+        for an arm from a model file: the file is read and the arm compiled
+        alone (a few ms, ~0.1 s with meshes; cached), so that a file it cannot
+        use is bad input here, and a null ``rated_payload`` is set to the
+        file's.
         """
         positive(prefix, self, "timestep")
+        declared = ROBOTS.declared(f"{prefix}module", self.module)
+        if declared.from_conf is not None:
+            self._check_file_robot(prefix, declared)
+        else:
+            if self.name != declared.name:
+                raise ConfigError(f"{prefix}name", f"must be '{declared.name}', the name "
+                                  f"{self.module}.ROBOT declares, got '{self.name}'")
+            for name in self.FILE_KEYS:
+                if getattr(self, name) is not None:
+                    raise ConfigError(f"{prefix}{name}", f"only an arm from a model file "
+                                      f"(robot=mjcf) reads it; {self.name} is built by "
+                                      f"{self.module}")
+            for name in ("rated_payload", "joint_damping", "armature"):
+                if getattr(self, name) is None:
+                    raise ConfigError(f"{prefix}{name}", f"null takes a model file's value "
+                                      f"(robot=mjcf); {self.name} has none: give a value")
         positive(prefix, self, "rated_payload")
-        for name in ("joint_damping", "armature"):
-            non_negative(prefix, self, name)
-        if self.frictionloss is not None:
-            non_negative(prefix, self, "frictionloss")
-        declared = ROBOTS.declared(f"{prefix}module", self.module).name
-        if self.name != declared:
-            raise ConfigError(f"{prefix}name", f"must be '{declared}', the name "
-                              f"{self.module}.ROBOT declares, got '{self.name}'")
+        for name in ("joint_damping", "armature", "frictionloss"):
+            if getattr(self, name) is not None:
+                non_negative(prefix, self, name)
+
+    def _check_file_robot(self, prefix: str, declared: Any) -> None:
+        """The model file read and its arm checked; ``rated_payload`` resolved."""
+        if self.file is None:
+            raise ConfigError(f"{prefix}file", f"robot.module {self.module} reads the arm "
+                              "from a model file: give robot.file=<arm.xml | arm.urdf>")
+        model = declared.from_conf(self)  # ConfigError naming the key, one line
+        if self.rated_payload is None:
+            if model.rated_payload is None:
+                raise ConfigError(f"{prefix}rated_payload", f"{self.file} states no rated "
+                                  "payload (a <numeric name=\"rated_payload\">): give it in kg")
+            self.rated_payload = float(model.rated_payload)
 
 
 @dataclass
@@ -349,6 +392,17 @@ class NoiseConf:
 
 
 @dataclass
+class ExportConf:
+    """``cmpx export-robot`` (``configs/export-robot.yaml``): where the arm's
+    model file and its ``robot=mjcf`` config go. Only that command reads it;
+    its keys default to null so that the other commands' configs need not
+    name them."""
+
+    dir: str | None = None  # <dir>/robot/<name>.xml and <name>.yaml
+    name: str | None = None  # null: <robot.name>_file
+
+
+@dataclass
 class CmpxConf:
     """The whole configuration of one cmpx command (``configs/common.yaml``
     and the groups it names)."""
@@ -369,6 +423,7 @@ class CmpxConf:
     bench: BenchConf = MISSING
     render: RenderConf = MISSING
     rl: RlConf = MISSING
+    export: ExportConf = field(default_factory=ExportConf)
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",

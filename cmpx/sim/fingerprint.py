@@ -9,6 +9,11 @@ database header therefore records :func:`robot_identity` and ``cmpx loo``,
 ``expand`` and ``rl rl.init=database`` refuse a database of another robot
 (:func:`cmpx.seeding.load_database`).
 
+An arm from a model file (``robot=mjcf``) is fingerprinted the same way, so an
+arm written by ``cmpx export-robot`` and read back has its built-in's
+fingerprint (its name differs: another ``robot.name`` is still another robot
+to :func:`cmpx.seeding.check_robot`).
+
 The fingerprint (:func:`model_fingerprint`) is the SHA-256 of the arm alone
 (:func:`arm_model`: the robot's model function and its motors on an empty world,
 no tool, no task) as MuJoCo compiles it: the kinematic tree, each body's
@@ -168,10 +173,16 @@ def robot_identity(robot: RobotConf) -> dict:
         (:data:`FINGERPRINT_VERSION`): compared on load; ``config``: the rest of
         the ``robot`` section (module, joint damping [Nm s/rad], friction loss
         [Nm] or null for the robot's own, armature [kg m^2], gravcomp, time step
-        [s], rated payload [kg]), recorded only.
+        [s], rated payload [kg]; an arm from a model file's ``file``, ``flange``,
+        ``joints``, ``torque_limits`` and ``posture`` where they are set),
+        recorded only. The model file's keys left null are not recorded, so
+        that a built-in arm's record is what it was before they existed.
     """
     config = dataclasses.asdict(robot)
     config.pop("name", None)
+    for key in getattr(robot, "FILE_KEYS", ()):
+        if config.get(key) is None:
+            config.pop(key, None)
     return {
         "name": robot.name,
         "n_joints": robot_model(robot).n_joints,

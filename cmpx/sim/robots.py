@@ -16,7 +16,10 @@ The arm's own gravity is compensated when ``robot.gravcomp`` is true: :func:`act
 sets ``gravcomp`` on its links (as the robot's controller compensates them), never on
 the tool.  :func:`add_arm` does all of it for the scene; :func:`robot_model` imports
 the module the config names.  The robots that ship are the option files of the
-``robot`` config group (:data:`cmpx.registry.ROBOTS`, :func:`registered`).
+``robot`` config group (:data:`cmpx.registry.ROBOTS`, :func:`registered`).  One
+of them, ``robot=mjcf`` (:mod:`cmpx.sim.model_file`), is an arm read from a
+model file another project wrote: its ``ROBOT`` makes the robot from the
+config (:attr:`RobotModel.from_conf`).
 
 Collision groups (:data:`COLLIDE_ENV`, :data:`COLLIDE_ARM`, :data:`COLLIDE_TOOL`)
 and :func:`new_spec` are shared by every robot and the scene.
@@ -93,6 +96,14 @@ class RobotModel:
         target (:func:`cmpx.sim.scene.posture_for`).
     frictionloss : ndarray, shape (n,), optional
         Per-joint friction loss [Nm] used when ``robot.frictionloss`` is null.
+    from_conf : callable, optional
+        ``from_conf(robot_conf) -> RobotModel``: a robot that is made from its
+        config (``robot=mjcf``: the arm of ``robot.file``,
+        :mod:`cmpx.sim.model_file`); :func:`robot_model` returns what it makes.
+        Its ``name`` is then the config's, any name.
+    rated_payload : float, optional
+        The maker's rated payload [kg] when the model states it (a model file's
+        ``<numeric name="rated_payload">``): a null ``robot.rated_payload`` takes it.
     """
 
     name: str
@@ -100,6 +111,8 @@ class RobotModel:
     torque_limits: np.ndarray
     posture: np.ndarray
     frictionloss: np.ndarray | None = None
+    from_conf: Callable[..., RobotModel] | None = None
+    rated_payload: float | None = None
 
     @property
     def n_joints(self) -> int:
@@ -134,14 +147,18 @@ def robot_model(robot: RobotConf) -> RobotModel:
     Returns
     -------
     RobotModel
+        ``ROBOT``, or what its ``from_conf`` makes of ``robot`` (an arm from a
+        model file).
 
     Raises
     ------
     cmpx.errors.ConfigError
         The module cannot be imported or has no ``ROBOT`` of type
-        :class:`RobotModel` (:meth:`cmpx.registry.ConfigGroup.declared`).
+        :class:`RobotModel` (:meth:`cmpx.registry.ConfigGroup.declared`); a model
+        file that cannot be used.
     """
-    return ROBOTS.declared("robot.module", robot.module)
+    declared = ROBOTS.declared("robot.module", robot.module)
+    return declared if declared.from_conf is None else declared.from_conf(robot)
 
 
 def actuate(spec: mujoco.MjSpec, robot: RobotConf, model: RobotModel,
@@ -197,16 +214,21 @@ def add_arm(spec: mujoco.MjSpec, robot: RobotConf) -> tuple[RobotModel, ArmHandl
     return model, actuate(spec, robot, model, model.add(spec, robot))
 
 
+#: The ``robot`` option that reads an arm from ``robot.file`` rather than being one.
+FILE_ROBOT = "mjcf"
+
+
 def registered() -> list[str]:
-    """The robots that ship: the option files of the ``robot`` config group
-    (:data:`cmpx.registry.ROBOTS`).
+    """The arms that ship: the option files of the ``robot`` config group
+    (:data:`cmpx.registry.ROBOTS`) but :data:`FILE_ROBOT`, which is not an arm
+    until ``robot.file`` names one.
 
     Returns
     -------
     list of str
         Sorted names (``robot=<name>``).
     """
-    return ROBOTS.names()
+    return [name for name in ROBOTS.names() if name != FILE_ROBOT]
 
 
 def new_spec(timestep: float) -> mujoco.MjSpec:
