@@ -30,7 +30,9 @@ def check_run(command: str, conf) -> None:
     ------
     InputError
         ``collide.hole`` out of range; ``engine=native`` where the native loop
-        cannot be built; a selected hole the arm cannot reach; a duration of
+        cannot be built; a selected instance of the task the arm cannot work
+        at (the task's own check, :attr:`cmpx.task_model.TaskModel.unreachable`:
+        for the peg-in-hole a hole out of reach); a duration of
         ``task.durations`` too short for the motors' torque limits
         (:mod:`cmpx.tasks.torque_demand`); ``rl.init=database`` without a
         database; a database ``loo``, ``expand`` (or ``rl`` from a database)
@@ -61,15 +63,16 @@ def check_run(command: str, conf) -> None:
 
 
 def _check_task(command: str, conf) -> None:
-    """The selected holes on the model: reachable, and their movements within the
-    motors' torque limits."""
-    from cmpx.tasks.peg_in_hole import unreachable_holes
+    """The selected instances on the model, by the task's own check (e.g.
+    reachable), and their movements within the motors' torque limits."""
+    from cmpx.task_model import find_task
 
-    bad = unreachable_holes(conf)
+    task = find_task(conf.task)
+    bad = task.unreachable(conf.robot, conf.task) if task.unreachable is not None else []
     if bad:
         k, reason = bad[0]
         more = f" (and {len(bad) - 1} more: {[b[0] for b in bad[1:]]})" if len(bad) > 1 else ""
-        raise InputError(f"task.holes[{k}] {reason}{more}")
+        raise InputError(f"task.{conf.task.positions_key}[{k}] {reason}{more}")
     if conf.task.durations is not None:
         if command == "rl" and len(conf.task.durations) > 1:
             raise InputError(f"task.durations={conf.task.durations}: cmpx rl runs one duration; "

@@ -21,7 +21,12 @@ sequence of :func:`orientation_error`, :meth:`TorquePrimitive.predict`,
 
 The loop knows no task: what it follows is a :class:`DesiredMotion`, which
 the task builds (the reference of a :class:`cmpx.task_model.TaskModel`), its
-orientation target included.
+orientation target included. Besides e_p it measures what every task's scene
+has: the tool's contact force (its touch sensor, every step) and the tip's
+depth below the site the scene's task names (the peg-in-hole's hole top; zero
+where the task names none, :attr:`cmpx.task_model.TaskScene.depth_site`).
+Which of these a task reports in its tables, and how, is the task's own
+(:attr:`cmpx.task_model.TaskModel.measure`).
 """
 
 from __future__ import annotations
@@ -170,10 +175,12 @@ class Execution:
     """What one execution of B simulations produced.
 
     e_p: eq 21 per simulation (B,) [m, summed over steps]; mean_error,
-    max_error: (B,) [m]; max_contact_force: (B,) [N], the largest single-step
-    value (a 1 ms impact spike when the tip hits the hole's floor);
-    peak_contact_force: (B,) [N], the largest mean over :data:`PEAK_WINDOW`,
-    the force a force-torque sensor's ~100 Hz reading would show; final_depth: (B,) [m];
+    max_error: (B,) [m]; max_contact_force: (B,) [N], the tool's largest
+    single-step contact force (a 1 ms impact spike when the peg hits the hole's
+    floor); peak_contact_force: (B,) [N], the largest mean over
+    :data:`PEAK_WINDOW`, the force a force-torque sensor's ~100 Hz reading would
+    show; final_depth: (B,) [m], the tip below the task's depth site at the end
+    (0 without one);
     saturated_steps: (B,) joint-steps whose torque hit a limit; failed (B,) and
     reason: simulations that diverged; log: per-step arrays (B, K, ...) every
     ``log_stride`` steps, keys LOG_FIELDS.
@@ -451,7 +458,7 @@ def _native_loop(run: _Run, records: _Records) -> None:
     # loop.c takes n from the model (m->nv) and steps only a model of this size
     L.nsim, L.nv, L.nsteps, L.log_stride = B, sim.model.nv, T, run.log_stride
     L.nlog = records.log["q"].shape[1]
-    L.tip_site, L.hole_top_site, L.root_body, L.sensor_adr = sim.native_ids
+    L.tip_site, L.depth_site, L.root_body, L.sensor_adr = sim.native_ids
     _fill_control(L, run, keep)
     if run.tp is not None:
         _fill_primitive(L, run, keep)

@@ -1,7 +1,9 @@
-"""The task instances of a run (holes x tool masses x durations), their queries and e_c.
+"""The task instances of a run (positions x tool masses x durations), their queries and e_c.
 
 Their indices, their task parameters (the database query c of eq 23) and their
-thresholds e_c.
+thresholds e_c. A task's instances are its section's ``positions`` (the
+peg-in-hole's holes), whose components are the query's first parameters
+(``position_names``: the peg-in-hole's x, y).
 
 Pure numpy from the ``task`` and ``learner`` sections and the time step: no
 model is compiled, so the recorder, ``cmpx render`` and ``cmpx rl`` can lay a
@@ -15,8 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Units of the query's components, stored in the database header.
-QUERY_UNITS = {"x": "m", "y": "m", "tool_mass": "kg", "duration": "s"}
+#: Units of the query's components, stored in the database header: a position's
+#: components are in metres, whatever the task names them.
+QUERY_UNITS = {"x": "m", "y": "m", "z": "m", "tool_mass": "kg", "duration": "s"}
+
+
+def query_units(names) -> list[str]:
+    """The unit of each query component (:data:`QUERY_UNITS`; a task's own position
+    components in metres)."""
+    return [QUERY_UNITS.get(name, "m") for name in names]
 
 
 def instance_index(hole: int, mass: int, duration: int, n_holes: int, n_masses: int) -> int:
@@ -25,7 +34,8 @@ def instance_index(hole: int, mass: int, duration: int, n_holes: int, n_masses: 
     Parameters
     ----------
     hole : int
-        h, the index into ``task.holes`` (of H = ``n_holes``).
+        h, the index into ``task.positions`` (of H = ``n_holes``; the
+        peg-in-hole's ``task.holes``).
     mass : int
         m, the index into ``task.masses`` (of M = ``n_masses``).
     duration : int
@@ -48,39 +58,42 @@ def steps_of(duration: float, dt: float) -> int:
 
 
 def task_query_names(task) -> tuple[str, ...]:
-    """The database query of the task alone: (x, y), plus ``tool_mass`` when
-    ``task.masses`` has more than one value, plus ``duration`` when
-    ``task.duration_list`` has.
+    """The database query of the task alone: its ``position_names`` (the
+    peg-in-hole's (x, y)), plus ``tool_mass`` when ``task.masses`` has more
+    than one value, plus ``duration`` when ``task.duration_list`` has.
 
     Parameters
     ----------
     task : TaskConf
         The ``task`` section.
     """
-    return (("x", "y") + (("tool_mass",) if len(task.masses) > 1 else ())
+    return (tuple(task.position_names) + (("tool_mass",) if len(task.masses) > 1 else ())
             + (("duration",) if len(task.duration_list) > 1 else ()))
 
 
 @dataclass(frozen=True)
 class InstanceLayout:
-    """Every task instance i = (d M + m) H + h: hole h of ``task.holes`` with the
-    m-th of the M ``task.masses`` and the d-th of ``task.duration_list``. With one
-    mass and one duration, instance i is hole i.
+    """Every task instance i = (d M + m) H + h: position h of ``task.positions``
+    (the peg-in-hole's hole h) with the m-th of the M ``task.masses`` and the
+    d-th of ``task.duration_list``. With one mass and one duration, instance i
+    is position i.
 
     Attributes
     ----------
     hole_of : ndarray of int, shape (I,)
-        Each instance's index into ``task.holes``.
-    holes : ndarray, shape (I, 2)
-        Each instance's hole position (x, y) [m].
+        Each instance's index into ``task.positions`` (the tables' ``hole``).
+    holes : ndarray, shape (I, D)
+        Each instance's position [m] (a hole's (x, y)).
     tool_mass : ndarray, shape (I,)
         [kg].
     duration : ndarray, shape (I,)
-        The movement's total, approach + insertion + hold [s].
+        The movement's total [s] (approach + insertion + hold).
     e_c : ndarray, shape (I,)
         Each instance's threshold on e_p (:meth:`of`).
     query_names : tuple of str
         The database query c of each instance (:attr:`queries`).
+    position_names : tuple of str
+        The names of a position's D components (``task.position_names``).
     """
 
     hole_of: np.ndarray
@@ -89,6 +102,7 @@ class InstanceLayout:
     duration: np.ndarray
     e_c: np.ndarray
     query_names: tuple[str, ...] = ("x", "y")
+    position_names: tuple[str, ...] = ("x", "y")
 
     @classmethod
     def of(cls, task, e_c: float, timestep: float,
@@ -114,7 +128,7 @@ class InstanceLayout:
         duration's, the same mean tracking error at every duration (exactly
         ``learner.e_c`` at the nominal one).
         """
-        holes = np.asarray(task.holes, dtype=float)
+        holes = np.asarray(task.positions, dtype=float)
         masses, durations = task.masses, task.duration_list
         H, M = len(holes), len(masses)
         hole_of = np.tile(np.arange(H), M * len(durations))
@@ -125,23 +139,24 @@ class InstanceLayout:
                    tool_mass=np.tile(np.repeat(np.asarray(masses, dtype=float), H),
                                      len(durations)),
                    duration=duration, e_c=e_c * (steps / nominal),
-                   query_names=tuple(query_names or task_query_names(task)))
+                   query_names=tuple(query_names or task_query_names(task)),
+                   position_names=tuple(task.position_names))
 
     def __len__(self) -> int:
         return len(self.hole_of)
 
     @property
     def queries(self) -> np.ndarray:
-        """The database query c (eq 23) of every instance, (I, Dc): (x, y) [m],
-        then ``tool_mass`` [kg] and ``duration`` [s] when :attr:`query_names` has
-        them."""
-        columns = {"x": self.holes[:, 0], "y": self.holes[:, 1], "tool_mass": self.tool_mass,
-                   "duration": self.duration}
+        """The database query c (eq 23) of every instance, (I, Dc): its position's
+        components [m] (:attr:`position_names`), then ``tool_mass`` [kg] and
+        ``duration`` [s] when :attr:`query_names` has them."""
+        columns = {name: self.holes[:, k] for k, name in enumerate(self.position_names)}
+        columns.update(tool_mass=self.tool_mass, duration=self.duration)
         return np.column_stack([columns[name] for name in self.query_names])
 
     def instance_of(self, hole: int, tool_mass: float | None = None,
                     duration: float | None = None) -> int:
-        """The instance of hole ``hole`` (index into task.holes) at ``tool_mass`` [kg]
+        """The instance of position ``hole`` (index into task.positions) at ``tool_mass`` [kg]
         and ``duration`` [s] (None: the first of each), e.g. to read back a run's
         tables.
 
@@ -159,8 +174,8 @@ class InstanceLayout:
         return int(np.flatnonzero(match)[0])
 
     def selected(self, only: Sequence[int] | None) -> list[int]:
-        """The instances of the holes ``only`` (``task.only``; None: every hole), hole
-        by hole in its order, mass after mass, duration after duration."""
+        """The instances of the positions ``only`` (``task.only``; None: every one),
+        position by position in its order, mass after mass, duration after duration."""
         n = int(self.hole_of.max()) + 1 if len(self.hole_of) else 0
         holes = list(range(n)) if only is None else list(only)
         return [m * n + h for m in range(len(self) // max(n, 1)) for h in holes]

@@ -18,8 +18,9 @@ still learning (a hole's numbers do not depend on its batch-mates: the tests
 check batched == alone bit for bit).
 
 The task is what the config's ``task.name`` names (:func:`cmpx.task_model.find_task`):
-it gives each instance's reference and the controller's gains; the learner
-knows no task of its own.
+its section's positions are the instances, it gives each instance's reference,
+the scene's bodies and the controller's gains; the learner knows no task of
+its own.
 """
 
 from __future__ import annotations
@@ -54,7 +55,8 @@ class HoleResult:
     Attributes
     ----------
     hole : int
-        Index into ``task.holes``.
+        The instance, an index into :attr:`Setup.holes` (the tables name its
+        index into ``task.positions``).
     epochs : int
         The required epochs (:func:`~cmpx.convergence.epochs_to_threshold`):
         up to and including the first execution with e_p <= e_c, or the number
@@ -96,7 +98,7 @@ class EpochReport:
     Attributes
     ----------
     holes : ndarray of int, shape (B,)
-        The holes executed (indices into ``task.holes``).
+        The instances executed (indices into :attr:`Setup.holes`).
     epochs : ndarray of int, shape (B,)
         Their epoch numbers (1-based).
     execution : Execution
@@ -128,7 +130,8 @@ class Setup:
 
     conf: CmpxConf
     model: mujoco.MjModel
-    holes: np.ndarray  # (I, 2) [m], the hole position of every task instance
+    # (I, D) [m], the position of every task instance (task.positions: a hole's (x, y))
+    holes: np.ndarray
     # (I, T, 3): every instance at the first of task.duration_list (with one
     # duration, the reference of every instance); see reference_for
     reference: DesiredMotion
@@ -139,16 +142,19 @@ class Setup:
     friction: np.ndarray  # (n,) [Nm], this seed's joint friction loss
     nthread: int = 0
     engine: str = "auto"  # the loop implementation, see cmpx.execution.execute
-    # The task instances, holes x tool masses x durations: instance
-    # i = (d * M + m) * H + h is hole h of task.holes with the m-th of the M
-    # task.masses and the d-th of task.duration_list; with one mass and one
-    # duration, instance i is hole i.
-    hole_of: np.ndarray | None = None  # (I,) int, index into task.holes
+    # The task instances, positions x tool masses x durations: instance
+    # i = (d * M + m) * H + h is position h of task.positions with the m-th of
+    # the M task.masses and the d-th of task.duration_list; with one mass and
+    # one duration, instance i is position i.
+    hole_of: np.ndarray | None = None  # (I,) int, index into task.positions
     tool_mass: np.ndarray | None = None  # (I,) [kg]
     duration: np.ndarray | None = None  # (I,) [s], the movement's total
     query_names: tuple[str, ...] = ("x", "y")  # the database query c of each instance
-    # duration [s] -> the reference of every hole of task.holes at it (H, T_d, 3)
+    # duration [s] -> the reference of every position of task.positions at it (H, T_d, 3)
     references: dict = field(default_factory=dict, repr=False)
+    # the task (cmpx.task_model): its scene, references and measurements;
+    # default the one task.name names
+    task_model: TaskModel | None = field(default=None, repr=False)
     _inertia: dict = field(default_factory=dict, repr=False)  # tool inertia by mass
 
     def __post_init__(self) -> None:
@@ -159,6 +165,8 @@ class Setup:
             self.tool_mass = np.full(n, float(self.conf.task.tool_mass))
         if self.duration is None:
             self.duration = np.full(n, self.conf.task.nominal_duration)
+        if self.task_model is None:
+            self.task_model = find_task(self.conf.task)
 
     @property
     def layout(self) -> InstanceLayout:
@@ -166,20 +174,21 @@ class Setup:
         queries and thresholds, without the simulation."""
         return InstanceLayout(hole_of=self.hole_of, holes=self.holes, tool_mass=self.tool_mass,
                               duration=self.duration, e_c=self.e_c_of(),
-                              query_names=self.query_names)
+                              query_names=self.query_names,
+                              position_names=tuple(self.conf.task.position_names))
 
     def instance_of(self, hole: int, tool_mass: float | None = None,
                     duration: float | None = None) -> int:
-        """The instance of hole ``hole`` (index into task.holes) at ``tool_mass`` [kg]
+        """The instance of position ``hole`` (index into task.positions) at ``tool_mass`` [kg]
         and ``duration`` [s] (None: the first of each), e.g. to read back a run's
         tables (:meth:`cmpx.layout.InstanceLayout.instance_of`)."""
         return self.layout.instance_of(hole, tool_mass, duration)
 
     @property
     def queries(self) -> np.ndarray:
-        """The database query c (eq 23) of every instance, (I, Dc): (x, y) [m],
-        then ``tool_mass`` [kg] and ``duration`` [s] when :attr:`query_names` has
-        them."""
+        """The database query c (eq 23) of every instance, (I, Dc): its position
+        (the peg-in-hole's (x, y)) [m], then ``tool_mass`` [kg] and ``duration``
+        [s] when :attr:`query_names` has them."""
         return self.layout.queries
 
     def reference_for(self, instances) -> DesiredMotion:
@@ -221,11 +230,11 @@ class Setup:
             The database query's names (:func:`query_names`); default the
             task's own.
         task_model : TaskModel, optional
-            The task, which builds the references and the gains; default the
-            one ``task.name`` names (:func:`cmpx.task_model.find_task`).
+            The task, which builds the scene, the references and the gains;
+            default the one ``task.name`` names (:func:`cmpx.task_model.find_task`).
         """
         task_model = find_task(conf.task) if task_model is None else task_model
-        holes = np.asarray(conf.task.holes, dtype=float)
+        holes = np.asarray(conf.task.positions, dtype=float)
         masses = conf.task.masses
         durations = conf.task.duration_list
         dt = conf.robot.timestep
@@ -243,7 +252,7 @@ class Setup:
         # gets its own instance's mass (cmpx.sim.batch.SceneBatch).
         task = conf.task if masses == [conf.task.tool_mass] else replace(
             conf.task, tool_mass=masses[0])
-        model = compile_scene(conf.robot, task)
+        model = compile_scene(conf.robot, task, task_model=task_model)
         # One robot per seed: its joints' friction drawn once (not per hole).
         spread = conf.noise.friction_spread
         draw = np.random.default_rng([conf.seed, _FRICTION_STREAM]).standard_normal(model.nv)
@@ -258,7 +267,8 @@ class Setup:
                                           conf.learner.alpha_r, conf.learner.beta_r),
                    log_stride=stride, nthread=conf.nthread, engine=conf.engine,
                    hole_of=hole_of, tool_mass=layout.tool_mass, duration=layout.duration,
-                   query_names=layout.query_names, references=references)
+                   query_names=layout.query_names, references=references,
+                   task_model=task_model)
 
     def sensor_noise(self, holes: list[int], epoch: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Position and velocity noise (T, B, 3) for these holes in this epoch, each
@@ -288,7 +298,7 @@ class Setup:
         compiled at that mass has it (so a batch simulation matches that scene)."""
         if mass not in self._inertia:
             task = replace(self.conf.task, tool_mass=float(mass))
-            model = compile_scene(self.conf.robot, task)
+            model = compile_scene(self.conf.robot, task, task_model=self.task_model)
             self._inertia[mass] = np.array(model.body_inertia[model.body(TOOL_BODY).id])
         return self._inertia[mass]
 

@@ -28,12 +28,15 @@ def composed():
 
 
 def _fields(cls, prefix=""):
-    """Every field of a schema dataclass and of the dataclasses it nests."""
+    """Every field of a schema dataclass and of the dataclasses it nests (the task
+    section: the dataclass the default task declares)."""
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         yield f"{prefix}{f.name}", f
-        if dataclasses.is_dataclass(hints[f.name]):
-            yield from _fields(hints[f.name], f"{prefix}{f.name}.")
+        nested = type(default_conf().task) if cls is CmpxConf and f.name == "task" \
+            else hints[f.name]
+        if dataclasses.is_dataclass(nested):
+            yield from _fields(nested, f"{prefix}{f.name}.")
 
 
 def test_the_schema_states_no_value():

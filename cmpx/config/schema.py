@@ -6,17 +6,22 @@ are in ``configs/``. Each section's ``check`` tests the ranges no type
 expresses and names the offending key; the checks across sections are
 :func:`cmpx.config.validate.validate`'s. The sections only some commands read
 (log, render, collide, stability, bench, rl) are in
-:mod:`cmpx.config.sections`.
+:mod:`cmpx.config.sections`. The task's section is the one class not here:
+:class:`TaskConf` holds what every task's section has, and each task's module
+declares its own dataclass, which ``task.name`` chooses (:func:`task_section`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from cmpx.config.ranges import check_indices, distinct_positive, non_negative, positive
 from cmpx.config.sections import (
@@ -268,32 +273,67 @@ class DmpConf:
             positive(prefix, self, name)
 
 
-@dataclass
 class TaskConf:
-    """Peg-in-hole at a set of hole positions, the task parameter c of eq 23
-    (``configs/task/``): the holes, the start pose, the hole block, the tool
-    and the timing of the demonstrated movement."""
+    """The config's ``task`` section: what every task's section has.
 
-    name: str = MISSING
-    holes: list[list[float]] = MISSING
-    only: list[int] | None = MISSING
-    # null | spanning | uncertainty | random | a list of hole indices (checked in check())
-    order: Any = MISSING
-    hole_top_z: float = MISSING
-    start: list[float] = MISSING
-    approach_height: float = MISSING
-    insertion_depth: float = MISSING
-    hole_depth: float = MISSING
-    clearance: float = MISSING
-    chamfer: float = MISSING
-    peg_size: float = MISSING
-    tool_mass: float = MISSING
-    tool_masses: list[float] | None = MISSING
-    t_approach: float = MISSING
-    t_insert: float = MISSING
-    t_hold: float = MISSING
-    durations: list[float] | None = MISSING
-    dmp: DmpConf = MISSING
+    Each task declares its own section, a dataclass subclassing this one (in
+    its module, :attr:`cmpx.task_model.TaskModel.conf`; the peg-in-hole's is
+    :class:`cmpx.tasks.peg_in_hole.PegInHoleConf`), and ``task.name`` chooses
+    it when a config is composed (:func:`task_section`). Every section has
+    the keys below, which the learner, the protocols, the scene and the
+    checks read, and its own besides. A subclass says where its instances
+    are (:attr:`positions_key`, :attr:`position_names`) and which keys make
+    up its demonstrated movement (:attr:`phase_keys`), and checks its ranges
+    (:meth:`check`, with the helpers here).
+
+    Attributes
+    ----------
+    name : str
+        The task (:func:`cmpx.task_model.load_task`): one that ships, or
+        ``module:attribute`` of one's own.
+    only : list of int or None
+        The instances to run (indices into :attr:`positions`); None: all.
+    order : str, list of int or None
+        Protocol (c)'s learning order: :data:`ORDER_POLICIES`, a list of
+        indices, or None (spanning).
+    start : list of float
+        The tip's start pose [m], (x, y, z) in the base frame.
+    peg_size : float
+        [m], the side of the tool's square peg.
+    tool_mass : float
+        [kg], not gravity-compensated.
+    tool_masses : list of float or None
+        The tool masses of the task's instances [kg]; None: ``[tool_mass]``.
+    durations : list of float or None
+        The movement durations of the task's instances [s]; None: the
+        nominal one.
+    dmp : DmpConf
+        The Cartesian position DMP of each instance (eqs 2-6).
+    """
+
+    name: str
+    only: list[int] | None
+    order: Any
+    start: list[float]
+    peg_size: float
+    tool_mass: float
+    tool_masses: list[float] | None
+    durations: list[float] | None
+    dmp: DmpConf
+
+    #: The key of the instances' positions, e.g. ``"holes"`` (errors name it).
+    positions_key: ClassVar[str] = "positions"
+    #: The query parameters of eq 23 a position holds, e.g. ``("x", "y")`` [m].
+    position_names: ClassVar[tuple[str, ...]] = ("x", "y", "z")
+    #: What an instance is called in messages, e.g. ``"hole"``.
+    instance_noun: ClassVar[str] = "instance"
+    #: The keys of the demonstrated movement's phases [s], whose sum is its duration.
+    phase_keys: ClassVar[tuple[str, ...]] = ()
+
+    @property
+    def positions(self) -> list[list[float]]:
+        """The instances' positions (H, D) [m], D = ``len(position_names)``."""
+        return getattr(self, self.positions_key)
 
     @property
     def masses(self) -> list[float]:
@@ -303,9 +343,14 @@ class TaskConf:
             else [float(self.tool_mass)]
 
     @property
+    def phases(self) -> dict[str, float]:
+        """The demonstrated movement's phases [s], key -> duration."""
+        return {key: getattr(self, key) for key in self.phase_keys}
+
+    @property
     def nominal_duration(self) -> float:
-        """The demonstrated movement's total [s]: ``t_approach + t_insert + t_hold``."""
-        return float(self.t_approach + self.t_insert + self.t_hold)
+        """The demonstrated movement's total [s], the sum of its :attr:`phases`."""
+        return float(sum(self.phases.values()))
 
     @property
     def duration_list(self) -> list[float]:
@@ -315,60 +360,113 @@ class TaskConf:
             else [self.nominal_duration]
 
     def check(self, prefix: str) -> None:
-        """Raise :class:`ConfigError` for a value out of range (the dmp too)."""
-        if not self.holes:
-            raise ConfigError(f"{prefix}holes", "is empty: give at least one [x, y]")
-        for k, hole in enumerate(self.holes):
-            if len(hole) != 2 or not all(math.isfinite(v) for v in hole):
-                raise ConfigError(f"{prefix}holes[{k}]", f"must be a finite [x, y], got {hole}")
-        check_indices(f"{prefix}only", self.only, len(self.holes))
+        """Raise :class:`ConfigError` for a value out of range (a subclass's own)."""
+        raise NotImplementedError(f"{type(self).__name__} checks nothing")
+
+    def check_positions(self, prefix: str) -> None:
+        """:attr:`positions` not empty, each a finite point of :attr:`position_names`."""
+        key, form = f"{prefix}{self.positions_key}", f"[{', '.join(self.position_names)}]"
+        if not self.positions:
+            raise ConfigError(key, f"is empty: give at least one {form}")
+        for k, point in enumerate(self.positions):
+            if len(point) != len(self.position_names) or not all(
+                    math.isfinite(v) for v in point):
+                raise ConfigError(f"{key}[{k}]", f"must be a finite {form}, got {point}")
+
+    def check_selection(self, prefix: str) -> None:
+        """``only`` indices into :attr:`positions`; ``order`` a policy, null or a
+        permutation of the selected instances."""
+        n, noun = len(self.positions), self.instance_noun
+        check_indices(f"{prefix}only", self.only, n)
         if isinstance(self.order, str):
             if self.order not in ORDER_POLICIES:
                 raise ConfigError(f"{prefix}order", f"unknown order '{self.order}', valid: "
-                                  f"{', '.join(ORDER_POLICIES)} or a list of hole indices")
+                                  f"{', '.join(ORDER_POLICIES)} or a list of {noun} indices")
         elif self.order is not None:
             if not isinstance(self.order, list) or not all(
                     isinstance(i, int) and not isinstance(i, bool) for i in self.order):
                 raise ConfigError(f"{prefix}order", f"must be {', '.join(ORDER_POLICIES)}, "
-                                  f"a list of hole indices or null, got {self.order!r}")
-            check_indices(f"{prefix}order", self.order, len(self.holes))
+                                  f"a list of {noun} indices or null, got {self.order!r}")
+            check_indices(f"{prefix}order", self.order, n)
             self._check_permutation(f"{prefix}order")
-        if len(self.start) != 3:
-            raise ConfigError(f"{prefix}start", f"must be [x, y, z], got {self.start}")
-        for name in (
-            "hole_depth",
-            "insertion_depth",
-            "peg_size",
-            "t_approach",
-            "t_insert",
-        ):
-            positive(prefix, self, name)
-        for name in ("approach_height", "clearance", "chamfer", "tool_mass", "t_hold"):
-            non_negative(prefix, self, name)
-        distinct_positive(f"{prefix}tool_masses", self.tool_masses, "kg", "mass",
-                           "[tool_mass]")
-        distinct_positive(f"{prefix}durations", self.durations, "s", "duration",
-                           "the nominal t_approach + t_insert + t_hold")
-        if self.insertion_depth > self.hole_depth:
-            raise ConfigError(
-                f"{prefix}insertion_depth",
-                f"{self.insertion_depth} is deeper than hole_depth={self.hole_depth}",
-            )
-        self.dmp.check(f"{prefix}dmp.")
 
     def _check_permutation(self, key: str) -> None:
-        """An explicit ``order`` lists every selected hole (``only``, or all) once:
-        ``expand`` would append a hole left out and drop one not selected."""
-        selected = list(range(len(self.holes))) if self.only is None else list(self.only)
+        """An explicit ``order`` lists every selected instance (``only``, or all)
+        once: ``expand`` would append one left out and drop one not selected."""
+        n, noun = len(self.positions), self.instance_noun
+        selected = list(range(n)) if self.only is None else list(self.only)
         missing = [k for k in selected if k not in self.order]
         extra = [k for k in self.order if k not in selected]
         if not (missing or extra):
             return
-        which = "task.only" if self.only is not None else f"all {len(self.holes)} holes"
+        which = "task.only" if self.only is not None else f"all {n} {noun}s"
         wrong = [f"missing {missing}"] if missing else []
         wrong += [f"{extra} not selected"] if extra else []
-        raise ConfigError(key, f"{self.order} must order the selected holes {selected} "
+        raise ConfigError(key, f"{self.order} must order the selected {noun}s {selected} "
                                f"({which}), each once: {', '.join(wrong)}")
+
+    def check_start(self, prefix: str) -> None:
+        """``start`` a point (x, y, z)."""
+        if len(self.start) != 3:
+            raise ConfigError(f"{prefix}start", f"must be [x, y, z], got {self.start}")
+
+    def check_variations(self, prefix: str) -> None:
+        """``tool_masses`` and ``durations``: null, or distinct values > 0."""
+        distinct_positive(f"{prefix}tool_masses", self.tool_masses, "kg", "mass",
+                           "[tool_mass]")
+        distinct_positive(f"{prefix}durations", self.durations, "s", "duration",
+                           f"the nominal {' + '.join(self.phase_keys)}")
+
+
+def task_section(values: Mapping[str, Any], prefix: str = "task.") -> TaskConf:
+    """The ``task`` section of a composed config as the dataclass its ``name`` chooses.
+
+    The task's module is imported (:func:`cmpx.task_model.load_task`) and
+    its section's dataclass (:attr:`cmpx.task_model.TaskModel.conf`) typed
+    with ``values``, as the rest of the config is typed: a key it does not
+    have, a value of the wrong type or a key given no value is bad input
+    naming the key.
+
+    Parameters
+    ----------
+    values : mapping
+        The section as composed (plain containers).
+    prefix : str
+        The section's key with its dot, which every error names.
+
+    Returns
+    -------
+    TaskConf
+        An instance of the task's dataclass.
+
+    Raises
+    ------
+    ConfigError
+        An unknown ``task.name``, a task whose ``conf`` is not a
+        :class:`TaskConf` dataclass, an unknown key, a wrong type or a key
+        without a value.
+    """
+    # imported by name (as the registry imports a part): the task modules sit
+    # above the config in the layers
+    model = importlib.import_module("cmpx.task_model").load_task(values.get("name"))
+    section = model.conf
+    if not (isinstance(section, type) and issubclass(section, TaskConf)
+            and dataclasses.is_dataclass(section)):
+        raise ConfigError(f"{prefix}name", f"{values.get('name')}: its conf, {section!r}, is "
+                          "not a dataclass subclassing cmpx.config.TaskConf")
+    try:
+        node = OmegaConf.merge(OmegaConf.structured(section), dict(values))
+    except OmegaConfBaseException as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        noise = ("full_key:", "object_type=", "reference_type=")
+        message = " ".join(ln for ln in lines if not ln.startswith(noise))
+        raise ConfigError(f"{prefix}{exc.full_key}", message) from None
+    for key in node.keys():
+        if OmegaConf.is_missing(node, key):
+            raise ConfigError(f"{prefix}{key}", "has no value: a group file must give every "
+                              "key of its section (or extend the default with a defaults "
+                              "list)")
+    return OmegaConf.to_object(node)
 
 
 @dataclass
@@ -415,7 +513,7 @@ class CmpxConf:
     controller: ControllerConf = MISSING
     learner: LearnerConf = MISSING
     database: DatabaseConf = MISSING
-    task: TaskConf = MISSING
+    task: Any = MISSING  # a TaskConf: the dataclass task.name chooses (task_section)
     log: LogConf = MISSING
     noise: NoiseConf = MISSING
     collide: CollideConf = MISSING
@@ -424,6 +522,12 @@ class CmpxConf:
     render: RenderConf = MISSING
     rl: RlConf = MISSING
     export: ExportConf = field(default_factory=ExportConf)
+
+    def __post_init__(self) -> None:
+        # The task section arrives untyped (each task has its own keys); its
+        # name chooses its dataclass here, when OmegaConf builds the config.
+        if isinstance(self.task, Mapping):
+            self.task = task_section(self.task)
 
 
 SECTIONS = ("robot", "controller", "learner", "database", "task", "log", "collide",

@@ -50,7 +50,7 @@ enum { FAIL_NONE = 0, FAIL_TORQUE = 1, FAIL_UNSTABLE = 2 };
 typedef struct {
   double cookie;          /* userdata[1] of this execution's simulations */
   int32_t nsim, nv, nsteps, nkernels, log_stride, nlog;
-  int32_t tip_site, hole_top_site, root_body, sensor_adr;
+  int32_t tip_site, depth_site, root_body, sensor_adr;  /* depth_site < 0: none */
   int32_t learn;          /* update the TP online (eqs 13-15) */
   int32_t has_cap;
   double kp[NT], root[NT], damping[NT];  /* K_p's diagonal k, sqrt(k), 2 zeta sqrt(k) */
@@ -445,6 +445,8 @@ void cmpx_control(const mjModel* m, mjData* d) {
     }
     for (int c = 0; c < 3; c++) L->log_p[k * 3 + c] = tip[c];
     L->log_force[k] = contact;
-    L->log_depth[k] = d->site_xpos[3 * L->hole_top_site + 2] - tip[2];
+    /* the tip below the task's depth site (the hole's top), 0 without one */
+    L->log_depth[k] = L->depth_site >= 0
+        ? d->site_xpos[3 * L->depth_site + 2] - tip[2] : 0.0;
   }
 }

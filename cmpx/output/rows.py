@@ -5,14 +5,20 @@ files).
 
 The columns are :data:`cmpx.output.tables.EPOCH_COLUMNS` and
 :data:`cmpx.output.tables.SUMMARY_COLUMNS` (plus ``gp_std`` where a hole has
-one); ``hole`` is the index into ``task.holes``, as in the files.
+one) for the peg-in-hole; for any task :attr:`Instances.epoch_columns` and
+:attr:`Instances.summary_columns`: the instance's coordinates are the task's
+query parameters (``task.position_names``: the peg-in-hole's ``x``, ``y``),
+and after ``max_error_mm`` come the task's own measurements
+(:attr:`cmpx.task_model.TaskModel.columns`: the peg-in-hole's contact forces
+and final depth). ``hole`` is the index into ``task.positions`` (the
+peg-in-hole's ``task.holes``), as in the files.
 """
 
 from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,25 +26,57 @@ import numpy as np
 
 from cmpx.output.tables import EXTRA_SUMMARY_COLUMNS, SUMMARY_COLUMNS, cell
 
+#: The columns of ``epochs.csv`` before an instance's coordinates, between them
+#: and the task's own, and after those.
+EPOCH_HEAD = ("protocol", "seed", "hole")
+EPOCH_MIDDLE = ("tool_mass", "duration", "epoch", "e_p", "e_c", "converged", "mean_error_mm",
+                "max_error_mm")
+EPOCH_TAIL = ("saturated_steps", "failed", "reason")
+#: The columns of ``summary.csv`` after an instance's coordinates.
+SUMMARY_TAIL = ("tool_mass", "duration", "order", "epochs", "converged", "initial",
+                "e_p_first", "e_p_last", "failed", "reason")
+
+
+def epoch_columns(position_names: Sequence[str], task_columns: Sequence[str]) -> tuple[str, ...]:
+    """``epochs.csv``'s columns for a task whose positions have ``position_names``
+    and whose own measurements are ``task_columns`` (for the peg-in-hole,
+    :data:`cmpx.output.tables.EPOCH_COLUMNS`)."""
+    return (*EPOCH_HEAD, *position_names, *EPOCH_MIDDLE, *task_columns, *EPOCH_TAIL)
+
+
+def summary_base_columns(position_names: Sequence[str]) -> tuple[str, ...]:
+    """``summary.csv``'s columns, ``gp_std`` aside, for a task whose positions
+    have ``position_names`` (for the peg-in-hole,
+    :data:`cmpx.output.tables.SUMMARY_COLUMNS`)."""
+    return (*EPOCH_HEAD, *position_names, *SUMMARY_TAIL)
+
 
 @dataclass(frozen=True)
 class Instances:
-    """What a row says of each task instance (holes x tool masses x durations).
+    """What a row says of each task instance (positions x tool masses x durations).
 
     Attributes
     ----------
     seed : int
         The run's seed.
-    holes : numpy.ndarray, shape (I, 2)
-        Each instance's hole position (x, y) [m].
+    holes : numpy.ndarray, shape (I, D)
+        Each instance's position [m] (a hole's (x, y)).
     hole_of : tuple of int, length I
-        Each instance's index into ``task.holes``.
+        Each instance's index into ``task.positions`` (the ``hole`` column).
     tool_mass : tuple of float, length I
         Each instance's tool mass [kg].
     duration : tuple of float, length I
         Each instance's movement duration, approach + insertion + hold [s].
     e_c : tuple of float, length I
         Each instance's threshold on e_p (eq 21).
+    position_names : tuple of str
+        The columns of a position's D components (``task.position_names``).
+    task_columns : tuple of str
+        The task's own columns of ``epochs.csv``
+        (:attr:`cmpx.task_model.TaskModel.columns`).
+    measure : callable, optional
+        ``measure(execution) -> {column: (B,)}``, their values
+        (:meth:`cmpx.task_model.TaskModel.measures`); None with no columns.
     """
 
     seed: int
@@ -47,19 +85,36 @@ class Instances:
     tool_mass: tuple[float, ...]
     duration: tuple[float, ...]
     e_c: tuple[float, ...]
+    position_names: tuple[str, ...] = ("x", "y")
+    task_columns: tuple[str, ...] = ()
+    measure: Callable | None = None
 
     @classmethod
     def of(cls, setup) -> Instances:
-        """The instances of a :class:`cmpx.learner.Setup`."""
+        """The instances of a :class:`cmpx.learner.Setup`, and its task's columns."""
+        task = setup.task_model
         return cls(seed=int(setup.conf.seed), holes=np.asarray(setup.holes, dtype=float),
                    hole_of=tuple(int(h) for h in setup.hole_of),
                    tool_mass=tuple(float(m) for m in setup.tool_mass),
                    duration=tuple(float(d) for d in setup.duration),
-                   e_c=tuple(float(e) for e in setup.e_c_of()))
+                   e_c=tuple(float(e) for e in setup.e_c_of()),
+                   position_names=tuple(setup.conf.task.position_names),
+                   task_columns=tuple(task.columns), measure=task.measures)
+
+    @property
+    def epoch_columns(self) -> tuple[str, ...]:
+        """``epochs.csv``'s columns (:func:`epoch_columns`)."""
+        return epoch_columns(self.position_names, self.task_columns)
+
+    @property
+    def summary_columns(self) -> tuple[str, ...]:
+        """``summary.csv``'s columns, ``gp_std`` aside (:func:`summary_base_columns`)."""
+        return summary_base_columns(self.position_names)
 
     def _where(self, instance: int) -> dict[str, Any]:
+        position = self.holes[instance]
         return {"seed": self.seed, "hole": self.hole_of[instance],
-                "x": float(self.holes[instance][0]), "y": float(self.holes[instance][1]),
+                **{name: float(position[k]) for k, name in enumerate(self.position_names)},
                 "tool_mass": self.tool_mass[instance], "duration": self.duration[instance]}
 
     def epoch_rows(self, protocol: str, report) -> list[dict[str, Any]]:
@@ -75,9 +130,10 @@ class Instances:
         Returns
         -------
         list of dict
-            Keyed by :data:`cmpx.output.tables.EPOCH_COLUMNS`.
+            Keyed by :attr:`epoch_columns`.
         """
         ex = report.execution
+        measured = self.measure(ex) if self.measure is not None else {}
         rows = []
         for b, instance in enumerate(report.holes):
             e_c = self.e_c[instance]
@@ -87,9 +143,7 @@ class Instances:
                 "converged": bool(ex.e_p[b] <= e_c and not ex.failed[b]),
                 "mean_error_mm": float(ex.mean_error[b] * 1e3),
                 "max_error_mm": float(ex.max_error[b] * 1e3),
-                "max_contact_force_n": float(ex.max_contact_force[b]),
-                "peak_contact_force_10ms_n": float(ex.peak_contact_force[b]),
-                "final_depth_mm": float(ex.final_depth[b] * 1e3),
+                **{column: float(measured[column][b]) for column in self.task_columns},
                 "saturated_steps": int(ex.saturated_steps[b]),
                 "failed": bool(ex.failed[b]), "reason": ex.reason[b],
             })

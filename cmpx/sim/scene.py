@@ -1,29 +1,35 @@
-"""The peg-in-hole scene, composed with MjSpec: the arm, the tool, the hole block on a table.
+"""A task's scene, composed with MjSpec: the arm, the tool, a table, and the task's bodies.
 
-The scene is built from the config's own sections, passed in
-(:class:`~cmpx.config.RobotConf` and :class:`~cmpx.config.TaskConf`); it reads
-nothing else.  The arm is the robot that ``robot.module`` names
+The scene is built from explicit arguments: the config's own sections, passed
+in (:class:`~cmpx.config.RobotConf` and the task's section, a
+:class:`~cmpx.config.TaskConf`), and the task (:class:`cmpx.task_model.TaskModel`,
+by default the one ``task.name`` names); it reads nothing else and composes no
+config.  The arm is the robot that ``robot.module`` names
 (:func:`cmpx.sim.robots.robot_model`): its model function adds it, and its
 posture seeds the inverse kinematics.  The joints' damping, friction and
-armature, the time step, the tool's mass, the peg, the hole's clearance, depth
-and chamfer, the height of the holes' tops and the start pose come from the
-sections.  What they do not set (the tool's length, the block's walls, the
-contact parameters) are constants of the modules that build each part:
+armature, the time step, the tool's mass and peg and the start pose come from
+the sections; the task says where the table's top is, which bodies it adds
+(:class:`cmpx.task_model.TaskScene`; the peg-in-hole's hole block, whose
+clearance, depth and chamfer its section gives) and the tip's orientation at
+the start.  What the sections do not set (the tool's length, the block's
+walls, the contact parameters) are constants of the modules that build each
+part:
 
 * :mod:`cmpx.sim.tool` -- the holder and the peg on the flange, the peg-down
   orientation;
-* :mod:`cmpx.sim.hole` -- the hole block's walls, and where a model or a batch
-  puts it;
+* :mod:`cmpx.sim.hole` -- the peg-in-hole's hole block, and where a model or a
+  batch puts it;
 * :mod:`cmpx.sim.ik` -- the inverse kinematics of the start keyframe;
 * :mod:`cmpx.sim.collision_bits` -- which geoms touch which.
 
-One compiled model serves every hole position: the hole block is one static
-body whose ``body_pos`` places it, so a ``mujoco.batch.Batch`` of one model runs
-many holes at once::
+One compiled model serves every instance of the task: what differs from one
+to the next is one static body whose ``body_pos`` places it (the hole
+block), so a ``mujoco.batch.Batch`` of one model runs many holes at once::
 
     model = compile_scene(conf.robot, conf.task)     # conf: a composed CmpxConf
     batch = mujoco.batch.Batch(model, nsim=len(conf.task.holes))
-    batch.expand("body_pos")[:, hole_body_id(model)] = hole_body_positions(model, conf.task.holes)
+    for body, rows in find_task(conf.task).scene.placement(model, conf.task.holes).items():
+        batch.expand("body_pos")[:, body] = rows
 
 and a single simulation moves its hole with :func:`~cmpx.sim.hole.set_hole`.
 
@@ -48,6 +54,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mujoco
+import numpy as np
 
 from cmpx.sim.collision_bits import COLLIDE_ARM, COLLIDE_ENV, COLLIDE_TOOL
 from cmpx.sim.hole import (
@@ -91,6 +98,7 @@ from cmpx.sim.tool import (
     TOOL_TOUCH_SITE,
     add_tool,
 )
+from cmpx.task_model import TaskModel, find_task
 
 if TYPE_CHECKING:
     from cmpx.config import RobotConf, TaskConf
@@ -193,9 +201,10 @@ class ContactParams:
 CONTACT = ContactParams()
 
 
-def build_scene(robot: RobotConf, task: TaskConf, *, hole_xy=None,
-                start_keyframe: bool = True) -> mujoco.MjSpec:
-    """The peg-in-hole scene as a spec (edit it further or call ``.compile()``).
+def build_scene(robot: RobotConf, task: TaskConf, *, at=None, hole_xy=None,
+                start_keyframe: bool = True, task_model: TaskModel | None = None
+                ) -> mujoco.MjSpec:
+    """The task's scene as a spec (edit it further or call ``.compile()``).
 
     Parameters
     ----------
@@ -203,14 +212,23 @@ def build_scene(robot: RobotConf, task: TaskConf, *, hole_xy=None,
         The config's ``robot`` section (the arm's module, joints, gravity
         compensation, time step).
     task : TaskConf
-        The config's ``task`` section (tool, hole block, start pose).
+        The config's ``task`` section (the tool, the start pose, and what the
+        task's own bodies read).
+    at : (D,) array_like, optional
+        The instance position the task's bodies are compiled at [m] (the
+        peg-in-hole's hole block: its (x, y)); default the task's own choice
+        (the peg-in-hole's :func:`~cmpx.sim.hole.layout_centre`).
     hole_xy : (2,) array_like, optional
-        Where the hole block is compiled (x, y) [m]; default
-        :func:`~cmpx.sim.hole.layout_centre`.
+        The same as ``at`` (its older name).
     start_keyframe : bool
         Add the keyframe :data:`START_KEY` with the arm at
-        :func:`~cmpx.sim.ik.start_configuration` (peg tip at ``task.start``, peg
-        down), for ``mj_resetDataKeyframe`` or ``batch.reset(keyframe=...)``.
+        :func:`~cmpx.sim.ik.start_configuration` (tip at ``task.start``, at
+        the task's orientation target), for ``mj_resetDataKeyframe`` or
+        ``batch.reset(keyframe=...)``.
+    task_model : TaskModel, optional
+        The task, which adds its bodies and says where the table is and which
+        orientation the tip holds; default the one ``task.name`` names
+        (:func:`cmpx.task_model.find_task`).
 
     Returns
     -------
@@ -221,19 +239,21 @@ def build_scene(robot: RobotConf, task: TaskConf, *, hole_xy=None,
     RuntimeError
         ``start_keyframe`` and the start pose has no IK solution.
     """
+    task_model = find_task(task) if task_model is None else task_model
+    parts = task_model.scene
     spec = new_spec(robot.timestep)
-    spec.modelname = f"{robot.name}_peg_in_hole"
+    spec.modelname = f"{robot.name}_{task_model.name}"
     spec.nuserdata = USERDATA_SLOTS
     _set_options(spec.option, CONTACT)
-    _add_surroundings(spec, task)
+    _add_surroundings(spec, parts.table_z(task))
     arm_model, arm = add_arm(spec, robot)
     # The posture travels with the compiled model, for solve_ik's default.
     spec.add_numeric(name=POSTURE_NUMERIC, data=[float(v) for v in arm_model.posture])
-    add_tool(spec, arm.flange_body, task)
-    add_hole(spec, task, layout_centre(task) if hole_xy is None else hole_xy)
+    add_tool(spec, arm.flange_body, mass=task.tool_mass, peg_size=task.peg_size)
+    parts.add(spec, task, hole_xy if at is None else at)
     _set_contact(spec, CONTACT)
     if start_keyframe:
-        _add_start_key(spec, task)
+        _add_start_key(spec, task.start, task_model.quaternion(task))
     return spec
 
 
@@ -256,16 +276,19 @@ def _set_options(opt, c: ContactParams) -> None:
     opt.iterations = c.iterations
 
 
-def _add_surroundings(spec: mujoco.MjSpec, task: TaskConf) -> None:
-    """The light, the floor and the table the hole block stands on."""
+def _add_surroundings(spec: mujoco.MjSpec, table_top: float | None) -> None:
+    """The light, the floor and, unless ``table_top`` is None, the table whose top is
+    at that height [m]."""
     world = spec.worldbody
     world.add_light(name="top", pos=[0.5, 0, 2.5], dir=[0, 0, -1])
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.1],
                    rgba=[0.8, 0.8, 0.8, 1], contype=COLLIDE_ENV,
                    conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
+    if table_top is None:
+        return
     # A finite table top in front of the robot (a plane at table_z would cut the base).
     world.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.35, 0.45, 0.015],
-                   pos=[0.60, 0.0, table_z(task) - 0.015], rgba=[0.6, 0.45, 0.3, 1],
+                   pos=[0.60, 0.0, table_top - 0.015], rgba=[0.6, 0.45, 0.3, 1],
                    contype=COLLIDE_ENV, conaffinity=COLLIDE_ARM | COLLIDE_TOOL)
 
 
@@ -281,13 +304,14 @@ def _set_contact(spec: mujoco.MjSpec, c: ContactParams) -> None:
             g.margin = c.margin
 
 
-def _add_start_key(spec: mujoco.MjSpec, task: TaskConf) -> None:
-    """The keyframe :data:`START_KEY`: the arm with the peg tip at ``task.start``, peg
-    down; RuntimeError when the IK finds no solution."""
+def _add_start_key(spec: mujoco.MjSpec, start, quat: np.ndarray) -> None:
+    """The keyframe :data:`START_KEY`: the arm with the tip at ``start`` (x, y, z)
+    [m] and at orientation ``quat`` (w, x, y, z); RuntimeError when the IK finds
+    no solution."""
     # The IK needs a compiled model; compiling twice costs a few ms.
     model = spec.compile()
-    start = tuple(task.start)
-    r = start_configuration(model, start)
+    start = tuple(start)
+    r = start_configuration(model, start, quat)
     if not r.converged:
         raise RuntimeError(f"no IK solution for the start pose {start}: "
                            f"position error {r.pos_err:.2g} m, rotation {r.rot_err:.2g} rad")

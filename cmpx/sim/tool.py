@@ -13,15 +13,10 @@ Lengths in m, masses in kg.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import mujoco
 import numpy as np
 
 from cmpx.sim.collision_bits import COLLIDE_ENV, COLLIDE_TOOL
-
-if TYPE_CHECKING:
-    from cmpx.config import TaskConf
 
 #: Names in the compiled scene.
 TOOL_BODY = "tool"
@@ -47,7 +42,7 @@ PEG_DOWN_QUAT = np.array([0.0, 0.0, 1.0, 0.0])
 PEG_DOWN_MAT = np.diag([-1.0, 1.0, -1.0])
 
 
-def add_tool(spec: mujoco.MjSpec, flange_body: str, task: TaskConf) -> None:
+def add_tool(spec: mujoco.MjSpec, flange_body: str, *, mass: float, peg_size: float) -> None:
     """The holder and the square peg on the flange, the tip site and the touch sensor.
 
     Parameters
@@ -56,14 +51,15 @@ def add_tool(spec: mujoco.MjSpec, flange_body: str, task: TaskConf) -> None:
         A spec with the arm; changed in place.
     flange_body : str
         The arm's last link, where the tool attaches (``ArmHandles.flange_body``).
-    task : TaskConf
-        ``peg_size`` [m] (the peg's square section) and ``tool_mass`` [kg].
+    mass : float
+        The tool's mass [kg] (``task.tool_mass``).
+    peg_size : float
+        The side of the peg's square section [m] (``task.peg_size``).
     """
     flange = spec.body(flange_body)
     # gravcomp 0: the robot's controller does not know the tool; its weight is what
     # the TPs learn.
     tool = flange.add_body(name=TOOL_BODY, pos=[0, 0, 0], gravcomp=0.0)
-    mass = task.tool_mass
     tool.explicitinertial = True
     tool.mass = mass
     tool.ipos = [0, 0, TOOL_LENGTH / 2]
@@ -75,7 +71,7 @@ def add_tool(spec: mujoco.MjSpec, flange_body: str, task: TaskConf) -> None:
                   size=[0.025, 0.025, HOLDER_LENGTH / 2], pos=[0, 0, HOLDER_LENGTH / 2],
                   rgba=[0.3, 0.3, 0.35, 1], contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
     tool.add_geom(name=PEG_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=[task.peg_size / 2, task.peg_size / 2, PEG_LENGTH / 2],
+                  size=[peg_size / 2, peg_size / 2, PEG_LENGTH / 2],
                   pos=[0, 0, HOLDER_LENGTH + PEG_LENGTH / 2], rgba=[0.7, 0.7, 0.75, 1],
                   contype=COLLIDE_TOOL, conaffinity=COLLIDE_ENV)
     # The tip site has the flange's orientation: its z axis points along the peg.

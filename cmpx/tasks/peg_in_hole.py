@@ -1,4 +1,6 @@
-"""The peg-in-hole task: the kinematics of each hole, computed (not learned).
+"""The peg-in-hole task: its config section, hole kinematics, hole block, measures and checks.
+
+The kinematics of each hole are computed, not learned.
 
 From one start pose the peg tip makes a minimum-jerk Cartesian approach to a
 point above the hole, then a straight vertical minimum-jerk insertion to depth,
@@ -6,27 +8,98 @@ then holds; the orientation is held peg-down throughout. Each hole's path is
 encoded in a Cartesian position DMP (eqs 2-4) whose rollout is the desired
 p_d, p_dot_d, p_ddot_d of eq 11 (the paper assumes the kinematics known).
 
-Shapes: H holes, T steps of dt; positions in metres in the robot base frame.
+As a task (:data:`TASK`, ``task=peg_in_hole``, :mod:`cmpx.task_model`): its
+instances are the holes (``task.holes``, the query parameters (x, y)); it adds
+the hole block on the table to the scene (:mod:`cmpx.sim.hole`), each
+simulation's block moved to its hole; besides e_p it measures the tool's
+contact force (its largest single-step value and its 10 ms peak) and the final
+insertion depth; a hole is bad input when it is off the table, when the block
+hits the arm at the start, or when the arm cannot reach above it or the bottom
+of the insertion.
 
-The learner finds the task by ``task.name`` (:data:`TASK`,
-:mod:`cmpx.task_model`); the loop follows its :class:`Reference`.
+Shapes: H holes, T steps of dt; positions in metres in the robot base frame.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
+from omegaconf import MISSING
 
-from cmpx.config import CmpxConf, ConfigError, ControllerConf, TaskConf
-from cmpx.control import ImpedanceGains
+from cmpx.config import CmpxConf, ConfigError, DmpConf, RobotConf, TaskConf
+from cmpx.config.ranges import non_negative, positive
 from cmpx.primitives import DMP
-from cmpx.sim.hole import hole_body_id, set_hole
+from cmpx.sim.hole import (
+    HOLE_BODY,
+    HOLE_TOP_SITE,
+    add_hole,
+    hole_body_id,
+    hole_body_positions,
+    layout_centre,
+    set_hole,
+    table_z,
+)
 from cmpx.sim.ik import solve_ik
 from cmpx.sim.scene import START_KEY, TABLE_GEOM, compile_scene
 from cmpx.sim.tool import PEG_DOWN_MAT
-from cmpx.task_model import TaskModel
+from cmpx.task_model import TaskModel, TaskScene, impedance_gains
+from cmpx.tasks.motion import dmp_motion, minimum_jerk
+
+__all__ = ["COLUMNS", "TASK", "PegInHoleConf", "Reference", "demonstration", "hole_reference",
+           "impedance_gains", "measure", "minimum_jerk", "unreachable", "unreachable_holes"]
+
+
+@dataclass
+class PegInHoleConf(TaskConf):
+    """Peg-in-hole at a set of hole positions, the task parameter c of eq 23
+    (``configs/task/peg_in_hole.yaml``): the holes, the start pose, the hole
+    block, the tool and the timing of the demonstrated movement."""
+
+    name: str = MISSING
+    holes: list[list[float]] = MISSING
+    only: list[int] | None = MISSING
+    # null | spanning | uncertainty | random | a list of hole indices (checked in check())
+    order: Any = MISSING
+    hole_top_z: float = MISSING
+    start: list[float] = MISSING
+    approach_height: float = MISSING
+    insertion_depth: float = MISSING
+    hole_depth: float = MISSING
+    clearance: float = MISSING
+    chamfer: float = MISSING
+    peg_size: float = MISSING
+    tool_mass: float = MISSING
+    tool_masses: list[float] | None = MISSING
+    t_approach: float = MISSING
+    t_insert: float = MISSING
+    t_hold: float = MISSING
+    durations: list[float] | None = MISSING
+    dmp: DmpConf = MISSING
+
+    positions_key: ClassVar[str] = "holes"
+    position_names: ClassVar[tuple[str, ...]] = ("x", "y")
+    instance_noun: ClassVar[str] = "hole"
+    phase_keys: ClassVar[tuple[str, ...]] = ("t_approach", "t_insert", "t_hold")
+
+    def check(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` for a value out of range (the dmp too)."""
+        self.check_positions(prefix)
+        self.check_selection(prefix)
+        self.check_start(prefix)
+        for name in ("hole_depth", "insertion_depth", "peg_size", "t_approach", "t_insert"):
+            positive(prefix, self, name)
+        for name in ("approach_height", "clearance", "chamfer", "tool_mass", "t_hold"):
+            non_negative(prefix, self, name)
+        self.check_variations(prefix)
+        if self.insertion_depth > self.hole_depth:
+            raise ConfigError(
+                f"{prefix}insertion_depth",
+                f"{self.insertion_depth} is deeper than hole_depth={self.hole_depth}",
+            )
+        self.dmp.check(f"{prefix}dmp.")
 
 
 @dataclass
@@ -78,26 +151,13 @@ class Reference:
                          self.hole_top[index], self.R_d)
 
 
-def minimum_jerk(p0: np.ndarray, p1: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Minimum-jerk interpolation from p0 to p1.
-
-    Parameters
-    ----------
-    p0, p1 : ndarray, shape (..., 3)
-        Start and end [m].
-    tau : ndarray, shape (T,)
-        Normalised times in [0, 1].
-
-    Returns
-    -------
-    ndarray, shape (..., T, 3)
-        The positions [m].
-    """
-    blend = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-    return p0[..., None, :] + (p1 - p0)[..., None, :] * blend[:, None]
+def peg_down(task: TaskConf) -> np.ndarray:
+    """The orientation target: the peg pointing down, (3, 3) (:data:`PEG_DOWN_MAT`)."""
+    return PEG_DOWN_MAT.copy()
 
 
-def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def demonstration(task: PegInHoleConf, holes: np.ndarray, dt: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """The demonstrated tip path of each hole.
 
     Approach (``t_approach``) from ``task.start`` to ``approach_height`` above
@@ -107,7 +167,7 @@ def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndar
 
     Parameters
     ----------
-    task : TaskConf
+    task : PegInHoleConf
         The config's ``task`` section.
     holes : array_like, shape (H, 2)
         Hole centres (x, y) [m].
@@ -138,25 +198,23 @@ def demonstration(task: TaskConf, holes: np.ndarray, dt: float) -> tuple[np.ndar
     return t, y
 
 
-def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
+def hole_reference(task: PegInHoleConf, holes: np.ndarray, dt: float,
                    fit_method: str = "lstsq",
                    duration: float | None = None) -> tuple[Reference, DMP]:
-    """Fit one position DMP per hole (eqs 2-4) to its demonstration and integrate it.
+    """Fit one position DMP per hole (eqs 2-4) to its demonstration and integrate it
+    (:func:`cmpx.tasks.motion.dmp_motion`).
 
     The batch least-squares fit is used by default: the insertion needs the
     desired path straight over the hole to a fraction of the 0.5 mm
     clearance, which it meets (the per-kernel LWR fit bends it by ~1 mm).
 
     At another ``duration`` the same DMP is integrated with its time
-    constant scaled (tau of eqs 2-3 and the phase of eq 6): the same path in
-    space, approach, insertion and hold all faster or slower by
-    ``duration / task.nominal_duration``, and the phase runs from 1 to the
-    same final value, so that a torque primitive over it (eq 12) keeps its
-    kernels on the same parts of the movement.
+    constant scaled: the same path in space, approach, insertion and hold
+    all faster or slower by ``duration / task.nominal_duration``.
 
     Parameters
     ----------
-    task : TaskConf
+    task : PegInHoleConf
         The config's ``task`` section (its ``dmp`` too).
     holes : array_like, shape (H, 2)
         Hole centres (x, y) [m].
@@ -176,40 +234,30 @@ def hole_reference(task: TaskConf, holes: np.ndarray, dt: float,
         The fitted DMP (at the demonstration's time constant).
     """
     t, y = demonstration(task, holes, dt)
-    d = task.dmp
-    dmp = DMP(n_kernels=d.n_kernels, alpha_z=d.alpha_z, beta_z=d.beta_z, alpha_s=d.alpha_s,
-              method=fit_method)
-    dmp.fit(t, y)
-    if duration is None or float(duration) == task.nominal_duration:
-        t_roll, p, pd, pdd = dmp.rollout(dt)
-        s = dmp.kernels.phase(t_roll, dmp.duration_)
-    else:
-        # tau scales with the duration; the demonstration's own time constant
-        # (its sampled length) times the ratio, so the nominal one is the fit's
-        tau = dmp.duration_ * float(duration) / task.nominal_duration
-        t_roll, p, pd, pdd = dmp.rollout(dt, duration=tau, v=tau)
-        s = dmp.kernels.phase(t_roll, tau)
+    m, dmp = dmp_motion(task, t, y, dt, PEG_DOWN_MAT, fit_method, duration)
     top = np.column_stack([np.atleast_2d(holes), np.full(len(y), task.hole_top_z)])
-    return Reference(t_roll, s, p, pd, pdd, top, PEG_DOWN_MAT.copy()), dmp
+    return Reference(m.t, m.s, m.p, m.pd, m.pdd, top, m.R_d), dmp
 
 
-def impedance_gains(controller: ControllerConf) -> ImpedanceGains:
-    """The gains of eq 11 from the config's ``controller`` section.
+#: The task's own columns of ``epochs.csv``.
+COLUMNS = ("max_contact_force_n", "peak_contact_force_10ms_n", "final_depth_mm")
 
-    Parameters
-    ----------
-    controller : ControllerConf
 
-    Returns
-    -------
-    ImpedanceGains
+def measure(ex) -> dict[str, np.ndarray]:
+    """The task's columns of an :class:`cmpx.execution.Execution`, per simulation (B,).
+
+    ``max_contact_force_n``: the tool's largest single-step contact force [N]
+    (a 1 ms impact spike when the tip hits the hole's floor);
+    ``peak_contact_force_10ms_n``: its largest 10 ms mean [N], what a
+    force-torque sensor's ~100 Hz reading would show; ``final_depth_mm``: how
+    far the tip ended below the hole's top [mm].
     """
-    return ImpedanceGains(kp_pos=controller.kp_pos, kp_rot=controller.kp_rot,
-                          damping_ratio=controller.damping_ratio, ki=controller.ki,
-                          kn=controller.kn)
+    return {"max_contact_force_n": ex.max_contact_force,
+            "peak_contact_force_10ms_n": ex.peak_contact_force,
+            "final_depth_mm": ex.final_depth * 1e3}
 
 
-def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
+def unreachable(robot: RobotConf, task: PegInHoleConf, model=None) -> list[tuple[int, str]]:
     """The selected holes the arm cannot work at, with the reason.
 
     A hole is bad when it is off the table, when the block collides with the
@@ -219,10 +267,12 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
 
     Parameters
     ----------
-    conf : CmpxConf
-        The config (``task.holes``, ``task.only`` select the holes).
+    robot : RobotConf
+        The config's ``robot`` section.
+    task : PegInHoleConf
+        Its ``task`` section (``holes``, ``only`` select the holes).
     model : mujoco.MjModel, optional
-        The compiled scene of ``conf``; default compiled here.
+        The compiled scene of both; default compiled here.
 
     Returns
     -------
@@ -236,7 +286,7 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
     """
     if model is None:
         try:
-            model = compile_scene(conf.robot, conf.task)
+            model = compile_scene(robot, task)
         except RuntimeError as exc:  # the start pose has no IK solution
             raise ConfigError("task.start", str(exc)) from None
     data = mujoco.MjData(model)
@@ -244,7 +294,7 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
     table = model.geom(TABLE_GEOM)
     lo = table.pos[:2] - table.size[:2]
     hi = table.pos[:2] + table.size[:2]
-    t = conf.task
+    t = task
     bad = []
     for k in t.only if t.only is not None else range(len(t.holes)):
         x, y = t.holes[k]
@@ -268,5 +318,21 @@ def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
     return bad
 
 
+def unreachable_holes(conf: CmpxConf, model=None) -> list[tuple[int, str]]:
+    """:func:`unreachable` of a whole config's ``robot`` and ``task``."""
+    return unreachable(conf.robot, conf.task, model)
+
+
+def add_hole_block(spec: mujoco.MjSpec, task: PegInHoleConf, at=None) -> None:
+    """The hole block on the table (:func:`cmpx.sim.hole.add_hole`), at hole ``at``
+    ((x, y) [m]; None: :func:`cmpx.sim.hole.layout_centre`)."""
+    add_hole(spec, task, layout_centre(task) if at is None else at)
+
+
 #: The task as the learner finds it (``task.name: peg_in_hole``).
-TASK = TaskModel(name="peg_in_hole", reference=hole_reference, gains=impedance_gains)
+TASK = TaskModel(
+    name="peg_in_hole", conf=PegInHoleConf, reference=hole_reference, orientation=peg_down,
+    scene=TaskScene(add=add_hole_block, table_z=table_z, placed_body=HOLE_BODY,
+                    place=hole_body_positions, depth_site=HOLE_TOP_SITE),
+    demonstration=demonstration, columns=COLUMNS, measure=measure, unreachable=unreachable,
+    gains=impedance_gains)

@@ -4,10 +4,12 @@ follow it at a given duration within its motors' torque limits?
 A shorter movement needs larger accelerations: along the same path at
 duration D the inertial and velocity-product torques grow as 1 / D^2, while
 the tool's weight (not gravity-compensated) stays. Before any run, each
-hole's demonstrated path (the minimum-jerk approach, insertion and hold that
-its DMP reproduces, :func:`cmpx.tasks.peg_in_hole.demonstration`) is followed
-by differential inverse kinematics (peg down, from the start pose) to a joint
-path q; scaled in time to each duration, its velocities and accelerations
+instance's demonstrated path (the task's
+:attr:`cmpx.task_model.TaskModel.demonstration`, which its DMP reproduces: for
+the peg-in-hole the minimum-jerk approach, insertion and hold,
+:func:`cmpx.tasks.peg_in_hole.demonstration`) is followed by differential
+inverse kinematics (at the task's orientation target, from the start pose) to
+a joint path q; scaled in time to each duration, its velocities and accelerations
 (finite differences) go into MuJoCo's inverse dynamics (``mj_inverse``, with
 contacts and the other constraints off: the free movement), which gives the
 joint torques the motors must produce, the arm's own weight compensated as
@@ -37,9 +39,9 @@ class TorqueDemand:
     tool_mass : float
         [kg] of the tool it was computed with.
     peak : ndarray, shape (H, n)
-        The largest |tau| [Nm] per hole (of those checked) and joint.
+        The largest |tau| [Nm] per instance (of those checked) and joint.
     holes : ndarray of int, shape (H,)
-        Indices into ``task.holes``.
+        Indices into ``task.positions`` (the peg-in-hole's ``task.holes``).
     limit : ndarray, shape (n,)
         The motors' torque limits [Nm].
     joints : list of str
@@ -67,12 +69,13 @@ class TorqueDemand:
 
 
 def joint_path(model: mujoco.MjModel, p: np.ndarray, pd: np.ndarray, h: float,
-               gain: float = 20.0, damping: float = 1e-4) -> np.ndarray:
-    """Differential IK of the peg tip along a Cartesian path, peg down.
+               gain: float = 20.0, damping: float = 1e-4,
+               R_d: np.ndarray | None = None) -> np.ndarray:
+    """Differential IK of the peg tip along a Cartesian path, at a fixed orientation.
 
     q_{k+1} = q_k + h J^+ [pd_k + gain (p_k - x(q_k)); gain r(q_k)], with
     J the tip's 6 x n Jacobian, J^+ its damped pseudo-inverse, r the rotation
-    vector from the tip's orientation to peg down; from the model's start
+    vector from the tip's orientation to ``R_d``; from the model's start
     keyframe (whose tip is at ``p[0]``).
 
     Parameters
@@ -87,6 +90,8 @@ def joint_path(model: mujoco.MjModel, p: np.ndarray, pd: np.ndarray, h: float,
         Of the drift correction [1/s].
     damping : float
         Of the pseudo-inverse.
+    R_d : ndarray, shape (3, 3), optional
+        The orientation held (the task's target); default peg down.
 
     Returns
     -------
@@ -102,7 +107,7 @@ def joint_path(model: mujoco.MjModel, p: np.ndarray, pd: np.ndarray, h: float,
     site = model.site(PEG_TIP_SITE).id
     nv = model.nv
     jacp, jacr = np.zeros((3, nv)), np.zeros((3, nv))
-    R_down = np.asarray(PEG_DOWN_MAT, dtype=float).reshape(3, 3)
+    R_down = np.asarray(PEG_DOWN_MAT if R_d is None else R_d, dtype=float).reshape(3, 3)
     q = np.empty((len(p), nv))
     for k in range(len(p)):
         q[k] = data.qpos
@@ -129,11 +134,12 @@ def torque_demands(conf: CmpxConf, durations: list[float],
     Parameters
     ----------
     conf : CmpxConf
-        The config (its robot, its task).
+        The config (its robot, its task, whose
+        :attr:`~cmpx.task_model.TaskModel.demonstration` is followed).
     durations : list of float
         The movement's total [s], each.
     holes : list of int, optional
-        Indices into ``task.holes``; default ``task.only`` (null: all).
+        Indices into ``task.positions``; default ``task.only`` (null: all).
 
     Returns
     -------
@@ -141,21 +147,23 @@ def torque_demands(conf: CmpxConf, durations: list[float],
         One per duration.
     """
     from cmpx.sim.scene import compile_scene
-    from cmpx.tasks.peg_in_hole import demonstration
+    from cmpx.task_model import find_task
 
     task = conf.task
+    model_of = find_task(task)
     chosen = np.array(holes if holes is not None else (
-        task.only if task.only is not None else range(len(task.holes))), dtype=int)
+        task.only if task.only is not None else range(len(task.positions))), dtype=int)
     mass = max(task.masses)
-    model = compile_scene(conf.robot, replace(task, tool_mass=mass))
+    model = compile_scene(conf.robot, replace(task, tool_mass=mass), task_model=model_of)
     dt = conf.robot.timestep
-    t, y = demonstration(task, np.asarray(task.holes, dtype=float)[chosen], dt)
+    t, y = model_of.demonstration(task, np.asarray(task.positions, dtype=float)[chosen], dt)
+    R_d = model_of.orientation(task)
     stride = max(1, len(t) // PATH_SAMPLES)
     h0 = dt * stride  # the sampling step at the nominal duration [s]
     paths = []
     for i in range(len(chosen)):
         p = y[i, ::stride]
-        paths.append(joint_path(model, p, np.gradient(p, h0, axis=0), h0))
+        paths.append(joint_path(model, p, np.gradient(p, h0, axis=0), h0, R_d=R_d))
     data = mujoco.MjData(model)
     # the free movement: contacts, joint limits and friction loss off (the
     # friction is added as a bound below)
@@ -184,19 +192,25 @@ def torque_demands(conf: CmpxConf, durations: list[float],
 def too_fast(conf: CmpxConf) -> str | None:
     """The first of ``task.durations`` the arm cannot follow, as one line, or None.
 
+    A task without a demonstration (:attr:`cmpx.task_model.TaskModel.demonstration`
+    None) is not checked.
+
     Returns
     -------
     str or None
-        The key, the duration, the hole, the joint, its torque and its limit.
+        The key, the duration, the instance, the joint, its torque and its limit.
     """
-    if conf.task.durations is None:
+    from cmpx.task_model import find_task
+
+    if conf.task.durations is None or find_task(conf.task).demonstration is None:
         return None
     durations = conf.task.durations
     for k, demand in enumerate(torque_demands(conf, durations)):
         d = durations[k]
         if not demand.feasible:
             hole, j, tau = demand.worst
-            return (f"task.durations[{k}]={d:g} s is too short for the torque limits: at hole "
+            noun = conf.task.instance_noun
+            return (f"task.durations[{k}]={d:g} s is too short for the torque limits: at {noun} "
                     f"{hole} with the {demand.tool_mass:g} kg tool, joint {demand.joints[j]} "
                     f"needs {tau:.1f} Nm (limit {demand.limit[j]:g} Nm)")
     return None
