@@ -1,0 +1,3 @@
+- seed=0
+- experiment=iiwa
+- database.path=results/iiwa/runs/learn/database.npz

@@ -1,0 +1,4 @@
+- seed=0
+- experiment=iiwa
+- database.path=results/iiwa/runs/learn/database.npz
+- database.generalizer=mean
