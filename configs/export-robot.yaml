@@ -4,7 +4,7 @@ defaults:
   - _self_
 
 export:
-  dir: ???         # required: writes <dir>/robot/<name>.xml (meshes in <name>_meshes/) and <dir>/robot/<name>.yaml
+  dir: null        # required: writes <dir>/robot/<name>.xml (meshes in <name>_meshes/) and <dir>/robot/<name>.yaml
   name: null       # null: <robot.name>_file, so that `cmpx learn --config-dir <dir> robot=<name>` runs it
 
 hydra:

@@ -182,3 +182,38 @@ def test_a_mesh_file_beside_an_mjcf_is_found_from_anywhere(tmp_path):
     model = arm_model(default_conf(["robot=mjcf", f"robot.file={path}",
                                     "robot.rated_payload=5"]).robot)
     assert model.nmesh == 1 and model.nu == 7
+
+
+def test_an_arm_from_a_file_exports_with_its_meshes(tmp_path):
+    from cmpx.config import default_conf
+    from cmpx.sim.fingerprint import arm_model, model_fingerprint
+
+    done = run_cmpx_here("export-robot", "experiment=iiwa", f"export.dir={tmp_path}",
+                         cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    meshes = sorted(p.name for p in (tmp_path / "robot" / "iiwa_file_meshes").iterdir())
+    assert meshes == [f"link_{k}.stl" for k in range(8)]
+    exported = default_conf(["robot=mjcf", f"robot.file={tmp_path / 'robot' / 'iiwa_file.xml'}",
+                             "robot.flange=arm_link_7"])
+    source = default_conf(["experiment=iiwa"])
+    assert exported.robot.rated_payload == 14.0  # from the file's numeric
+    assert model_fingerprint(arm_model(exported.robot)) == \
+        model_fingerprint(arm_model(source.robot))
+
+
+def test_export_needs_a_folder_and_a_name_it_can_use(tmp_path):
+    from cmpx.config import default_conf
+    from cmpx.errors import ConfigError
+    from cmpx.sim.model_file.export import export_name
+
+    conf = default_conf(["export.dir=out"], command="export-robot")
+    assert export_name(conf.export, conf.robot) == "lwr4_file"
+    conf.export.name = "my arm"
+    with pytest.raises(ConfigError, match=r"^export\.name: 'my arm' must be letters"):
+        export_name(conf.export, conf.robot)
+    conf.export.dir = None
+    with pytest.raises(ConfigError, match=r"^export\.dir: required"):
+        export_name(conf.export, conf.robot)
+    done = run_cmpx_here("export-robot", "robot=panda", cwd=tmp_path)
+    assert done.returncode == 2 and "export.dir" in done.stderr
+    assert done.stderr.count("\n") == 1 and not any(tmp_path.iterdir())

@@ -16,18 +16,14 @@ of the export (``.hydra/``, ``export-robot.log``) goes into ``<dir>`` too.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cmpx.errors import InputError
-from cmpx.sim.model_file.export import export_arm
+from cmpx.errors import ConfigError, InputError
+from cmpx.sim.model_file.export import export_arm, export_name
 
 if TYPE_CHECKING:
     from cmpx.config import CmpxConf, RobotConf
-
-#: What ``export.name`` may be: a Hydra option name and a file name.
-NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 
 
 def run(conf: CmpxConf, out_dir: Path) -> None:
@@ -43,11 +39,15 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     Raises
     ------
     InputError
-        ``export.name`` is not a name a config group option can have.
+        ``export.dir`` is null or ``export.name`` is not a name a config group
+        option can have (:func:`cmpx.sim.model_file.export.export_name`; checked
+        before the run directory is made when :func:`cmpx.checks.check_run`
+        calls it).
     """
-    name = conf.export.name or f"{conf.robot.name}_file"
-    if not NAME.fullmatch(name):
-        raise InputError(f"export.name: '{name}' must be letters, digits, _, . or -")
+    try:
+        name = export_name(conf.export, conf.robot)
+    except ConfigError as exc:
+        raise InputError(str(exc)) from None
     folder = Path(str(conf.export.dir)).absolute() / "robot"
     folder.mkdir(parents=True, exist_ok=True)
     files, arm = export_arm(conf.robot, folder / f"{name}.xml", name)

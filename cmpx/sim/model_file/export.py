@@ -5,15 +5,50 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cmpx.errors import ConfigError
 from cmpx.sim.model_file.arm import PAYLOAD_NUMERIC, POSTURE_KEY
 from cmpx.sim.model_file.write import check_round_trip, write_mjcf
 from cmpx.sim.robots import ArmHandles, add_arm, new_spec
 
 if TYPE_CHECKING:
     from cmpx.config import RobotConf
+    from cmpx.config.schema import ExportConf
+
+#: What ``export.name`` may be: a Hydra option's name and a file's.
+NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def export_name(export: ExportConf, robot: RobotConf) -> str:
+    """The exported robot's name, ``export.name`` or ``<robot.name>_file``, checked
+    with ``export.dir``.
+
+    Parameters
+    ----------
+    export : ExportConf
+        ``dir`` (required) and ``name``.
+    robot : RobotConf
+        The robot to export (its ``name``).
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ConfigError
+        ``export.dir`` is null, or the name is not letters, digits, ``_``, ``.``, ``-``.
+    """
+    if export.dir is None:
+        raise ConfigError("export.dir", "required: the folder that gets robot/<name>.xml and "
+                                        "robot/<name>.yaml (export.dir=<dir>)")
+    name = export.name or f"{robot.name}_file"
+    if not NAME.fullmatch(name):
+        raise ConfigError("export.name", f"'{name}' must be letters, digits, _, . or -")
+    return name
 
 
 def export_arm(robot: RobotConf, path: Path, name: str) -> tuple[list[Path], ArmHandles]:
