@@ -217,3 +217,39 @@ def test_export_needs_a_folder_and_a_name_it_can_use(tmp_path):
     done = run_cmpx_here("export-robot", "robot=panda", cwd=tmp_path)
     assert done.returncode == 2 and "export.dir" in done.stderr
     assert done.stderr.count("\n") == 1 and not any(tmp_path.iterdir())
+
+
+def test_a_site_as_the_flange_carries_the_tool_at_its_frame(exported):
+    from cmpx.config import default_conf
+    from cmpx.sim.scene import compile_scene
+
+    conf = default_conf(["robot=mjcf", f"robot.file={exported / 'robot' / 'panda_file.xml'}",
+                         "robot.flange=panda_flange"])
+    # the site, 0.107 m out along link 7's axis, is not turned as the Panda's tool mount
+    # is: the peg-down start pose is out of reach there, so no start keyframe
+    model = compile_scene(conf.robot, conf.task, start_keyframe=False)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    tool = model.body("tool")
+    assert model.body(int(model.body_parentid[tool.id])).name == "arm_panda_flange_tool"
+    np.testing.assert_allclose(data.xpos[tool.id], data.site("arm_panda_flange").xpos,
+                               atol=1e-12)
+    np.testing.assert_allclose(data.xmat[tool.id], data.site("arm_panda_flange").xmat,
+                               atol=1e-12)
+
+
+def test_the_file_keys_are_checked_against_the_file(tmp_path):
+    path = chain_mjcf(tmp_path / "arm.xml")
+    cases = {
+        "robot.joints=[joint1,joint2,joint3,joint4,joint5,nosuch]":
+            r"robot\.joints: 'nosuch' is not a joint .* \(those are: joint1, ",
+        "robot.joints=[joint2,joint1,joint3,joint4,joint5,joint6]":
+            r"robot\.joints: must be in chain order",
+        "robot.torque_limits=[1,2,3]": r"robot\.torque_limits: must be 7 positive values",
+        "robot.posture=[0.0]": r"robot\.posture: must be 7 angles",
+    }
+    for override, pattern in cases.items():
+        err = _bad(tmp_path, f"robot.file={path}", "robot.rated_payload=5", override)
+        assert re.search(pattern, err), (override, err)
+    err = _bad(tmp_path, f"robot.file={path}")  # a file that states no payload
+    assert "robot.rated_payload: " in err and "states no rated payload" in err
