@@ -77,6 +77,10 @@ class Instances:
     measure : callable, optional
         ``measure(execution) -> {column: (B,)}``, their values
         (:meth:`cmpx.task_model.TaskModel.measures`); None with no columns.
+    place : callable, optional
+        ``place(model, positions) -> {body id: (I, 3)}``, where a scene puts
+        the task's bodies for each instance
+        (:meth:`cmpx.task_model.TaskScene.placement`); None: nowhere.
     """
 
     seed: int
@@ -88,6 +92,7 @@ class Instances:
     position_names: tuple[str, ...] = ("x", "y")
     task_columns: tuple[str, ...] = ()
     measure: Callable | None = None
+    place: Callable | None = None
 
     @classmethod
     def of(cls, setup) -> Instances:
@@ -99,12 +104,18 @@ class Instances:
                    duration=tuple(float(d) for d in setup.duration),
                    e_c=tuple(float(e) for e in setup.e_c_of()),
                    position_names=tuple(setup.conf.task.position_names),
-                   task_columns=tuple(task.columns), measure=task.measures)
+                   task_columns=tuple(task.columns), measure=task.measures,
+                   place=task.scene.placement)
 
     @property
     def epoch_columns(self) -> tuple[str, ...]:
         """``epochs.csv``'s columns (:func:`epoch_columns`)."""
         return epoch_columns(self.position_names, self.task_columns)
+
+    def placement(self, model) -> dict[int, np.ndarray]:
+        """The ``body_pos`` rows (I, 3) [m] that put ``model``'s task bodies at each
+        instance, by body id (empty when the task places none)."""
+        return {} if self.place is None else self.place(model, self.holes)
 
     @property
     def summary_columns(self) -> tuple[str, ...]:
@@ -173,12 +184,15 @@ class Instances:
         return row
 
 
-def summary_columns(rows: Iterable[Mapping[str, Any]]) -> tuple[str, ...]:
-    """``summary.csv``'s columns for these rows: ``gp_std`` (protocol (b) with the
-    GP) is a last column only where some row has one."""
+def summary_columns(rows: Iterable[Mapping[str, Any]],
+                    base: Sequence[str] = SUMMARY_COLUMNS) -> tuple[str, ...]:
+    """``summary.csv``'s columns for these rows: ``base`` (a task's,
+    :attr:`Instances.summary_columns`; default the peg-in-hole's), then
+    ``gp_std`` (protocol (b) with the GP) as a last column only where some row
+    has one."""
     rows = list(rows)
-    return SUMMARY_COLUMNS + tuple(c for c in EXTRA_SUMMARY_COLUMNS
-                                   if any(row.get(c, "") != "" for row in rows))
+    return tuple(base) + tuple(c for c in EXTRA_SUMMARY_COLUMNS
+                               if any(row.get(c, "") != "" for row in rows))
 
 
 def csv_text(rows: Iterable[Mapping[str, Any]], columns: Sequence[str]) -> str:
