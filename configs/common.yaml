@@ -21,6 +21,15 @@ noise:                 # drawn per seed (seed=...): sensor noise and joint frict
   position_std: 5.0e-5 # m, on the measured tip position
   velocity_std: 2.0e-3 # m/s, on the measured tip velocity
   friction_spread: 0.1 # relative std of each joint's friction loss, one draw per seed
+robot:                 # the model-file route's keys (robot=mjcf, configs/robot/mjcf.yaml); null for an arm built by its module
+  file: null           # an MJCF .xml or URDF .urdf
+  flange: null         # the body or site the tool attaches to (null: from the file)
+  joints: null         # the arm's joints (null: the hinge chain from the base to the flange)
+  torque_limits: null  # Nm per joint (null: the file's ctrlrange x gear, forcerange or effort)
+  posture: null        # rad per joint, the start posture (null: the keyframe `home`, else mid-range)
+export:                # `cmpx export-robot` (cmpx/commands/export_robot.py)
+  dir: null            # required there: writes <dir>/robot/<name>.xml (meshes in <name>_meshes/) and <dir>/robot/<name>.yaml
+  name: null           # null: <robot.name>_file, so that `cmpx learn --config-dir <dir> robot=<name>` runs it
 log:
   rate_hz: 100.0       # per-step MCAP logging rate (1000: every step)
   mcap: true           # write run.mcap

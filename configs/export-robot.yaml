@@ -3,9 +3,7 @@ defaults:
   - common
   - _self_
 
-export:
-  dir: null        # required: writes <dir>/robot/<name>.xml (meshes in <name>_meshes/) and <dir>/robot/<name>.yaml
-  name: null       # null: <robot.name>_file, so that `cmpx learn --config-dir <dir> robot=<name>` runs it
+# export.dir and export.name: configs/common.yaml.
 
 hydra:
   run:

@@ -67,12 +67,19 @@ def test_the_bounds_themselves_pass(overrides):
     default_conf(overrides)
 
 
+#: Experiments that choose an arm of their own (its holes, e_c, model file):
+#: validated with that arm only.
+OWN_ARM = {"iiwa": None}
+
+
 @pytest.mark.parametrize("learner", ["default", "robust"])
-@pytest.mark.parametrize("experiment", [None, *EXPERIMENTS])
-@pytest.mark.parametrize("robot", ["lwr4", "panda"])
+@pytest.mark.parametrize(("experiment", "robot"),
+                         [(e, r) for e in (None, *EXPERIMENTS)
+                          for r in ([OWN_ARM[e]] if e in OWN_ARM else ["lwr4", "panda"])])
 def test_the_shipped_configs_validate(experiment, learner, robot):
     chosen = [] if experiment is None else [f"experiment={experiment}"]
-    conf = default_conf([*chosen, f"learner={learner}", f"robot={robot}"])
+    arm = [] if robot is None else [f"robot={robot}"]
+    conf = default_conf([*chosen, f"learner={learner}", *arm])
     assert max(conf.task.masses) <= conf.robot.rated_payload
 
 

@@ -112,12 +112,12 @@ def test_the_names_are_read_without_the_heavy_libraries():
 
 
 def test_the_config_groups_list_their_files(tmp_path):
-    assert ROBOTS.names() == ["lwr4", "panda"]
+    assert ROBOTS.names() == ["lwr4", "mjcf", "panda"]
     assert LEARNING_LAWS.names() == ["default", "robust"]
     assert "peg_in_hole" in TASKS.names()
     (tmp_path / "robot").mkdir()
     (tmp_path / "robot" / "my_arm.yaml").write_text("name: my_arm\n")
-    assert ROBOTS.names(tmp_path) == ["lwr4", "my_arm", "panda"]
+    assert ROBOTS.names(tmp_path) == ["lwr4", "mjcf", "my_arm", "panda"]
 
 
 def test_a_registered_name_and_a_module_attribute_load_the_same_class():

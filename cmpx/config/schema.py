@@ -17,7 +17,7 @@ import dataclasses
 import importlib
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from omegaconf import MISSING, OmegaConf
@@ -66,11 +66,11 @@ class RobotConf:
     armature: float | None = MISSING
     gravcomp: bool = MISSING
     timestep: float = MISSING
-    file: str | None = None
-    flange: str | None = None
-    joints: list[str] | None = None
-    torque_limits: list[float] | None = None
-    posture: list[float] | None = None
+    file: str | None = MISSING
+    flange: str | None = MISSING
+    joints: list[str] | None = MISSING
+    torque_limits: list[float] | None = MISSING
+    posture: list[float] | None = MISSING
 
     #: The keys only an arm from a model file reads.
     FILE_KEYS = ("file", "flange", "joints", "torque_limits", "posture")
@@ -493,11 +493,10 @@ class NoiseConf:
 class ExportConf:
     """``cmpx export-robot`` (``configs/export-robot.yaml``): where the arm's
     model file and its ``robot=mjcf`` config go. Only that command reads it;
-    its keys default to null so that the other commands' configs need not
-    name them."""
+    its values (null) are in ``configs/common.yaml``."""
 
-    dir: str | None = None  # <dir>/robot/<name>.xml and <name>.yaml
-    name: str | None = None  # null: <robot.name>_file
+    dir: str | None = MISSING  # <dir>/robot/<name>.xml and <name>.yaml
+    name: str | None = MISSING  # null: <robot.name>_file
 
 
 @dataclass
@@ -521,7 +520,7 @@ class CmpxConf:
     bench: BenchConf = MISSING
     render: RenderConf = MISSING
     rl: RlConf = MISSING
-    export: ExportConf = field(default_factory=ExportConf)
+    export: ExportConf = MISSING
 
     def __post_init__(self) -> None:
         # The task section arrives untyped (each task has its own keys); its
