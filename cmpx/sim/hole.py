@@ -1,5 +1,11 @@
 """The hole block: its walls and their chamfers, and where a model or a batch places it.
 
+The peg-in-hole task's bodies (:data:`cmpx.tasks.peg_in_hole.TASK`'s
+:class:`~cmpx.task_model.TaskScene`: :func:`add_hole`, :func:`table_z`,
+:func:`hole_body_positions` and the :data:`HOLE_TOP_SITE` the loop measures the
+depth below); the functions read the peg-in-hole's own keys of the ``task``
+section.
+
 The block is ONE static body (:data:`HOLE_BODY`, a child of the world without
 joints) whose ``body_pos`` places it, so one compiled model serves every hole
 position: a single model moves it with :func:`set_hole`, a

@@ -1,6 +1,8 @@
 # Peg-in-hole at the paper's 13 hole positions: a diamond on a 5 cm grid, the
 # points (i, j) with |i| + |j| <= 2, centred at (0.55, 0) m in the robot base
 # frame, all with their tops on the plane z = hole_top_z.
+# name chooses the task: cmpx/tasks/peg_in_hole.py, whose PegInHoleConf is the
+# schema of these keys (a task of one's own: module:attribute, docs/extending.md).
 name: peg_in_hole
 holes:                 # [x, y] in m; index: position in the diamond
   - [0.45, 0.00]       #  0  near tip
