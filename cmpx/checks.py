@@ -39,6 +39,10 @@ def check_run(command: str, conf) -> None:
         would read that cannot be read, was learned on another robot, or whose
         queries do not cover the task's (:func:`cmpx.seeding.load_database`).
     """
+    if command == "export-robot":  # before its run directory, ${export.dir}, is resolved
+        from cmpx.sim.model_file.export import export_name
+
+        export_name(conf.export, conf.robot)
     if command == "collide":
         n = len(conf.task.holes)
         if not 0 <= conf.collide.hole < n:
