@@ -256,3 +256,25 @@ def test_a_sweep_after_m_runs_every_job(tmp_path):
                  "hydra.sweep.dir=sweep", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert sorted(p.name for p in (tmp_path / "sweep").iterdir() if p.is_dir()) == ["0", "1"]
+
+
+def test_a_run_recorded_before_a_key_was_added_resumes(short_run, tmp_path):
+    """A key the run's .hydra/config.yaml lacks (added to cmpx since) counts as null:
+    the run resumes; a key it lacks that this config sets is a difference."""
+    import shutil
+
+    from omegaconf import OmegaConf
+
+    run = tmp_path / "old"
+    shutil.copytree(short_run, run)
+    recorded = OmegaConf.load(run / ".hydra" / "config.yaml")
+    del recorded.robot["file"]  # null in this config
+    del recorded.learner["alpha_r"]  # 0.0 in this config: not null
+    OmegaConf.save(recorded, run / ".hydra" / "config.yaml")
+    with pytest.raises(BadInput, match=r"^resume: learner\.alpha_r=0\.0 but the run in .* has "
+                                       r"learner\.alpha_r=<absent>;"):
+        preflight("learn", [*SHORT, f"hydra.run.dir={run}", "resume=true"])
+    del recorded.learner  # put alpha_r back: the file key alone is absent
+    recorded.learner = OmegaConf.load(short_run / ".hydra" / "config.yaml").learner
+    OmegaConf.save(recorded, run / ".hydra" / "config.yaml")
+    assert preflight("learn", [*SHORT, f"hydra.run.dir={run}", "resume=true"]) is not None

@@ -72,7 +72,8 @@ def config_differences(cfg, directory: Path) -> list[str] | str:
     -------
     list of str or str
         The differing dotted keys, in the config's order (empty: the same run),
-        excluding :data:`RESUME_MAY_DIFFER`; or a one-line reason when the run's
+        excluding :data:`RESUME_MAY_DIFFER`; a key the run's config lacks (added
+        to cmpx since) counts as null. Or a one-line reason when the run's
         config cannot be read.
     """
     from omegaconf import OmegaConf
@@ -92,8 +93,13 @@ def config_differences(cfg, directory: Path) -> list[str] | str:
     def free(key: str) -> bool:
         return any(key == k or key.startswith(k + ".") for k in RESUME_MAY_DIFFER)
 
+    def differs(key: str) -> bool:
+        if key not in b:  # a key added since the run was made: null keeps the old behaviour
+            return a[key] is not None
+        return key not in a or a[key] != b[key]
+
     keys = list(a) + [k for k in b if k not in a]
-    return [k for k in keys if not free(k) and (k not in a or k not in b or a[k] != b[k])]
+    return [k for k in keys if not free(k) and differs(k)]
 
 
 def _bool(text: str) -> bool:
