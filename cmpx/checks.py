@@ -29,6 +29,7 @@ def check_run(command: str, conf) -> None:
     Raises
     ------
     InputError
+        ``cmpx collide`` of a task other than the peg-in-hole, or
         ``collide.hole`` out of range; ``engine=native`` where the native loop
         cannot be built; a selected instance of the task the arm cannot work
         at (the task's own check, :attr:`cmpx.task_model.TaskModel.unreachable`:
@@ -44,6 +45,11 @@ def check_run(command: str, conf) -> None:
 
         export_name(conf.export, conf.robot)
     if command == "collide":
+        from cmpx.tasks.peg_in_hole import PegInHoleConf
+
+        if not isinstance(conf.task, PegInHoleConf):  # its obstacle stands on a hole's approach
+            raise InputError(f"task.name: cmpx collide runs the peg-in-hole "
+                             f"(task=peg_in_hole), got {conf.task.name}")
         n = len(conf.task.holes)
         if not 0 <= conf.collide.hole < n:
             raise InputError(f"collide.hole: index {conf.collide.hole} out of range for {n} "

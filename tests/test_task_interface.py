@@ -221,3 +221,13 @@ def test_the_recipe_of_extending_md_runs(point, tmp_path, monkeypatch):
     summary = pd.read_csv(out / "summary.csv")
     np.testing.assert_array_equal(summary.sort_values("hole")[["x", "y", "z"]].to_numpy(),
                                   np.asarray(point.conf.task.points))
+
+
+def test_its_checks_before_a_run_are_its_own(point):
+    from cmpx.checks import check_run
+    from cmpx.errors import InputError
+
+    check_run("learn", point.conf)  # no reach check of its own, and no durations to check
+    with pytest.raises(InputError, match=r"^task\.name: cmpx collide runs the peg-in-hole "
+                                         r"\(task=peg_in_hole\), got my_tasks:TASK$"):
+        check_run("collide", point.conf)
