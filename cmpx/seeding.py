@@ -186,8 +186,7 @@ def check_robot(conf: CmpxConf, db: Database, robot: dict, say=None) -> None:
     path = conf.database.path
     had = db.robot
     if had is None:
-        say(f"database.path={path}: written before databases recorded their robot; "
-             "the robot could not be checked")
+        _check_declared_robot(conf, robot, say)
         return
     same_recipe = had.get("fingerprint_version") == robot["fingerprint_version"]
     same_model = not same_recipe or had["fingerprint"] == robot["fingerprint"]
@@ -206,6 +205,24 @@ def check_robot(conf: CmpxConf, db: Database, robot: dict, say=None) -> None:
         f"({had['n_joints']} joints, model {had['fingerprint'][:12]}), this run's robot is "
         f"{robot['name']!r} ({robot['n_joints']} joints, model {robot['fingerprint'][:12]}); "
         f"{why}")
+
+
+def _check_declared_robot(conf: CmpxConf, robot: dict, say) -> None:
+    """A database without a robot record: checked by the name its seeding option
+    declares (``database.learned_on``), else not at all (one line either way)."""
+    path, declared = conf.database.path, conf.database.learned_on
+    if declared is None:
+        say(f"database.path={path}: written before databases recorded their robot; "
+            "the robot could not be checked")
+        return
+    if declared != robot["name"]:
+        raise InputError(
+            f"robot: database.path={path} was learned on robot {declared!r} "
+            f"(database.learned_on; the file predates the robot record), this run's robot "
+            f"is {robot['name']!r}; run with that robot (its experiment= file), or learn a "
+            f"database with robot={robot['name']}")
+    say(f"database.path={path}: written before databases recorded their robot; checked by "
+        f"name only (database.learned_on={declared})")
 
 
 def check_settings(conf: CmpxConf, db: Database, say=None) -> None:

@@ -169,3 +169,17 @@ def test_expand_from_the_payload_seed_at_its_masses(cmpx):
     grown = Database.load(str(cmpx.cwd / "out" / "database.npz"), n_kernels=25)
     assert len(grown) == 39 + 3 and grown.metadata["seeded_from"]["entries"] == 39
 
+
+
+def test_a_committed_seed_of_another_robot_is_bad_input_though_it_predates_the_record(
+        capsys, tmp_path, monkeypatch):
+    """The committed databases have no robot record; their seeding options declare
+    the robot they were learned on (database.learned_on), which is checked."""
+    from cmpx.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["loo", "database=panda_fig5", "hydra.run.dir=run"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("cmpx loo: robot: database.path=")
+    assert "learned on robot 'panda'" in err and "this run's robot is 'lwr4'" in err
+    assert list(tmp_path.iterdir()) == []

@@ -243,6 +243,9 @@ class DatabaseConf:
     """The database H of eq 22 and its generalizer F of eq 23 (``configs/database/``)."""
 
     path: str | None = MISSING
+    # The robot a database without a robot record (written before databases had
+    # one) was learned on, as the seeding option that names it knows.
+    learned_on: str | None = MISSING
     generalizer: str = MISSING
     lwr_bandwidth: float = MISSING
     gpr_restarts: int = MISSING

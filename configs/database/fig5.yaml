@@ -5,4 +5,5 @@ defaults:
   - empty
   - _self_
 path: ${cmpx_root:results/fig5/runs/learn/database.npz}
+learned_on: lwr4       # its runs' robot (the file predates the robot record)
 generalizer: gpr

@@ -5,4 +5,5 @@ defaults:
   - empty
   - _self_
 path: ${cmpx_root:results/panda/fig5/runs/learn/database.npz}
+learned_on: panda       # its runs' robot (the file predates the robot record)
 generalizer: gpr

@@ -6,4 +6,5 @@ defaults:
   - empty
   - _self_
 path: ${cmpx_root:results/generalization/runs/learn/database.npz}
+learned_on: lwr4       # its runs' robot (the file predates the robot record)
 generalizer: gpr
