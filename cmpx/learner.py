@@ -287,7 +287,10 @@ class Setup:
         """The simulations of these instances (indices into :attr:`holes`), in one batch."""
         masses = self.tool_mass[holes]
         same = np.all(masses == self.compiled_mass)
+        scene = self.task_model.scene
         return SceneBatch(self.model, self.holes[holes], nthread=self.nthread,
+                          placement=scene.placement(self.model, self.holes[holes]),
+                          depth_site=scene.depth_site_id(self.model),
                           frictionloss=np.broadcast_to(self.friction, (len(holes), self.model.nv)),
                           tool_mass=None if same else masses,
                           tool_inertia=None if same else np.array(

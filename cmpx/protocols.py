@@ -68,7 +68,7 @@ def selected_holes(setup: Setup) -> list[int]:
         indices into ``task.holes``.
     """
     only = setup.conf.task.only
-    n = len(setup.conf.task.holes)
+    n = len(setup.conf.task.positions)
     holes = list(range(n)) if only is None else list(only)
     return [m * n + h for m in range(len(setup.holes) // n) for h in holes]
 
@@ -88,12 +88,12 @@ def expansion_order(setup: Setup) -> list[int]:
         index. With ``uncertainty`` this is the spanning order, from
         which :func:`expand` picks the most uncertain instance each time.
     """
-    n = len(setup.conf.task.holes)
+    n = len(setup.conf.task.positions)
     only = setup.conf.task.only
     chosen = list(range(n)) if only is None else list(only)
     order = setup.conf.task.order
     if order is None or isinstance(order, str) and order in ("spanning", "uncertainty"):
-        holes = [chosen[i] for i in spanning_order(np.asarray(setup.conf.task.holes)[chosen]
+        holes = [chosen[i] for i in spanning_order(np.asarray(setup.conf.task.positions)[chosen]
                                                    .tolist())]
     elif isinstance(order, str):  # "random": a permutation drawn from the run's seed
         rng = np.random.default_rng([setup.conf.seed, _ORDER_STREAM])
@@ -145,14 +145,14 @@ def new_database(setup: Setup) -> Database:
     and the arm it learns on in its ``robot`` record
     (:func:`cmpx.sim.fingerprint.robot_identity`, which a later run's
     ``database.path=`` is checked against)."""
-    from cmpx.layout import QUERY_UNITS
+    from cmpx.layout import query_units
     from cmpx.sim.fingerprint import robot_identity
 
     c = setup.conf
     return Database(
         n_kernels=c.learner.n_kernels, n_dofs=setup.model.nu, query_dim=len(setup.query_names),
         query_names=setup.query_names,
-        query_units=[QUERY_UNITS[name] for name in setup.query_names],
+        query_units=query_units(setup.query_names),
         metadata={"task": c.task.name, "kernel_width": c.learner.kernel_width,
                   "alpha_s": c.task.dmp.alpha_s, "controller": c.controller.name,
                   "e_c": c.learner.e_c, "seed": c.seed},

@@ -199,11 +199,6 @@ def test_its_instances_queries_and_references_are_its_own(point):
     assert instances.summary_columns[3:6] == ("x", "y", "z")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 25: runs once code outside the task interface's files reads it too: "
-    "SceneBatch placing the task's bodies (cmpx/sim/batch.py), validate's nominal "
-    "phases (cmpx/config/validate.py), the protocols' task.positions, the recorder's "
-    "and the printed table's columns (the patches are in the issue's report)"))
 def test_the_recipe_of_extending_md_runs(point, tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(point.root / "plugins"))
     out = tmp_path / "run"

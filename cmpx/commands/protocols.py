@@ -74,15 +74,16 @@ def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf,
     lines = [f"protocol {protocol} (seed {conf.seed}, e_c {conf.learner.e_c:g}): "
              f"{epochs.mean():.2f} +- {sem:.2f} epochs over {n} holes, "
              f"{sum(r.converged for r in results)}/{n} converged",
-             "  hole       x       y" + ("  mass kg" if several else "")
+             "  hole" + "".join(f"{name:>8}" for name in conf.task.position_names)
+             + ("  mass kg" if several else "")
              + ("  dur s" if timed else "")
              + "  epochs  converged  initial   e_p first -> last"]
     for r in results:
         h = r.hole if setup is None else int(setup.hole_of[r.hole])
-        x, y = conf.task.holes[h]
+        where = "".join(f"  {v:6.3f}" for v in conf.task.positions[h])
         mass = f"  {setup.tool_mass[r.hole]:7.2f}" if several else ""
         mass += f"  {setup.duration[r.hole]:5.2f}" if timed else ""
-        lines.append(f"  {h:4d}  {x:6.3f}  {y:6.3f}{mass}  "
+        lines.append(f"  {h:4d}{where}{mass}  "
                      f"{r.epochs:6d}  {'yes' if r.converged else 'NO':>9}  {r.initial:<7}  "
                      f"{r.e_p[0]:8.2f} -> {r.e_p[-1]:.2f}")
     return "\n".join(lines)

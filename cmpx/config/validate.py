@@ -131,9 +131,9 @@ def _check_steps(task: TaskConf, timestep: float) -> None:
         keys = [f"task.durations[{k}]" for k in range(len(task.durations))]
         what = ["" for _ in keys]
     else:  # the nominal duration: name its longest phase, the one to shorten
-        phases = {name: getattr(task, name) for name in ("t_approach", "t_insert", "t_hold")}
+        phases = task.phases
         keys = [f"task.{max(phases, key=phases.get)}"]
-        what = [" (the nominal t_approach + t_insert + t_hold)"]
+        what = [f" (the nominal {' + '.join(phases)})"]
     longest = (MAX_EXECUTION_STEPS - 1) * timestep
     for key, duration, note in zip(keys, task.duration_list, what, strict=True):
         steps = int(round(duration / timestep)) + 1  # cmpx.learner.steps_of

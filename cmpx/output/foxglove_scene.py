@@ -207,7 +207,8 @@ def scene_update(model: mujoco.MjModel, holes: Sequence[int], stamp_ns: int) -> 
     return bytes(msg.encode())
 
 
-def body_poses(model: mujoco.MjModel, hole_xy, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def body_poses(model: mujoco.MjModel, hole_xy, q: np.ndarray,
+               placement=None) -> tuple[np.ndarray, np.ndarray]:
     """World poses of every body along a logged joint trajectory (``mj_kinematics``).
 
     Parameters
@@ -218,6 +219,9 @@ def body_poses(model: mujoco.MjModel, hole_xy, q: np.ndarray) -> tuple[np.ndarra
         The simulation's hole (x, y) [m].
     q : numpy.ndarray, shape (K, 7)
         The arm's joint positions at the logged steps [rad].
+    placement : dict of int to (3,) array_like, optional
+        The simulation's task bodies: body id -> its ``body_pos`` [m]; default
+        the hole block at ``hole_xy``.
 
     Returns
     -------
@@ -227,7 +231,10 @@ def body_poses(model: mujoco.MjModel, hole_xy, q: np.ndarray) -> tuple[np.ndarra
         (w, x, y, z).
     """
     m = copy.copy(model)
-    m.body_pos[hole_body_id(m)] = hole_body_pos(m, hole_xy)
+    if placement is None:
+        placement = {hole_body_id(m): hole_body_pos(m, hole_xy)}
+    for body, row in placement.items():
+        m.body_pos[body] = row
     data = mujoco.MjData(m)
     qadr, _ = arm_indices(m)
     K = len(q)

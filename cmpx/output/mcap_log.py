@@ -174,9 +174,14 @@ class McapLog:
     holes : numpy.ndarray, shape (H, 2), optional
         Every hole's (x, y) [m] (``task.holes``), where ``scene`` places each
         simulation's hole block; required with ``scene``.
+    placement : dict of int to numpy.ndarray (H, 3), optional
+        The task's bodies at every instance: body id -> ``body_pos`` rows [m]
+        (:meth:`cmpx.output.rows.Instances.placement`); default the hole block
+        at ``holes``.
     """
 
-    def __init__(self, path: Path, chunk_size: int = 1 << 20, scene=None, holes=None):
+    def __init__(self, path: Path, chunk_size: int = 1 << 20, scene=None, holes=None,
+                 placement=None):
         import foxglove
         from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -213,6 +218,7 @@ class McapLog:
                 json.dumps(_SUMMARY_SCHEMA).encode())
         self._scene = scene
         self._holes = None if holes is None else np.asarray(holes, dtype=float)
+        self._placement = placement
         self._encoders: dict[tuple[int, ...], Any] = {}
         if scene is not None:
             if self._holes is None:
@@ -319,7 +325,9 @@ class McapLog:
         pos = np.empty((K, B, model.nbody - 1, 3))
         quat = np.empty((K, B, model.nbody - 1, 4))
         for b, h in enumerate(key):
-            p, r = fs.body_poses(model, self._holes[h], q[b])
+            placed = None if self._placement is None else {
+                body: rows[h] for body, rows in self._placement.items()}
+            p, r = fs.body_poses(model, self._holes[h], q[b], placed)
             pos[:, b], quat[:, b] = p[:, 1:], r[:, 1:]  # the world body is the root frame
         messages = encoder.encode(stamps, pos.reshape(K, -1, 3), quat.reshape(K, -1, 4))
         send = self._channels[fs.TF_TOPIC].log

@@ -25,7 +25,7 @@ from cmpx.output.mcap_log import McapLog
 from cmpx.output.previous import Previous
 from cmpx.output.rows import Instances, frame, summary_columns
 from cmpx.output.signals import deferred_interrupts
-from cmpx.output.tables import EPOCH_COLUMNS, AppendCsv, write_csv_atomic
+from cmpx.output.tables import AppendCsv, write_csv_atomic
 
 if TYPE_CHECKING:
     from cmpx.learner import EpochReport, HoleResult
@@ -144,11 +144,12 @@ class TableRecorder:
 
     def epochs_frame(self):
         """``epochs.csv`` as pandas reads it (:func:`cmpx.output.rows.frame`)."""
-        return frame(self.epochs, EPOCH_COLUMNS)
+        return frame(self.epochs, self.instances.epoch_columns)
 
     def summary_frame(self):
         """``summary.csv`` as pandas reads it."""
-        return frame(self.summary, summary_columns(self.summary))
+        return frame(self.summary, summary_columns(self.summary,
+                                                   self.instances.summary_columns))
 
     def close(self) -> None:
         self.progress.clear()
@@ -192,13 +193,14 @@ class RunRecorder(TableRecorder):
             if epochs.exists():
                 os.replace(epochs, self.out_dir / f"epochs.before-resume-{n}.csv")
                 fsync_dir(self.out_dir)
-            write_csv_atomic(epochs, previous.kept_epoch_rows(), EPOCH_COLUMNS)
+            write_csv_atomic(epochs, previous.kept_epoch_rows(), instances.epoch_columns)
             self.summary = list(previous.summary)
             mcap_name = f"run.resume-{n}.mcap"
-        self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", EPOCH_COLUMNS)
+        self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", instances.epoch_columns)
         self.mcap = None
         if conf.log.mcap:
-            self.mcap = McapLog(self.out_dir / mcap_name, scene=scene, holes=instances.holes)
+            self.mcap = McapLog(self.out_dir / mcap_name, scene=scene, holes=instances.holes,
+                                placement=None if scene is None else instances.placement(scene))
         self.started = time.perf_counter()
 
     @classmethod
@@ -226,7 +228,7 @@ class RunRecorder(TableRecorder):
     def hole_done(self, protocol: str, r: HoleResult, order: int | None = None,
                   gp_std: float | None = None) -> dict[str, Any]:
         row = super().hole_done(protocol, r, order, gp_std)
-        columns = summary_columns(self.summary)
+        columns = summary_columns(self.summary, self.instances.summary_columns)
         write_csv_atomic(self.out_dir / "summary.csv",
                          [{c: row.get(c, "") for c in columns} for row in self.summary],
                          columns)

@@ -87,8 +87,9 @@ class SceneBatch:
     model : mujoco.MjModel
         The compiled scene (:func:`cmpx.sim.scene.compile_scene`): an n-dof
         arm with one motor per dof.
-    holes : array_like, shape (B, 2)
-        Hole positions (x, y) [m], one per simulation.
+    holes : array_like, shape (B, D)
+        The task instance of each simulation: its position [m] (a hole's
+        (x, y)).
     nthread : int
         MuJoCo worker threads (0: all CPUs). Results do not depend on it.
     frictionloss : ndarray, shape (B, n) or broadcastable, optional
@@ -102,6 +103,14 @@ class SceneBatch:
         With ``tool_mass``: the tool's principal inertia [kg m^2] per
         simulation (as ``model.body_inertia``); default the model's scaled
         by the mass ratio (the same solid).
+    placement : mapping of int to ndarray (B, 3), optional
+        The task's bodies each simulation moves to its instance: body id ->
+        ``body_pos`` rows [m] (:meth:`cmpx.task_model.TaskScene.placement`);
+        default the peg-in-hole's hole block at ``holes``.
+    depth_site : int, optional
+        The site the tip's depth is measured below
+        (:meth:`cmpx.task_model.TaskScene.depth_site_id`; -1: none, the depth
+        stays 0); default the hole's top.
 
     Attributes
     ----------
@@ -133,7 +142,8 @@ class SceneBatch:
 
     def __init__(self, model: mujoco.MjModel, holes, nthread: int = 0,
                  frictionloss: np.ndarray | None = None, tool_mass: np.ndarray | None = None,
-                 tool_inertia: np.ndarray | None = None):
+                 tool_inertia: np.ndarray | None = None, *, placement=None,
+                 depth_site: int | None = None):
         if model.nv != model.nu:
             raise ValueError(f"expected an arm with one motor per dof, got nv={model.nv}, "
                              f"nu={model.nu}")
@@ -141,8 +151,10 @@ class SceneBatch:
         self.holes = np.atleast_2d(np.asarray(holes, dtype=float))
         self.nsim = len(self.holes)
         self.batch = mujoco.batch.Batch(model, self.nsim, nthread=nthread, persistent=True)
-        self.batch.expand("body_pos")[:, hole_body_id(model)] = hole_body_positions(
-            model, self.holes)
+        if placement is None:
+            placement = {hole_body_id(model): hole_body_positions(model, self.holes)}
+        for body, rows in placement.items():
+            self.batch.expand("body_pos")[:, body] = rows
         if frictionloss is not None:
             self.batch.expand("dof_frictionloss")[:] = np.broadcast_to(
                 frictionloss, (self.nsim, model.nv))
@@ -152,7 +164,7 @@ class SceneBatch:
         self.tau_limit = np.asarray(model.actuator_ctrlrange[:, 1], dtype=float).copy()
 
         self._tip = model.site(PEG_TIP_SITE).id
-        self._hole_top = model.site(HOLE_TOP_SITE).id
+        self._hole_top = model.site(HOLE_TOP_SITE).id if depth_site is None else int(depth_site)
         self._root = model.body_rootid[model.body(TOOL_BODY).id]
         self._sensor = model.sensor_adr[model.sensor(CONTACT_SENSOR).id]
         self._key = model.key(START_KEY).id
@@ -182,7 +194,8 @@ class SceneBatch:
         B = self.nsim
         self._tip_pos = self._site_xpos[:, self._tip]
         self._com = self._subtree_com[:, self._root]
-        self._hole_top_z, self._tip_z = self._site_xpos[:, self._hole_top, 2], self._tip_pos[:, 2]
+        self._tip_z = self._tip_pos[:, 2]
+        self._hole_top_z = self._site_xpos[:, self._hole_top, 2] if self._hole_top >= 0 else None
         self._X_flat = self._X.reshape(B, 36)
         self._M_flat = self._M_dense.reshape(B, nv * nv)
         self._q_dot_row = self.qvel[:, None, :]
@@ -267,7 +280,8 @@ class SceneBatch:
             M[:, self._m_rows, self._m_cols] = self._M
             M[:, self._m_cols, self._m_rows] = self._M
         np.matmul(self._q_dot_row, self._Jt, out=self._v)
-        np.subtract(self._hole_top_z, self._tip_z, out=self._depth)
+        if self._hole_top_z is not None:  # else no depth site: the depth stays 0
+            np.subtract(self._hole_top_z, self._tip_z, out=self._depth)
         views = self._views
         if not copy:
             return views

@@ -300,7 +300,7 @@ class PlantIdentification:
 
 def _hole(conf: CmpxConf) -> np.ndarray:
     """The hole the identification's scene holds (the first selected one)."""
-    return np.asarray(conf.task.holes[(conf.task.only or [0])[0]], dtype=float)
+    return np.asarray(conf.task.positions[(conf.task.only or [0])[0]], dtype=float)
 
 
 def plant_fingerprint(conf: CmpxConf, model=None) -> str:
