@@ -1,0 +1,106 @@
+"""task=reach (cmpx/tasks/reach.py): free-space moves to goals in 3D through the
+task interface -- the default grid is reachable, each goal's reference is the
+minimum-jerk path, the queries and tables carry z, nothing is touched in an
+execution, and malformed or unreachable goals are bad input naming task.goals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cmpx.config import default_conf
+from cmpx.learner import Setup
+from cmpx.output.rows import Instances
+from cmpx.sim.scene import TABLE_GEOM, compile_scene
+from cmpx.task_model import find_task
+from cmpx.tasks.motion import minimum_jerk
+from cmpx.tasks.reach import TASK, ReachConf
+
+DOWN = np.diag([-1.0, 1.0, -1.0])
+# A short movement at three goals: the tests stay fast.
+SHORT = ["task=reach", "task.t_move=0.6", "task.t_hold=0.2"]
+GOALS = [[0.45, -0.15, 0.22], [0.55, 0.05, 0.42], [0.65, 0.15, 0.32]]
+HAND = "task.goals=[" + ",".join(f"[{x},{y},{z}]" for x, y, z in GOALS) + "]"
+
+
+def test_the_default_grid_spans_a_box_the_arm_reaches_everywhere():
+    conf = default_conf(["task=reach"])
+    assert type(conf.task) is ReachConf and find_task(conf.task) is TASK
+    goals = np.asarray(conf.task.positions)
+    assert goals.shape == (36, 3)  # 3 x 4 x 3
+    assert [len(np.unique(goals[:, k])) for k in range(3)] == [3, 4, 3]
+    np.testing.assert_allclose(np.ptp(goals, axis=0), [0.20, 0.30, 0.20], atol=1e-9)
+    assert TASK.unreachable(conf.robot, conf.task) == []
+    assert conf.learner.e_c == 16.7431  # its own, not the peg-in-hole's 23.59
+
+
+def test_the_reference_is_the_minimum_jerk_path_to_each_goal():
+    conf = default_conf([*SHORT, HAND])
+    setup = Setup.from_conf(conf)
+    ref, dt = setup.reference, conf.robot.timestep
+    k = round(0.6 / dt)
+    assert ref.p.shape == (3, k + round(0.2 / dt) + 1, 3)
+    start, goals = np.asarray(conf.task.start), np.asarray(GOALS)
+    path = minimum_jerk(np.tile(start, (3, 1)), goals, np.arange(k + 1) / k)
+    # the DMP's least-squares fit (25 kernels) follows it to 0.5 mm, and holds the goal
+    np.testing.assert_allclose(ref.p[:, : k + 1], path, atol=5e-4)
+    np.testing.assert_allclose(ref.p[:, k:], np.broadcast_to(goals[:, None], ref.p[:, k:].shape),
+                               atol=5e-4)
+    np.testing.assert_allclose(ref.p[:, -1], goals, atol=1e-5)
+    np.testing.assert_allclose(ref.p[:, 0], np.tile(start, (3, 1)), atol=1e-9)
+    np.testing.assert_array_equal(ref.R_d, DOWN)
+
+
+def test_the_queries_and_tables_carry_z():
+    conf = default_conf([*SHORT, HAND])
+    setup = Setup.from_conf(conf)
+    assert setup.query_names == ("x", "y", "z")
+    np.testing.assert_array_equal(setup.queries, GOALS)
+    instances = Instances.of(setup)
+    assert instances.epoch_columns[3:6] == ("x", "y", "z")
+    assert instances.summary_columns[3:6] == ("x", "y", "z")
+    assert set(TASK.columns) <= set(instances.epoch_columns)
+
+
+def test_a_hand_list_learns_in_free_space(cmpx):
+    conf = default_conf([*SHORT, HAND])
+    model = compile_scene(conf.robot, conf.task)
+    with pytest.raises(KeyError):
+        model.geom(TABLE_GEOM)  # no table, no hole block: the arm and its tool alone
+    with pytest.raises(KeyError):
+        model.body("hole")
+    out = cmpx.cwd / "run"
+    done = cmpx("learn", *SHORT, HAND, "learner.stop_at_e_c=false", "learner.max_epochs=3",
+                "nthread=1", "log.mcap=false", f"hydra.run.dir={out}")
+    assert done.returncode == 0, done.stderr
+    epochs = pd.read_csv(out / "epochs.csv")
+    assert len(epochs) == 3 * 3
+    assert (epochs["max_contact_force_n"] == 0.0).all()  # nothing touched, ever
+    for _, rows in epochs.groupby("hole"):
+        e_p = rows.sort_values("epoch")["e_p"].to_numpy()
+        assert e_p[-1] < 0.5 * e_p[0]  # it learns
+    summary = pd.read_csv(out / "summary.csv").sort_values("hole")
+    np.testing.assert_array_equal(summary[["x", "y", "z"]].to_numpy(), GOALS)
+
+
+@pytest.mark.parametrize(("goals", "message"), [
+    ("[[0.5,0.0]]", "task.goals[0]: must be a finite [x, y, z], got [0.5, 0.0]"),
+    ("[[0.5,0.0,0.3],[0.5,0.1,nan]]", "task.goals[1]: must be a finite [x, y, z]"),
+    ("[[0.5,0.0,0.3,0.1]]", "task.goals[0]: must be a finite [x, y, z]"),
+    ("[]", "task.goals: is empty: give at least one [x, y, z]"),
+    ("[[0.5,0.0,0.3],[0.9,0.0,0.3]]", "task.goals[1] (0.9, 0, 0.3) is out of reach"),
+])
+def test_malformed_or_unreachable_goals_exit_2_naming_task_goals(cmpx, goals, message):
+    done = cmpx("learn", *SHORT, f"task.goals={goals}")
+    assert done.returncode == 2
+    assert message in done.stderr and done.stderr.strip().count("\n") == 0
+    assert list(cmpx.cwd.iterdir()) == []  # before any output directory
+
+
+def test_a_bad_grid_names_its_key(cmpx):
+    done = cmpx("learn", "task=reach", "task.grid.counts=[3,0,3]")
+    assert done.returncode == 2 and "task.grid.counts: must be 3 counts >= 1" in done.stderr
+    done = cmpx("learn", "task=reach", "task.grid.max=[0.4,0.15,0.42]")
+    assert done.returncode == 2 and "task.grid.max:" in done.stderr
+    assert list(cmpx.cwd.iterdir()) == []
