@@ -280,7 +280,8 @@ def run_query_names(conf: CmpxConf, db: Database | None = None) -> tuple[str, ..
     if db is None or (len(db) == 0 and db.query_names is None):
         return task
     have = db.query_names
-    known = {"x", "y", "tool_mass", "duration"}
+    # the task's own position components (the peg-in-hole's x, y; reach's x, y, z)
+    known = {*conf.task.position_names, "tool_mass", "duration"}
     if have is None or not set(task) <= set(have) or not set(have) <= known:
         shown = "unnamed" if have is None else f"({', '.join(have)})"
         raise InputError(f"database.path: {conf.database.path}: its queries are {shown}, "

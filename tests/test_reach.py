@@ -82,6 +82,17 @@ def test_a_hand_list_learns_in_free_space(cmpx):
         assert e_p[-1] < 0.5 * e_p[0]  # it learns
     summary = pd.read_csv(out / "summary.csv").sort_values("hole")
     np.testing.assert_array_equal(summary[["x", "y", "z"]].to_numpy(), GOALS)
+    # its database, of (x, y, z) queries, seeds the other protocols of the same goals
+    for command, extra in (("loo", [f"database.path={out / 'database.npz'}"]),
+                           ("expand", ["task.order=uncertainty"])):
+        done = cmpx(command, *SHORT, HAND, "learner.max_epochs=3", "nthread=1",
+                    "log.mcap=false", *extra, f"hydra.run.dir={cmpx.cwd / command}")
+        assert done.returncode == 0, done.stderr
+        summary = pd.read_csv(cmpx.cwd / command / "summary.csv").sort_values("hole")
+        np.testing.assert_array_equal(summary[["x", "y", "z"]].to_numpy(), GOALS)
+        assert (summary["initial"] == "gpr").sum() == (3 if command == "loo" else 2)
+        epochs = pd.read_csv(cmpx.cwd / command / "epochs.csv")
+        assert (epochs["max_contact_force_n"] == 0.0).all()
 
 
 @pytest.mark.parametrize(("goals", "message"), [

@@ -48,8 +48,8 @@ from cmpx.learner import Setup
 from cmpx.output.atomic import atomic_open
 from cmpx.primitives import feedback_error
 from cmpx.sim.batch import SceneBatch
-from cmpx.sim.scene import CONTACT_SENSOR, PEG_DOWN_MAT, PEG_TIP_SITE, START_KEY, set_hole
-from cmpx.tasks.peg_in_hole import Reference
+from cmpx.sim.scene import CONTACT_SENSOR, PEG_TIP_SITE, START_KEY
+from cmpx.tasks.motion import Motion
 
 COLUMNS = ("case", "nsim", "nthread", "sim_steps_per_s")
 
@@ -172,7 +172,7 @@ def compute(conf: CmpxConf) -> BenchReport:
     # The torques the loop applies, recorded once for the distinct holes (a
     # simulation's trajectory does not depend on its batch-mates).
     distinct = _first_steps(setup.reference.take(selected), steps)
-    sim = SceneBatch(setup.model, setup.holes[selected], nthread=setup.nthread)
+    sim = _batch(setup, selected)
     recorded = execute(sim, distinct, setup.gains, setup.torque_primitive(len(selected)),
                        setup.learning, log_stride=1).log["tau_u"]  # (H, steps, n)
     del sim
@@ -181,7 +181,7 @@ def compute(conf: CmpxConf) -> BenchReport:
     which = [selected[k] for k in np.resize(np.arange(len(selected)), bc.sizes[0])]
     numpy_loop = None
     if engine == "native":  # the reference implementation, for comparison
-        sim = SceneBatch(setup.model, setup.holes[which], nthread=setup.nthread)
+        sim = _batch(setup, which)
         ref = _first_steps(setup.reference.take(which), steps)
         numpy_loop = min(_time_loop(sim, ref, setup, "numpy") for _ in range(bc.repeats))
         del sim
@@ -197,8 +197,7 @@ def _time_size(setup: Setup, selected: list[int], recorded: np.ndarray, size: in
     ``repeats`` (interleaved, so a busy spell of the machine hits all three)."""
     which = np.resize(np.arange(len(selected)), size)
     ref = _first_steps(setup.reference.take([selected[k] for k in which]), steps)
-    sim = SceneBatch(setup.model, setup.holes[[selected[k] for k in which]],
-                     nthread=setup.nthread)
+    sim = _batch(setup, [selected[k] for k in which])
     tau = np.ascontiguousarray(np.swapaxes(recorded[which], 0, 1))  # (steps, size, n)
     stepped, rolled, loop = [], [], []
     for _ in range(repeats):
@@ -297,10 +296,19 @@ def write(report: BenchReport, out_dir: Path) -> Path:
     return path
 
 
-def _first_steps(ref: Reference, steps: int) -> Reference:
-    """The first ``steps`` steps of a reference (every hole)."""
-    return Reference(ref.t[:steps], ref.s[:steps], ref.p[:, :steps], ref.pd[:, :steps],
-                     ref.pdd[:, :steps], ref.hole_top)
+def _batch(setup: Setup, holes: list[int]) -> SceneBatch:
+    """The simulations of these holes (indices into ``setup.holes``), the task's
+    bodies placed at each (the peg-in-hole's hole block; none for reach)."""
+    scene, positions = setup.task_model.scene, setup.holes[holes]
+    return SceneBatch(setup.model, positions, nthread=setup.nthread,
+                      placement=scene.placement(setup.model, positions),
+                      depth_site=scene.depth_site_id(setup.model))
+
+
+def _first_steps(ref, steps: int) -> Motion:
+    """The first ``steps`` steps of a reference (every hole), any task's."""
+    return Motion(ref.t[:steps], ref.s[:steps], ref.p[:, :steps], ref.pd[:, :steps],
+                  ref.pdd[:, :steps], ref.R_d)
 
 
 def _time_bare(sim: SceneBatch, tau: np.ndarray) -> float:
@@ -325,7 +333,7 @@ def _time_rollout(sim: SceneBatch, tau: np.ndarray) -> float:
     return time.perf_counter() - start
 
 
-def _time_loop(sim: SceneBatch, ref: Reference, setup: Setup, engine: str) -> float:
+def _time_loop(sim: SceneBatch, ref: Motion, setup: Setup, engine: str) -> float:
     """Seconds of one learning execution from a fresh TP."""
     tp = setup.torque_primitive(sim.nsim)
     start = time.perf_counter()
@@ -365,7 +373,8 @@ def _time_naive(setup: Setup, holes: list[int], steps: int) -> float:
     models, datas, tps = [], [], []
     for h in holes:
         m = copy.copy(base)
-        set_hole(m, setup.holes[h])
+        for body, rows in setup.task_model.scene.placement(m, setup.holes[[h]]).items():
+            m.body_pos[body] = rows[0]  # the task's bodies at this hole, as set_hole does
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, m.key(START_KEY).id)
         mujoco.mj_forward(m, d)
@@ -375,7 +384,7 @@ def _time_naive(setup: Setup, holes: list[int], steps: int) -> float:
     nv = base.nv
     jacp, jacr, M = np.zeros((3, nv)), np.zeros((3, nv)), np.zeros((nv, nv))
     limit = np.asarray(base.actuator_ctrlrange[:, 1], dtype=float)
-    R_d, zeros6 = PEG_DOWN_MAT[None], np.zeros((1, 6))
+    R_d, zeros6 = np.asarray(ref.R_d)[None], np.zeros((1, 6))
     e_p = np.zeros(len(holes))
     gains, learning = setup.gains, setup.learning
     start = time.perf_counter()

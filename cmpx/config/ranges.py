@@ -39,15 +39,17 @@ def distinct_positive(key: str, values: Sequence[float] | None, unit: str, what:
         raise ConfigError(key, f"lists a {what} twice: {values}")
 
 
-def check_indices(key: str, indices: list[int] | None, n: int) -> None:
-    """Indices into ``n`` holes (null allowed): not empty, in range, none twice."""
+def check_indices(key: str, indices: list[int] | None, n: int, noun: str = "hole") -> None:
+    """Indices into ``n`` task instances (null allowed): not empty, in range, none
+    twice; ``noun`` names an instance in the message (the peg-in-hole's hole,
+    :attr:`cmpx.config.TaskConf.instance_noun`)."""
     if indices is None:
         return
     if not indices:
         raise ConfigError(key, "is empty: give at least one index or null")
     bad = [i for i in indices if not 0 <= i < n]
     if bad:
-        raise ConfigError(key, f"index {bad[0]} out of range for {n} holes (0..{n - 1})")
+        raise ConfigError(key, f"index {bad[0]} out of range for {n} {noun}s (0..{n - 1})")
     if len(set(indices)) != len(indices):
         dup = next(i for i in indices if indices.count(i) > 1)
         raise ConfigError(key, f"index {dup} is repeated")

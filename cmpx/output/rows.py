@@ -24,31 +24,20 @@ from typing import Any
 
 import numpy as np
 
-from cmpx.output.tables import EXTRA_SUMMARY_COLUMNS, SUMMARY_COLUMNS, cell
+from cmpx.output.tables import (
+    EPOCH_HEAD,
+    EPOCH_MIDDLE,
+    EPOCH_TAIL,
+    EXTRA_SUMMARY_COLUMNS,
+    SUMMARY_COLUMNS,
+    SUMMARY_TAIL,
+    cell,
+    epoch_columns,
+    summary_base_columns,
+)
 
-#: The columns of ``epochs.csv`` before an instance's coordinates, between them
-#: and the task's own, and after those.
-EPOCH_HEAD = ("protocol", "seed", "hole")
-EPOCH_MIDDLE = ("tool_mass", "duration", "epoch", "e_p", "e_c", "converged", "mean_error_mm",
-                "max_error_mm")
-EPOCH_TAIL = ("saturated_steps", "failed", "reason")
-#: The columns of ``summary.csv`` after an instance's coordinates.
-SUMMARY_TAIL = ("tool_mass", "duration", "order", "epochs", "converged", "initial",
-                "e_p_first", "e_p_last", "failed", "reason")
-
-
-def epoch_columns(position_names: Sequence[str], task_columns: Sequence[str]) -> tuple[str, ...]:
-    """``epochs.csv``'s columns for a task whose positions have ``position_names``
-    and whose own measurements are ``task_columns`` (for the peg-in-hole,
-    :data:`cmpx.output.tables.EPOCH_COLUMNS`)."""
-    return (*EPOCH_HEAD, *position_names, *EPOCH_MIDDLE, *task_columns, *EPOCH_TAIL)
-
-
-def summary_base_columns(position_names: Sequence[str]) -> tuple[str, ...]:
-    """``summary.csv``'s columns, ``gp_std`` aside, for a task whose positions
-    have ``position_names`` (for the peg-in-hole,
-    :data:`cmpx.output.tables.SUMMARY_COLUMNS`)."""
-    return (*EPOCH_HEAD, *position_names, *SUMMARY_TAIL)
+__all__ = ["EPOCH_HEAD", "EPOCH_MIDDLE", "EPOCH_TAIL", "SUMMARY_TAIL", "Instances", "csv_text",
+           "epoch_columns", "frame", "summary_base_columns", "summary_columns"]
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,10 @@ summary.csv  protocol, seed, hole, x, y, tool_mass, duration, order, epochs, con
              initial,
              e_p_first, e_p_last, failed, reason[, gp_std]
 
-``hole`` indexes ``task.holes``; ``tool_mass`` [kg] and ``duration`` (the
+These are the peg-in-hole's; another task's tables have its position's
+components for x, y (reach: x, y, z) and its own columns for the forces and
+the depth (:class:`cmpx.output.rows.Instances`). ``hole`` indexes
+``task.positions`` (the peg-in-hole's ``task.holes``); ``tool_mass`` [kg] and ``duration`` (the
 movement's total, approach + insertion + hold, s) are the task instance's
 other parameters (with several tool masses a hole has a row per mass).
 ``e_p`` is eq 21 (summed over the execution's steps, m); ``epochs`` counts the
@@ -26,24 +29,43 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from cmpx.output.atomic import atomic_open, fsync_dir
 
-EPOCH_COLUMNS = (
-    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "epoch", "e_p", "e_c",
-    "converged",
-    "mean_error_mm", "max_error_mm", "max_contact_force_n", "peak_contact_force_10ms_n",
-    "final_depth_mm",
-    "saturated_steps", "failed", "reason",
-)
-SUMMARY_COLUMNS = (
-    "protocol", "seed", "hole", "x", "y", "tool_mass", "duration", "order", "epochs",
-    "converged", "initial",
-    "e_p_first", "e_p_last", "failed", "reason",
-)
+#: The columns of ``epochs.csv`` before an instance's coordinates, between them
+#: and the task's own, and after those.
+EPOCH_HEAD = ("protocol", "seed", "hole")
+EPOCH_MIDDLE = ("tool_mass", "duration", "epoch", "e_p", "e_c", "converged", "mean_error_mm",
+                "max_error_mm")
+EPOCH_TAIL = ("saturated_steps", "failed", "reason")
+#: The columns of ``summary.csv`` after an instance's coordinates.
+SUMMARY_TAIL = ("tool_mass", "duration", "order", "epochs", "converged", "initial",
+                "e_p_first", "e_p_last", "failed", "reason")
+
+
+def epoch_columns(position_names: Sequence[str], task_columns: Sequence[str]) -> tuple[str, ...]:
+    """``epochs.csv``'s columns for a task whose positions have ``position_names``
+    and whose own measurements are ``task_columns`` (for the peg-in-hole,
+    :data:`EPOCH_COLUMNS`)."""
+    return (*EPOCH_HEAD, *position_names, *EPOCH_MIDDLE, *task_columns, *EPOCH_TAIL)
+
+
+def summary_base_columns(position_names: Sequence[str]) -> tuple[str, ...]:
+    """``summary.csv``'s columns, ``gp_std`` aside, for a task whose positions
+    have ``position_names`` (for the peg-in-hole, :data:`SUMMARY_COLUMNS`)."""
+    return (*EPOCH_HEAD, *position_names, *SUMMARY_TAIL)
+
+
+#: The peg-in-hole's (the default task's) tables, built as every task's are: its
+#: positions (x, y) and its own columns (:data:`cmpx.tasks.peg_in_hole.COLUMNS`,
+#: named here so that the tables need no MuJoCo; tests/test_task_interface.py
+#: checks they agree).
+EPOCH_COLUMNS = epoch_columns(("x", "y"), ("max_contact_force_n", "peak_contact_force_10ms_n",
+                                           "final_depth_mm"))
+SUMMARY_COLUMNS = summary_base_columns(("x", "y"))
 #: Columns of summary.csv written only by the runs that have them, after the others:
 #: ``gp_std``, the GP's predictive standard deviation of a ``loo`` hole's initial TP
 #: (mean over its weights, Nm), with ``database.generalizer=gpr``.

@@ -413,9 +413,11 @@ def _set_aside_earlier_run(out_dir: Path) -> None:
 
 
 def summary_row(setup: Setup, base: dict, r: SearchResult) -> dict:
-    """The ``summary.csv`` row of one hole's search so far."""
-    x, y = setup.holes[r.hole]
-    return {**base, "hole": r.hole, "x": float(x), "y": float(y),
+    """The ``summary.csv`` row of one hole's search so far: its position under the
+    task's names (the peg-in-hole's x, y; reach's x, y, z)."""
+    position = dict(zip(setup.conf.task.position_names, map(float, setup.holes[r.hole]),
+                        strict=True))
+    return {**base, "hole": r.hole, **position,
             "rollouts_to_e_c": "" if r.rollouts_to_e_c is None else r.rollouts_to_e_c,
             "best_e_p": r.best_e_p, "converged": r.converged, "rollouts": r.rollouts,
             "failed": r.failed, "finished": r.finished}

@@ -132,7 +132,7 @@ class RegressionSettings:
     def from_conf(cls, conf: CmpxConf, **changes) -> RegressionSettings:
         """The settings of a configuration's learner and task, with ``changes`` applied."""
         t, lc, dt = conf.task, conf.learner, conf.robot.timestep
-        steps = sum(int(round(d / dt)) for d in (t.t_approach, t.t_insert, t.t_hold))
+        steps = sum(int(round(d / dt)) for d in t.phases.values())  # any task's phases
         base = cls(n_kernels=lc.n_kernels, forgetting=lc.forgetting,
                    kernel_width=lc.kernel_width, max_covariance=lc.max_covariance,
                    alpha_s=t.dmp.alpha_s, duration=steps * dt, dt=dt)
@@ -378,6 +378,7 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
     from cmpx.control import critical_damping, impedance_torque, orientation_error, task_inertia
     from cmpx.sim.batch import SceneBatch
     from cmpx.sim.scene import PEG_DOWN_MAT, compile_scene
+    from cmpx.task_model import find_task
     from cmpx.tasks.peg_in_hole import impedance_gains
 
     start = time.perf_counter()
@@ -395,7 +396,10 @@ def identify_plant(conf: CmpxConf, settle: float = 1.0) -> PlantIdentification:
     noise = 0.5 * amplitude * band_limited_noise(n, st_conf.bandwidth, dt, 2, SIGNAL_SEED)
     u = np.column_stack([chirp, noise])
     B = u.shape[1]
-    sim = SceneBatch(model, np.tile(_hole(conf), (B, 1)), nthread=conf.nthread)
+    scene, positions = find_task(conf.task).scene, np.tile(_hole(conf), (B, 1))
+    sim = SceneBatch(model, positions, nthread=conf.nthread,  # the task's bodies placed
+                     placement=scene.placement(model, positions),
+                     depth_site=scene.depth_site_id(model))
     sim.reset()
     st = sim.state()
     p_d = st.p.copy()
