@@ -82,6 +82,17 @@ def test_a_hand_list_learns_in_free_space(cmpx):
         assert e_p[-1] < 0.5 * e_p[0]  # it learns
     summary = pd.read_csv(out / "summary.csv").sort_values("hole")
     np.testing.assert_array_equal(summary[["x", "y", "z"]].to_numpy(), GOALS)
+    # cmpx render reads the run as a reach run, and names the goal in its captions
+    from cmpx.commands.render import captions, instance_point
+    from cmpx.render.source import open_run
+
+    run = open_run(out)
+    assert type(run.conf.task) is ReachConf and run.conf.learner.e_c == conf.learner.e_c
+    instance = run.instance(1)
+    assert captions(run, instance, 3, np.array([0.5]))[0].startswith(
+        "goal 1 at (0.55, 0.05, 0.42) m, epoch 3\n")
+    np.testing.assert_array_equal(instance_point(model, conf.task, np.asarray(GOALS[1])),
+                                  GOALS[1])
     # its database, of (x, y, z) queries, seeds the other protocols of the same goals
     for command, extra in (("loo", [f"database.path={out / 'database.npz'}"]),
                            ("expand", ["task.order=uncertainty"])):

@@ -54,13 +54,14 @@ def captions(run: Run, instance: Instance, epoch: int, at: np.ndarray) -> list[s
     """Each frame's caption: the hole (with the tool mass and the duration when the
     run has several), the epoch, its e_p against e_c, and the time ``at`` [s]."""
     masses, durations = run.several
-    xy = run.conf.task.holes[instance.hole]
+    task = run.conf.task
+    where = ", ".join(f"{v:.2f}" for v in task.positions[instance.hole])
     what = (f", {instance.tool_mass:g} kg tool" if masses else "") + (
         f", {instance.duration:g} s movement" if durations else "")
     e_p = run.epochs[instance][epoch]
     # The threshold the instance learned against (scaled with its duration).
     e_c = run.conf.learner.e_c * _steps_ratio(run, instance)
-    return [f"hole {instance.hole} at ({xy[0]:.2f}, {xy[1]:.2f}) m{what}, epoch {epoch}\n"
+    return [f"{task.instance_noun} {instance.hole} at ({where}) m{what}, epoch {epoch}\n"
             f"e_p = {e_p:.2f} (e_c {e_c:g})\n"
             f"t = {t:.2f} s   green: desired, red: actual tip" for t in at]
 
@@ -73,6 +74,34 @@ def _steps_ratio(run: Run, instance: Instance) -> float:
     return steps_of(instance.duration, dt) / steps_of(run.conf.task.nominal_duration, dt)
 
 
+def instance_point(model, task, position: np.ndarray) -> np.ndarray:
+    """Where an instance is in 3D [m]: its position when that is (x, y, z) (a
+    goal), else its (x, y) at the height of the task's depth site in ``model``
+    (compiled at it: the hole's top), else at the start's height.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The scene compiled at ``position``.
+    task : TaskConf
+        The run's ``task`` section.
+    position : ndarray, shape (D,)
+        The instance's position [m].
+    """
+    import mujoco
+
+    from cmpx.task_model import find_task
+
+    if len(position) == 3:
+        return position
+    site = find_task(task).scene.depth_site_id(model)
+    if site < 0:
+        return np.array([*position[:2], task.start[2]])
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return np.array([*position[:2], data.site_xpos[site][2]])
+
+
 def run(conf: CmpxConf, out_dir: Path) -> None:
     from cmpx.render import video
     from cmpx.sim.scene import arm_indices, build_scene
@@ -83,14 +112,15 @@ def run(conf: CmpxConf, out_dir: Path) -> None:
     hole = instance.hole
     traj = load_execution(source, instance, epoch)
     task = source.conf.task
-    xy = task.holes[hole]
-    spec = build_scene(source.conf.robot, task, hole_xy=xy, start_keyframe=False)
+    position = np.asarray(task.positions[hole], dtype=float)
+    spec = build_scene(source.conf.robot, task, at=position, start_keyframe=False)
     model = video.prepare_spec(spec, rc.width, rc.height).compile()
     at = video.frame_times(traj.t, rc.fps)
     q = video.interpolate(traj.t, traj.q, at)
     actual = video.interpolate(traj.t, traj.actual, at)
-    # Aimed between the start and the hole's top: the whole movement in view.
-    lookat = (np.asarray(task.start) + np.array([xy[0], xy[1], task.hole_top_z])) / 2
+    # Aimed between the start and the instance (the hole's top, the goal): the
+    # whole movement in view.
+    lookat = (np.asarray(task.start) + instance_point(model, task, position)) / 2
     camera = video.Camera(lookat=tuple(lookat), distance=rc.distance, azimuth=rc.azimuth,
                           elevation=rc.elevation)
     loaded = time.perf_counter()

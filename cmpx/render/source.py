@@ -20,7 +20,8 @@ Instances. A run of several tool masses (``task.tool_masses``) or durations
 (``task.durations``) learns every hole once per mass and duration; the MCAP
 log's ``hole`` field is then the instance's index into the run's instances
 (:meth:`Run.index_of`, the layout of :class:`cmpx.learner.Setup`), which is
-the hole's index into ``task.holes`` when the run has one of each.
+the hole's index into ``task.positions`` (the peg-in-hole's ``task.holes``,
+reach's goals) when the run has one of each.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ class Instance:
     Attributes
     ----------
     hole : int
-        Index into the run's ``task.holes``.
+        Index into the run's ``task.positions`` (a hole, a goal).
     tool_mass : float
         [kg], one of the run's ``task.masses``.
     duration : float
@@ -98,7 +99,7 @@ class Run:
         Parameters
         ----------
         hole : int
-            Index into ``task.holes``.
+            Index into ``task.positions``.
         tool_mass : float, optional
             [kg]; None: the run's only mass.
         duration : float, optional
@@ -119,13 +120,13 @@ class Run:
     def index_of(self, instance: Instance) -> int:
         """The instance's index into the run's instances, i = (d M + m) H + h, as
         :class:`cmpx.learner.Setup` lays them out (hole h of the H of
-        ``task.holes``, the m-th of the M masses, the d-th duration): the
+        ``task.positions``, the m-th of the M masses, the d-th duration): the
         ``hole`` field of the run's MCAP log."""
         from cmpx.layout import instance_index
 
         return instance_index(instance.hole, self.tool_masses.index(instance.tool_mass),
                               self.durations.index(instance.duration),
-                              len(self.conf.task.holes), len(self.tool_masses))
+                              len(self.conf.task.positions), len(self.tool_masses))
 
     @property
     def several(self) -> tuple[bool, bool]:
@@ -272,7 +273,8 @@ def run_config(path: Path) -> CmpxConf:
 
     The YAML is read as data (OmegaConf's safe loader, interpolations left
     unresolved as Hydra wrote them resolved); keys a newer cmpx added (e.g.
-    ``log.scene``, ``render``) take their current defaults.
+    ``log.scene``, ``render``) take their current defaults, the task's those
+    of the run's own task.
 
     Parameters
     ----------
@@ -284,9 +286,18 @@ def run_config(path: Path) -> CmpxConf:
     CmpxConf
         Validated.
     """
+    from cmpx.registry import TASKS
+
     saved = OmegaConf.load(path)
-    base = OmegaConf.structured(default_conf())
-    return to_conf(OmegaConf.merge(base, saved))
+    # today's defaults of the run's own task (task=reach's, not the peg-in-hole's);
+    # a task of one's own (module:attribute) has no group file here: its keys as saved
+    name = OmegaConf.select(saved, "task.name")
+    shipped = isinstance(name, str) and name in TASKS.names()
+    base = OmegaConf.to_container(OmegaConf.structured(
+        default_conf([f"task={name}"] if shipped else [])))
+    if not shipped:
+        base["task"] = {}
+    return to_conf(OmegaConf.merge(OmegaConf.create(base), saved))
 
 
 @dataclass
