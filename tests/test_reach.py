@@ -126,3 +126,28 @@ def test_a_bad_grid_names_its_key(cmpx):
     done = cmpx("learn", "task=reach", "task.grid.max=[0.4,0.15,0.42]")
     assert done.returncode == 2 and "task.grid.max:" in done.stderr
     assert list(cmpx.cwd.iterdir()) == []
+
+
+def test_the_experiments_tables_compare_the_gp_with_the_mean_per_goal():
+    from cmpx.analysis.reach import ORDERS, goal_table, order_table, ratio_trend
+
+    xyz = np.array([[0.45, 0.0, 0.22], [0.55, 0.0, 0.22], [0.65, 0.0, 0.22], [0.55, 0.1, 0.32]])
+    frame = pd.DataFrame({"hole": [3, 0, 1, 2], "x": xyz[[3, 0, 1, 2], 0],
+                          "y": xyz[[3, 0, 1, 2], 1], "z": xyz[[3, 0, 1, 2], 2]})
+    gpr = frame.assign(e_p_first=[8.0, 2.0, 3.0, 6.0])
+    mean = frame.assign(e_p_first=[10.0, 8.0, 6.0, 6.0])
+    goals = goal_table(gpr, mean, start=[0.42, 0.0, 0.42])
+    assert list(goals["hole"]) == [0, 1, 2, 3]
+    np.testing.assert_allclose(goals["ratio"], [0.25, 0.5, 1.0, 0.8], rtol=1e-12)
+    np.testing.assert_allclose(goals["nearest"], [0.1, 0.1, 0.1, np.sqrt(0.02)], atol=1e-9)
+    # goal 1, the middle one: 0.1 to both ends and sqrt(0.02) to goal 3
+    np.testing.assert_allclose(goals["mean_distance"][1], (0.2 + np.sqrt(0.02)) / 3, atol=1e-9)
+    np.testing.assert_allclose(goals["from_start"][0], np.hypot(0.03, 0.2), rtol=1e-9)
+    trend = ratio_trend(goals)
+    # ranks (2, 2, 2, 4) against (1, 2, 4, 3): Pearson's r of the ranks, 1 / sqrt(15)
+    assert trend["nearest"] == pytest.approx(1 / np.sqrt(15), rel=1e-9)
+    orders = order_table({name: pd.DataFrame({"epochs": [1, 2, 3], "converged": ["True"] * 3,
+                                              "e_p_first": [9.0, 6.0, 3.0]}) for name in ORDERS})
+    assert list(orders["order"]) == ["spanning", "uncertainty", "random"]
+    np.testing.assert_allclose(orders[["mean_epochs", "se_epochs", "e_p_first"]].iloc[0],
+                               [2.0, 1 / np.sqrt(3), 6.0], rtol=1e-12)

@@ -1,0 +1,2 @@
+- task=reach
+- task.order=uncertainty

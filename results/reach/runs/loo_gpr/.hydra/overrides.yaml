@@ -1,0 +1,2 @@
+- task=reach
+- database.path=results/reach/runs/learn/database.npz

@@ -1,0 +1,3 @@
+- task=reach
+- database.path=results/reach/runs/learn/database.npz
+- database.generalizer=mean
