@@ -5,6 +5,7 @@ execution, and malformed or unreachable goals are bad input naming task.goals.""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pandas as pd
 import pytest
@@ -151,3 +152,35 @@ def test_the_experiments_tables_compare_the_gp_with_the_mean_per_goal():
     assert list(orders["order"]) == ["spanning", "uncertainty", "random"]
     np.testing.assert_allclose(orders[["mean_epochs", "se_epochs", "e_p_first"]].iloc[0],
                                [2.0, 1 / np.sqrt(3), 6.0], rtol=1e-12)
+
+
+def test_the_foxglove_view_has_the_arm_at_each_goal_and_no_hole(tmp_path):
+    """/tf and /scene of a reach run: every body of the arm and tool per goal, none
+    of a hole block or table; the tip at the end of the execution near its goal."""
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+    from mcap.reader import make_reader
+
+    from cmpx.commands import COMMANDS
+    from cmpx.output import foxglove_scene as fs
+    from cmpx.output.mcap_log import read_log
+    from cmpx.sim.scene import TOOL_BODY, TOOL_LENGTH
+
+    conf = default_conf([*SHORT, HAND, "learner.max_epochs=1", "nthread=1"])
+    COMMANDS["learn"].run(conf, tmp_path)
+    with open(tmp_path / "run.mcap", "rb") as f:
+        tf = [m.data for _, _, m in make_reader(f).iter_messages(topics=[fs.TF_TOPIC])]
+    model = compile_scene(conf.robot, conf.task, start_keyframe=False)
+    bodies = [model.body(b).name for b in range(1, model.nbody)]
+    assert "hole" not in bodies
+    last = {t.child_frame_id: t for t in FrameTransforms.FromString(tf[-1]).transforms}
+    assert set(last) == {fs.frame_name(h, b) for h in range(3) for b in bodies}
+    ts = read_log(tmp_path / "run.mcap")["/task_space"]
+    for h, goal in enumerate(GOALS):
+        t = last[fs.frame_name(h, TOOL_BODY)]
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, np.array([t.rotation.w, t.rotation.x, t.rotation.y,
+                                         t.rotation.z]))
+        tip = np.array([t.translation.x, t.translation.y, t.translation.z]) + \
+            R.reshape(3, 3) @ np.array([0.0, 0.0, TOOL_LENGTH])
+        np.testing.assert_allclose(tip, ts["actual"][ts["hole"] == h][-1], atol=1e-9)
+        assert np.linalg.norm(tip - goal) < 0.05  # the zero TP's sag: short of it, not far
