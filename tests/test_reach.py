@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import ROOT
 
 from cmpx.config import default_conf
 from cmpx.learner import Setup
@@ -34,6 +35,8 @@ def test_the_default_grid_spans_a_box_the_arm_reaches_everywhere():
     np.testing.assert_allclose(np.ptp(goals, axis=0), [0.20, 0.30, 0.20], atol=1e-9)
     assert TASK.unreachable(conf.robot, conf.task) == []
     assert conf.learner.e_c == 16.7431  # its own, not the peg-in-hole's 23.59
+    panda = default_conf(["task=reach", "robot=panda"])
+    assert TASK.unreachable(panda.robot, panda.task) == []  # the Panda reaches the box too
 
 
 def test_the_reference_is_the_minimum_jerk_path_to_each_goal():
@@ -184,3 +187,30 @@ def test_the_foxglove_view_has_the_arm_at_each_goal_and_no_hole(tmp_path):
             R.reshape(3, 3) @ np.array([0.0, 0.0, TOOL_LENGTH])
         np.testing.assert_allclose(tip, ts["actual"][ts["hole"] == h][-1], atol=1e-9)
         assert np.linalg.norm(tip - goal) < 0.05  # the zero TP's sag: short of it, not far
+
+
+def test_the_committed_results_are_what_their_runs_give():
+    """results/reach/: goals.csv, orders.csv and table.csv recomputed from the
+    committed runs' summary.csv (experiments/reach.py's own steps), and the runs
+    made at the e_c configs/task/reach.yaml freezes."""
+    from cmpx.analysis.reach import ORDERS, goal_table, order_table
+    from cmpx.analysis.summaries import epochs_table, load_summaries
+
+    out = ROOT / "results" / "reach"
+    runs = {name: pd.read_csv(out / "runs" / name / "summary.csv")
+            for name in ("learn", "loo_gpr", "loo_mean", *ORDERS)}
+    goals = goal_table(runs["loo_gpr"], runs["loo_mean"], default_conf(["task=reach"]).task.start)
+    committed = pd.read_csv(out / "goals.csv")
+    np.testing.assert_allclose(committed.to_numpy(), goals.to_numpy(), rtol=1e-5)  # %.6g
+    orders = pd.read_csv(out / "orders.csv")
+    np.testing.assert_allclose(orders.drop(columns="order").to_numpy(),
+                               order_table(runs).drop(columns="order").to_numpy(), rtol=1e-5)
+    _, parsed = load_summaries([out / "runs" / n for n in ("learn", "loo_gpr", "loo_mean",
+                                                          "loo_lwr", "expand_spanning")],
+                               ["protocol", "epochs"])
+    table = pd.read_csv(out / "table.csv")
+    np.testing.assert_allclose(table["mean_epochs"], epochs_table(parsed)["mean_epochs"],
+                               rtol=1e-12)
+    epochs = pd.read_csv(out / "runs" / "learn" / "epochs.csv")
+    assert (epochs["e_c"] == default_conf(["task=reach"]).learner.e_c).all()
+    assert runs["learn"]["epochs"].mean() == 5.0 and runs["learn"]["converged"].all()
