@@ -214,3 +214,12 @@ def test_the_committed_results_are_what_their_runs_give():
     epochs = pd.read_csv(out / "runs" / "learn" / "epochs.csv")
     assert (epochs["e_c"] == default_conf(["task=reach"]).learner.e_c).all()
     assert runs["learn"]["epochs"].mean() == 5.0 and runs["learn"]["converged"].all()
+
+
+def test_bench_runs_a_reach_batch(cmpx):
+    out = cmpx("bench", *SHORT, HAND, "bench.sizes=[3]", "bench.steps=40",
+               "bench.naive_steps=5", "bench.repeats=1", "nthread=1",
+               f"hydra.run.dir={cmpx.cwd / 'bench'}")
+    assert out.returncode == 0, out.stderr
+    rows = pd.read_csv(cmpx.cwd / "bench" / "bench.csv")
+    assert (rows["nsim"] == 3).any() and (rows["sim_steps_per_s"] > 0).all()
