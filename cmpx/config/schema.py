@@ -380,7 +380,7 @@ class TaskConf:
         """``only`` indices into :attr:`positions`; ``order`` a policy, null or a
         permutation of the selected instances."""
         n, noun = len(self.positions), self.instance_noun
-        check_indices(f"{prefix}only", self.only, n)
+        check_indices(f"{prefix}only", self.only, n, noun)
         if isinstance(self.order, str):
             if self.order not in ORDER_POLICIES:
                 raise ConfigError(f"{prefix}order", f"unknown order '{self.order}', valid: "
@@ -390,7 +390,7 @@ class TaskConf:
                     isinstance(i, int) and not isinstance(i, bool) for i in self.order):
                 raise ConfigError(f"{prefix}order", f"must be {', '.join(ORDER_POLICIES)}, "
                                   f"a list of {noun} indices or null, got {self.order!r}")
-            check_indices(f"{prefix}order", self.order, n)
+            check_indices(f"{prefix}order", self.order, n, noun)
             self._check_permutation(f"{prefix}order")
 
     def _check_permutation(self, key: str) -> None:

@@ -184,10 +184,11 @@ class Previous:
                                        reason=row["reason"])
         return out
 
-    def kept_epoch_rows(self) -> list[dict[str, str]]:
-        """The epochs.csv rows of finished holes (the rest will be redone)."""
+    def kept_epoch_rows(self, columns=EPOCH_COLUMNS) -> list[dict[str, str]]:
+        """The epochs.csv rows of finished holes (the rest will be redone), with
+        ``columns`` (the run's task's; default the peg-in-hole's)."""
         done = {_instance_key(r) for r in self.summary}
         # a column an older cmpx did not write stays empty
-        blank = dict.fromkeys(EPOCH_COLUMNS, "")
+        blank = dict.fromkeys(columns, "")
         return [{**blank, **r} for r in self.epochs
                 if _instance_key(r) in done]

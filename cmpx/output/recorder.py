@@ -193,7 +193,8 @@ class RunRecorder(TableRecorder):
             if epochs.exists():
                 os.replace(epochs, self.out_dir / f"epochs.before-resume-{n}.csv")
                 fsync_dir(self.out_dir)
-            write_csv_atomic(epochs, previous.kept_epoch_rows(), instances.epoch_columns)
+            write_csv_atomic(epochs, previous.kept_epoch_rows(instances.epoch_columns),
+                             instances.epoch_columns)
             self.summary = list(previous.summary)
             mcap_name = f"run.resume-{n}.mcap"
         self.epochs_csv = AppendCsv(self.out_dir / "epochs.csv", instances.epoch_columns)

@@ -62,6 +62,13 @@ SUMMARY_COLUMNS = ("method", "init", "seed", "hole", "x", "y", "rollouts_to_e_c"
                    "converged", "rollouts", "failed", "finished")
 
 
+def summary_columns(position_names) -> tuple[str, ...]:
+    """``summary.csv``'s columns for a task whose instances' positions are named
+    ``position_names`` (the peg-in-hole's x, y: :data:`SUMMARY_COLUMNS`)."""
+    i = SUMMARY_COLUMNS.index("x")
+    return SUMMARY_COLUMNS[:i] + tuple(position_names) + SUMMARY_COLUMNS[i + 2:]
+
+
 def initial_tps(setup: Setup, holes: list[int], db: Database | None) -> tuple[np.ndarray, str]:
     """The initial TPs (n, N, M) [Nm] of ``rl.init`` and their name for the tables.
 
@@ -214,7 +221,7 @@ class RolloutTables:
 
     def summary_frame(self):
         """``summary.csv`` as pandas reads it."""
-        return frame(self.summary, SUMMARY_COLUMNS)
+        return frame(self.summary, summary_columns(self.setup.conf.task.position_names))
 
     def close(self) -> None:
         pass
@@ -242,7 +249,8 @@ class RunFiles(RolloutTables):
         never sees a table ahead of the other two by more than this call)."""
         if rows:
             self.table.write(rows)
-        write_csv_atomic(self.out_dir / "summary.csv", self.summary, SUMMARY_COLUMNS)
+        write_csv_atomic(self.out_dir / "summary.csv", self.summary,
+                         summary_columns(self.setup.conf.task.position_names))
         self.db.save(self.out_dir / "database.npz")
 
     def close(self) -> None:
