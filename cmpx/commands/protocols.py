@@ -72,7 +72,7 @@ def format_table(protocol: str, results: list[HoleResult], conf: CmpxConf,
     n = len(epochs)
     sem = epochs.std(ddof=1) / np.sqrt(n) if n > 1 else 0.0
     lines = [f"protocol {protocol} (seed {conf.seed}, e_c {conf.learner.e_c:g}): "
-             f"{epochs.mean():.2f} +- {sem:.2f} epochs over {n} holes, "
+             f"{epochs.mean():.2f} +- {sem:.2f} epochs over {n} {conf.task.instance_noun}s, "
              f"{sum(r.converged for r in results)}/{n} converged",
              "  hole" + "".join(f"{name:>8}" for name in conf.task.position_names)
              + ("  mass kg" if several else "")

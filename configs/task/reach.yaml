@@ -12,7 +12,8 @@ task:
   goals: null
   # A box the LWR-4 reaches everywhere with the tool down (the task's check,
   # cmpx.tasks.reach.unreachable): 3 x 4 x 3 = 36 goals, 20 cm in x, 30 cm in
-  # y, 20 cm in z, 10 cm apart.
+  # y, 20 cm in z, 10 cm apart. The Panda reaches the same box (robot=panda:
+  # every goal passes its check too), so both arms share it.
   grid:
     min: [0.45, -0.15, 0.22]
     max: [0.65, 0.15, 0.42]
