@@ -141,12 +141,13 @@ def test_bad_input_exits_2_with_one_line_and_no_output(overrides, key, capsys, t
 
 
 def test_a_new_run_sets_an_earlier_one_aside(tmp_path):
-    from cmpx.rl.runs import _set_aside_earlier_run
+    from cmpx.output.previous import set_aside_earlier_run
+    from cmpx.rl.runs import RUN_FILES
 
     (tmp_path / "rollouts.csv").write_text("old\n")
     (tmp_path / "summary.csv").write_text("old\n")
-    _set_aside_earlier_run(tmp_path)
+    set_aside_earlier_run(tmp_path, RUN_FILES)
     assert not (tmp_path / "rollouts.csv").exists()
     assert (tmp_path / "previous-1" / "rollouts.csv").read_text() == "old\n"
-    _set_aside_earlier_run(tmp_path)  # nothing left to move
+    set_aside_earlier_run(tmp_path, RUN_FILES)  # nothing left to move
     assert sorted(p.name for p in tmp_path.iterdir()) == ["previous-1"]

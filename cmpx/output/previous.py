@@ -10,6 +10,8 @@ gives the same numbers as the uninterrupted run.
 from __future__ import annotations
 
 import csv
+import logging
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,26 +19,61 @@ import numpy as np
 
 from cmpx.database import Database
 from cmpx.learner import HoleResult
+from cmpx.output.atomic import fsync_dir
 from cmpx.output.tables import EPOCH_COLUMNS
 
+log = logging.getLogger("cmpx")
 
-def no_run_to_resume(directory: Path) -> str | None:
+def no_run_to_resume(directory: Path, files: tuple[str, ...] = ("epochs.csv", "summary.csv"),
+                     what: str = "run") -> str | None:
     """Why ``directory`` holds no run to resume, or None if it holds one.
 
     Parameters
     ----------
     directory : Path
         The run directory given with ``resume=true``.
+    files : tuple of str
+        The files of which one makes a run to resume (a protocol run's tables;
+        ``cmpx rl``'s ``rollouts.csv``).
+    what : str
+        The run's kind, for the message.
 
     Returns
     -------
     str or None
-        The one-line reason (neither ``epochs.csv`` nor ``summary.csv`` is there).
+        The one-line reason (none of ``files`` is there).
     """
-    if (directory / "epochs.csv").exists() or (directory / "summary.csv").exists():
+    if any((Path(directory) / name).is_file() for name in files):
         return None
-    return (f"resume: no interrupted run in {directory} (no epochs.csv or summary.csv); "
+    return (f"resume: no interrupted {what} in {directory} (no {' or '.join(files)}); "
             "give its directory with hydra.run.dir=...")
+
+
+def set_aside_earlier_run(out_dir: Path, patterns: tuple[str, ...]) -> None:
+    """Move an earlier run's files out of the way of a new (not resumed) run.
+
+    They move into ``previous-<n>/`` whole, so the new tables start empty
+    (appending to the old ones would mix two runs) and nothing written before
+    is lost.
+
+    Parameters
+    ----------
+    out_dir : pathlib.Path
+        The run directory.
+    patterns : tuple of str
+        Glob patterns of the run's files; nothing happens if none is there.
+    """
+    earlier = [f for pattern in patterns for f in sorted(Path(out_dir).glob(pattern))]
+    if not earlier:
+        return
+    n = 1 + sum(1 for _ in Path(out_dir).glob("previous-*"))
+    aside = Path(out_dir) / f"previous-{n}"
+    aside.mkdir()
+    for f in earlier:
+        os.replace(f, aside / f.name)
+    fsync_dir(aside)  # the moves are durable before the new run writes anything
+    fsync_dir(out_dir)
+    log.info("an earlier run's files in %s moved to %s", out_dir, aside)
 
 
 #: The config keys (and sections) a resumed run may change: none of them changes

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 from cmpx.database import Database
 from cmpx.output.atomic import fsync_dir
 from cmpx.output.mcap_log import McapLog
-from cmpx.output.previous import Previous
+from cmpx.output.previous import Previous, set_aside_earlier_run
 from cmpx.output.rows import Instances, frame, summary_columns
 from cmpx.output.signals import deferred_interrupts
 from cmpx.output.tables import AppendCsv, write_csv_atomic
@@ -58,31 +58,6 @@ class Progress:
 #: The files a protocol run writes into its directory (what resume reads back).
 RUN_FILES = ("epochs.csv", "summary.csv", "run.mcap", DATABASE_FILE, "epochs.before-resume-*.csv",
              "run.resume-*.mcap", "run.recovered.mcap")
-
-
-def _set_aside_earlier_run(out_dir: Path) -> None:
-    """Move an earlier run's files out of the way of a new (not resumed) run.
-
-    They move into ``previous-<n>/`` whole, so the new tables start empty
-    (appending to the old epochs.csv would mix two runs) and nothing written
-    before is lost.
-
-    Parameters
-    ----------
-    out_dir : pathlib.Path
-        The run directory; nothing happens if it holds none of :data:`RUN_FILES`.
-    """
-    earlier = [f for pattern in RUN_FILES for f in sorted(out_dir.glob(pattern))]
-    if not earlier:
-        return
-    n = 1 + sum(1 for _ in out_dir.glob("previous-*"))
-    aside = out_dir / f"previous-{n}"
-    aside.mkdir()
-    for f in earlier:
-        os.replace(f, aside / f.name)
-    fsync_dir(aside)  # the moves are durable before the new run writes anything
-    fsync_dir(out_dir)
-    log.info("an earlier run's files in %s moved to %s", out_dir, aside)
 
 
 class TableRecorder:
@@ -184,7 +159,7 @@ class RunRecorder(TableRecorder):
         self.out_dir.mkdir(parents=True, exist_ok=True)
         mcap_name = "run.mcap"
         if previous is None:
-            _set_aside_earlier_run(self.out_dir)
+            set_aside_earlier_run(self.out_dir, RUN_FILES)
         if previous is not None:
             # Resuming: the old table is kept aside whole, and epochs.csv restarts
             # from the rows of the finished holes; a new MCAP file beside the old.

@@ -31,7 +31,6 @@ from __future__ import annotations
 import csv
 import io
 import logging
-import os
 import time
 from pathlib import Path
 
@@ -42,7 +41,8 @@ from cmpx.config import CmpxConf
 from cmpx.database import Database
 from cmpx.errors import InputError
 from cmpx.learner import Setup
-from cmpx.output.atomic import atomic_write, fsync_dir
+from cmpx.output import previous
+from cmpx.output.atomic import atomic_write
 from cmpx.output.rows import frame
 from cmpx.output.signals import deferred_interrupts
 from cmpx.output.tables import AppendCsv, write_csv_atomic
@@ -83,22 +83,9 @@ def initial_tps(setup: Setup, holes: list[int], db: Database | None) -> tuple[np
 
 
 def no_run_to_resume(directory: Path) -> str | None:
-    """Why ``directory`` holds no ``cmpx rl`` run to resume, or None if it holds one.
-
-    Parameters
-    ----------
-    directory : Path
-        The run directory given with ``resume=true``.
-
-    Returns
-    -------
-    str or None
-        The one-line reason (no ``rollouts.csv`` there).
-    """
-    if (Path(directory) / "rollouts.csv").is_file():
-        return None
-    return (f"resume: no interrupted cmpx rl run in {directory} (no rollouts.csv); "
-            "give its directory with hydra.run.dir=...")
+    """Why ``directory`` holds no ``cmpx rl`` run to resume (no ``rollouts.csv``),
+    or None if it holds one."""
+    return previous.no_run_to_resume(directory, ("rollouts.csv",), "cmpx rl run")
 
 
 def run_rl(conf: CmpxConf, given: Database | None, directory: Path | None):
@@ -136,7 +123,7 @@ def run_rl(conf: CmpxConf, given: Database | None, directory: Path | None):
     if conf.resume:
         recorded = read_recorded(directory, base, holes, conf.rl.population)
     elif directory is not None:
-        _set_aside_earlier_run(directory)
+        previous.set_aside_earlier_run(directory, RUN_FILES)
     tables = RolloutTables(setup, base) if directory is None else RunFiles(directory, setup, base)
 
     def on_generation(reports: list[Generation], results: list[SearchResult]) -> None:
@@ -403,21 +390,6 @@ def _cut_short(rest: list[tuple[int, int, float, int]], generation: int, first: 
     size = 1 if generation == 0 else population
     return len(rest) < size and all(r[0] == generation and r[1] == first + i
                                     for i, r in enumerate(rest))
-
-
-def _set_aside_earlier_run(out_dir: Path) -> None:
-    """Move an earlier run's files into ``previous-<n>/``, so that the new
-    rollouts.csv does not append to the old one and nothing is lost."""
-    earlier = [out_dir / name for name in RUN_FILES if (out_dir / name).exists()]
-    if not earlier:
-        return
-    aside = out_dir / f"previous-{1 + sum(1 for _ in out_dir.glob('previous-*'))}"
-    aside.mkdir()
-    for f in earlier:
-        os.replace(f, aside / f.name)
-    fsync_dir(aside)
-    fsync_dir(out_dir)
-    log.info("rl: an earlier run's files in %s moved to %s", out_dir, aside)
 
 
 def summary_row(setup: Setup, base: dict, r: SearchResult) -> dict:
