@@ -10,9 +10,8 @@ import shutil
 import numpy as np
 import pytest
 
-from cmpx import protocols
+from cmpx import protocols, seeding
 from cmpx.commands import InputError
-from cmpx.commands import protocols as commands
 from cmpx.config import default_conf
 from cmpx.database import FORMAT_VERSION, Database, DatabaseError
 from cmpx.learner import Setup
@@ -197,7 +196,7 @@ def test_a_database_without_its_robot_loads_with_one_line(tmp_path, caplog, caps
         assert len(load_database(conf)) == 3
     assert _warnings(caplog) == [f"database.path={old}: {OLD}"]
     # Before logging is configured (the CLI's preflight): the same line on stderr.
-    monkeypatch.setattr(commands.log, "hasHandlers", lambda: False)
+    monkeypatch.setattr(seeding.log, "hasHandlers", lambda: False)
     load_database(conf)
     assert capsys.readouterr().err == f"cmpx: warning: database.path={old}: {OLD}\n"
 

@@ -3,7 +3,6 @@ print its table."""
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -11,17 +10,6 @@ import numpy as np
 from cmpx.config import CmpxConf
 from cmpx.learner import HoleResult
 from cmpx.output.rows import Instances
-
-# Moved to cmpx.seeding; the old names stay importable from here.
-from cmpx.seeding import (  # noqa: F401
-    check_robot,
-    check_settings,
-    load_database,
-    run_query_names,
-    warn,
-)
-
-log = logging.getLogger("cmpx")
 
 
 def learn(conf: CmpxConf, out_dir: Path) -> None:
