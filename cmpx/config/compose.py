@@ -12,6 +12,7 @@ notebooks and tests.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import importlib
 from collections.abc import Sequence
@@ -77,14 +78,18 @@ def _composed(command: str, overrides: tuple[str, ...]) -> CmpxConf:
 def to_conf(cfg: DictConfig) -> CmpxConf:
     """Turn a composed config into validated dataclasses.
 
-    The config is merged once more onto a fresh schema so that keys added with
-    Hydra's ``+key=value`` (which composition accepts even onto a schema) are
-    rejected too; ``hydra`` (Hydra's own node) is left out.
+    Hydra composes onto the schema (``cmpx_schema``), so every value is
+    already typed; what composition still lets through is a key added with
+    ``+key=value``, which is rejected here, and a key no file gave a value.
+    ``hydra`` (Hydra's own node) is left out. Each section is turned into its
+    dataclass where it stands (a merge onto a fresh schema would type every
+    value a second time: it cost three times as much).
 
     Parameters
     ----------
     cfg : DictConfig
-        A config composed by Hydra (with or without its ``hydra`` node).
+        A config composed by Hydra (with or without its ``hydra`` node); an
+        untyped one is merged onto the schema first.
 
     Returns
     -------
@@ -92,29 +97,57 @@ def to_conf(cfg: DictConfig) -> CmpxConf:
 
     Raises
     ------
-    omegaconf.errors.MissingMandatoryValue
-        A key no YAML file gives a value (a group file that leaves one out).
-    omegaconf.errors.ConfigKeyError, omegaconf.errors.ValidationError
-        An unknown key or a value of the wrong type.
     ConfigError
-        A value out of range (:func:`validate`).
+        A key the schema does not have, a key no YAML file gives a value (a
+        group file that leaves one out), or a value out of range
+        (:func:`validate`).
+    omegaconf.errors.ValidationError
+        A value of the wrong type met while resolving an interpolation.
     """
-    mine = OmegaConf.masked_copy(cfg, [k for k in cfg.keys() if k != "hydra"])
-    plain = OmegaConf.to_container(mine, resolve=True)
-    merged = OmegaConf.merge(OmegaConf.structured(CmpxConf), plain)
-    missing = _first_missing(merged)
+    keys = [k for k in cfg.keys() if k != "hydra"]
+    if OmegaConf.get_type(cfg) is not CmpxConf:  # not composed onto the schema: type it now
+        plain = {k: OmegaConf.to_container(cfg[k], resolve=True)
+                 if isinstance(cfg[k], DictConfig) else cfg[k] for k in keys}
+        cfg = OmegaConf.merge(OmegaConf.structured(CmpxConf), plain)
+    extra = _first_extra(cfg, keys)
+    if extra is not None:
+        key, kind = extra
+        raise ConfigError(key, f"Key '{key.rsplit('.', 1)[-1]}' not in '{kind.__name__}'")
+    missing = _first_missing(cfg, keys=keys)
     if missing is not None:
         raise ConfigError(missing, "has no value: a group file must give every key of its "
                                    "section (or extend the default with a defaults list)")
-    conf = OmegaConf.to_object(merged)
-    assert isinstance(conf, CmpxConf)
+    values = {}
+    for key in keys:
+        node = cfg[key]
+        values[key] = OmegaConf.to_object(node) if isinstance(node, DictConfig) else node
+    conf = CmpxConf(**values)  # its __post_init__ types the task's section
     validate(conf)
     return conf
 
 
-def _first_missing(cfg: DictConfig, prefix: str = "") -> str | None:
+def _first_extra(cfg: DictConfig, keys=None, prefix: str = "") -> tuple[str, type] | None:
+    """The full key of the first key its dataclass does not have, and that
+    dataclass; None when there is none (sections typed Any are the task's,
+    typed by :func:`cmpx.config.schema.task_section`)."""
+    kind = OmegaConf.get_type(cfg)
+    if not dataclasses.is_dataclass(kind):
+        return None
+    names = {f.name for f in dataclasses.fields(kind)}
+    for key in cfg.keys() if keys is None else keys:
+        if key not in names:
+            return f"{prefix}{key}", kind
+        node = cfg._get_node(key)
+        if isinstance(node, DictConfig) and not (node._is_missing() or node._is_none()):
+            found = _first_extra(node, prefix=f"{prefix}{key}.")
+            if found is not None:
+                return found
+    return None
+
+
+def _first_missing(cfg: DictConfig, prefix: str = "", keys=None) -> str | None:
     """The full key of the first value left ``???``, or None."""
-    for key in cfg.keys():
+    for key in cfg.keys() if keys is None else keys:
         if OmegaConf.is_missing(cfg, key):
             return f"{prefix}{key}"
         node = cfg[key]
