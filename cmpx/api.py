@@ -248,10 +248,9 @@ def _record_conf(command: str, conf: CmpxConf, directory: Path) -> None:
     from cmpx.output.previous import config_differences
 
     recorded = directory / ".hydra" / "config.yaml"
-    mine = OmegaConf.structured(conf)
     if recorded.exists():  # the command line's Hydra wrote it, or an earlier run
         if conf.resume:
-            differ = config_differences(mine, directory)
+            differ = config_differences(OmegaConf.structured(conf), directory)
             if isinstance(differ, str):
                 raise InputError(differ)
             if differ:
@@ -262,7 +261,7 @@ def _record_conf(command: str, conf: CmpxConf, directory: Path) -> None:
         raise InputError(f"resume: {directory} has no .hydra/config.yaml, so its config cannot "
                          "be compared with this one")
     recorded.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(recorded, OmegaConf.to_yaml(mine))
+    atomic_write(recorded, OmegaConf.to_yaml(OmegaConf.structured(conf)))
     log.debug("%s: config recorded in %s", command, recorded)
 
 

@@ -26,6 +26,7 @@ with its count.
 from __future__ import annotations
 
 import ast
+import bisect
 import functools
 import io
 import tokenize
@@ -57,23 +58,27 @@ def _docstring(body: list[ast.stmt]) -> ast.Expr | None:
     return None
 
 
-def code_lines(source: str) -> set[int]:
-    """The numbers (1-based) of the code lines of ``source``."""
+def code_lines(source: str, tree: ast.Module | None = None) -> set[int]:
+    """The numbers (1-based) of the code lines of ``source`` (``tree``: its
+    syntax tree, if parsed already)."""
     lines: set[int] = set()
     for tok in tokenize.generate_tokens(io.StringIO(source).readline):
         if tok.type not in _NOT_CODE:
             lines.update(range(tok.start[0], tok.end[0] + 1))
-    for node in ast.walk(ast.parse(source)):
+    for node in ast.walk(ast.parse(source) if tree is None else tree):
         doc = _docstring(node.body) if isinstance(node, _SCOPES) else None
         if doc is not None:
             lines.difference_update(range(doc.lineno, doc.end_lineno + 1))
     return lines
 
 
-def function_bodies(source: str) -> dict[str, int]:
+def function_bodies(source: str, code: set[int] | None = None,
+                    tree: ast.Module | None = None) -> dict[str, int]:
     """Every function's qualified name (``Class.method``, ``outer.inner``) ->
-    its body size."""
-    code = code_lines(source)
+    its body size (``code``, ``tree``: the source's :func:`code_lines` and
+    syntax tree, if known)."""
+    tree = ast.parse(source) if tree is None else tree
+    numbers = sorted(code_lines(source, tree) if code is None else code)
     sizes: dict[str, int] = {}
 
     def visit(node: ast.AST, prefix: str) -> None:
@@ -83,16 +88,17 @@ def function_bodies(source: str) -> dict[str, int]:
                 if isinstance(child, _FUNCTIONS):
                     body = child.body[1:] if _docstring(child.body) else child.body
                     first = body[0].lineno if body else child.end_lineno + 1
-                    sizes[name] = sum(first <= n <= child.end_lineno for n in code)
+                    sizes[name] = (bisect.bisect_right(numbers, child.end_lineno)
+                                   - bisect.bisect_left(numbers, first))
                 visit(child, name + ".")
             else:
                 visit(child, prefix)
 
-    visit(ast.parse(source), "")
+    visit(tree, "")
     return sizes
 
 
-@functools.cache  # the two tests below read the same measurement (~1.5 s)
+@functools.cache  # the two tests below read the same measurement
 def measure() -> dict[str, int]:
     """Every module and function body of cmpx/ over its limit -> its count."""
     over: dict[str, int] = {}
@@ -100,7 +106,9 @@ def measure() -> dict[str, int]:
         source = path.read_text(encoding="utf-8")
         rel = path.relative_to(ROOT).as_posix()
         try:
-            lines, bodies = code_lines(source), function_bodies(source)
+            tree = ast.parse(source)
+            lines = code_lines(source, tree)
+            bodies = function_bodies(source, lines, tree)
         except (SyntaxError, tokenize.TokenError) as exc:
             raise AssertionError(f"{rel} cannot be measured: {exc}") from exc
         if (n := len(lines)) > MODULE_LIMIT:
