@@ -31,7 +31,8 @@ log = logging.getLogger("cmpx")
 RUNNABLE = ("learn", "loo", "expand", "rl")
 
 
-def compose(command: str = "learn", overrides: Sequence[str] = ()) -> CmpxConf:
+def compose(command: str = "learn", overrides: Sequence[str] = (), *,
+            check: bool = True) -> CmpxConf:
     """The validated config of ``cmpx <command> <overrides>``.
 
     Composed from the package's configs as the command line composes it, then
@@ -45,6 +46,10 @@ def compose(command: str = "learn", overrides: Sequence[str] = ()) -> CmpxConf:
         A command of ``cmpx --help`` (its primary config, ``configs/<command>.yaml``).
     overrides : sequence of str
         Hydra overrides, ``key=value`` or ``group=option``.
+    check : bool
+        Also the checks on the model and the files (:func:`cmpx.checks.check_run`);
+        False leaves them out (the range checks stay), for an analysis that
+        composes many variants of one task and checks it once.
 
     Returns
     -------
@@ -64,7 +69,8 @@ def compose(command: str = "learn", overrides: Sequence[str] = ()) -> CmpxConf:
         conf = default_conf(list(overrides), command)
     except Exception as exc:  # Hydra's and OmegaConf's errors name the override
         raise InputError(one_line(exc)) from exc
-    check_run(command, conf)
+    if check:
+        check_run(command, conf)
     return conf
 
 

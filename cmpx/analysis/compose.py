@@ -1,43 +1,31 @@
-"""A validated config from Hydra overrides, composed as ``cmpx <command>`` composes it
-(:func:`cmpx.config.default_conf`), with one-line errors."""
+"""The analyses' name for :func:`cmpx.api.compose` without the model's checks.
+
+The experiment scripts compose many variants of one config (a gain, a law, a
+noise); they are range-checked as the command line checks them, and errors
+are the command line's one line (:class:`cmpx.InputError`, here also called
+``OverrideError``, the name the scripts catch).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+from cmpx.api import compose
 from cmpx.config import CmpxConf
-from cmpx.errors import one_line
+from cmpx.errors import InputError
 
-
-class OverrideError(ValueError):
-    """An override that does not compose or validate; its message is one line
-    naming the key."""
+#: An override that does not compose or validate: :class:`cmpx.InputError` itself.
+OverrideError = InputError
 
 
 def compose_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:
-    """The config of ``cmpx <command> <overrides>``, as validated dataclasses.
-
-    Parameters
-    ----------
-    overrides : sequence of str
-        Hydra overrides (``key=value``, ``group=option``), as on the command line.
-    command : str
-        The primary config, ``configs/<command>.yaml``.
-
-    Returns
-    -------
-    CmpxConf
-        The composed and validated config (``hydra`` node left out).
+    """``cmpx.compose(command, overrides, check=False)``: the config of ``cmpx
+    <command> <overrides>`` as validated dataclasses, one-line errors naming the key.
 
     Raises
     ------
     OverrideError
         When an override does not parse, names no key, or gives a value the
-        schema or its range checks reject (one line).
+        schema or its range checks reject.
     """
-    from cmpx.config import default_conf
-
-    try:
-        return default_conf(overrides, command)
-    except Exception as exc:  # Hydra's and OmegaConf's errors name the override
-        raise OverrideError(one_line(exc)) from exc
+    return compose(command, overrides, check=False)
