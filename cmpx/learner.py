@@ -40,12 +40,8 @@ from cmpx.layout import task_query_names as layout_query_names
 from cmpx.primitives import TorquePrimitive
 from cmpx.qfilter import QFilter
 from cmpx.sim.batch import SceneBatch
-from cmpx.sim.scene import compile_scene
-from cmpx.sim.tool import TOOL_BODY
+from cmpx.sim.simulator import Simulator
 from cmpx.task_model import TaskModel, find_task
-
-#: Stream id of the per-seed friction draw (sensor noise uses (seed, hole, epoch)).
-_FRICTION_STREAM = 0xF41C
 
 
 @dataclass
@@ -126,10 +122,13 @@ class EpochReport:
 
 @dataclass
 class Setup:
-    """Everything the protocols share, built once per run from the config."""
+    """Everything the protocols share, built once per run from the config: the
+    run's context (config, references, gains, noise, learner parts) and its
+    :attr:`simulator`, which makes the batches of simulations; the instances
+    alone are :attr:`layout`."""
 
     conf: CmpxConf
-    model: mujoco.MjModel
+    simulator: Simulator
     # (I, D) [m], the position of every task instance (task.positions: a hole's (x, y))
     holes: np.ndarray
     # (I, T, 3): every instance at the first of task.duration_list (with one
@@ -139,8 +138,6 @@ class Setup:
     learning: LearningGains
     log_stride: int
     dmp_weights: np.ndarray  # (I, 3, N_dmp), each instance's position DMP (w_q of eq 22)
-    friction: np.ndarray  # (n,) [Nm], this seed's joint friction loss
-    nthread: int = 0
     engine: str = "auto"  # the loop implementation, see cmpx.execution.execute
     # The task instances, positions x tool masses x durations: instance
     # i = (d * M + m) * H + h is position h of task.positions with the m-th of
@@ -155,7 +152,6 @@ class Setup:
     # the task (cmpx.task_model): its scene, references and measurements;
     # default the one task.name names
     task_model: TaskModel | None = field(default=None, repr=False)
-    _inertia: dict = field(default_factory=dict, repr=False)  # tool inertia by mass
 
     def __post_init__(self) -> None:
         n = len(self.holes)
@@ -167,6 +163,21 @@ class Setup:
             self.duration = np.full(n, self.conf.task.nominal_duration)
         if self.task_model is None:
             self.task_model = find_task(self.conf.task)
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The compiled scene (:attr:`Simulator.model`)."""
+        return self.simulator.model
+
+    @property
+    def friction(self) -> np.ndarray:
+        """This seed's joint friction loss (nv,) [Nm] (:attr:`Simulator.friction`)."""
+        return self.simulator.friction
+
+    @property
+    def nthread(self) -> int:
+        """The batches' threads (:attr:`Simulator.nthread`)."""
+        return self.simulator.nthread
 
     @property
     def layout(self) -> InstanceLayout:
@@ -252,20 +263,18 @@ class Setup:
         # gets its own instance's mass (cmpx.sim.batch.SceneBatch).
         task = conf.task if masses == [conf.task.tool_mass] else replace(
             conf.task, tool_mass=masses[0])
-        model = compile_scene(conf.robot, task, task_model=task_model)
-        # One robot per seed: its joints' friction drawn once (not per hole).
-        spread = conf.noise.friction_spread
-        draw = np.random.default_rng([conf.seed, _FRICTION_STREAM]).standard_normal(model.nv)
-        friction = model.dof_frictionloss * np.maximum(0.0, 1.0 + spread * draw)
+        simulator = Simulator.compile(conf.robot, task, task_model, seed=conf.seed,
+                                      friction_spread=conf.noise.friction_spread,
+                                      nthread=conf.nthread)
         # The DMP's weights (w_q of eq 22) are the same at every duration: its
         # time constant, not its shape, changes.
-        return cls(conf=conf, model=model, holes=holes[hole_of],
+        return cls(conf=conf, simulator=simulator, holes=holes[hole_of],
                    reference=reference.take(hole_of),
                    gains=task_model.gains(conf.controller),
-                   dmp_weights=np.array(dmp.weights_)[hole_of], friction=friction,
+                   dmp_weights=np.array(dmp.weights_)[hole_of],
                    learning=LearningGains(conf.learner.alpha_t, conf.learner.beta_t,
                                           conf.learner.alpha_r, conf.learner.beta_r),
-                   log_stride=stride, nthread=conf.nthread, engine=conf.engine,
+                   log_stride=stride, engine=conf.engine,
                    hole_of=hole_of, tool_mass=layout.tool_mass, duration=layout.duration,
                    query_names=layout.query_names, references=references,
                    task_model=task_model)
@@ -284,31 +293,14 @@ class Setup:
         return nc.position_std * d[0], nc.velocity_std * d[1]
 
     def scene_batch(self, holes: list[int]) -> SceneBatch:
-        """The simulations of these instances (indices into :attr:`holes`), in one batch."""
-        masses = self.tool_mass[holes]
-        same = np.all(masses == self.compiled_mass)
-        scene = self.task_model.scene
-        return SceneBatch(self.model, self.holes[holes], nthread=self.nthread,
-                          placement=scene.placement(self.model, self.holes[holes]),
-                          depth_site=scene.depth_site_id(self.model),
-                          frictionloss=np.broadcast_to(self.friction, (len(holes), self.model.nv)),
-                          tool_mass=None if same else masses,
-                          tool_inertia=None if same else np.array(
-                              [self.tool_inertia(m) for m in masses]))
-
-    def tool_inertia(self, mass: float) -> np.ndarray:
-        """The tool's principal inertia (3,) [kg m^2] at ``mass`` [kg], as the scene
-        compiled at that mass has it (so a batch simulation matches that scene)."""
-        if mass not in self._inertia:
-            task = replace(self.conf.task, tool_mass=float(mass))
-            model = compile_scene(self.conf.robot, task, task_model=self.task_model)
-            self._inertia[mass] = np.array(model.body_inertia[model.body(TOOL_BODY).id])
-        return self._inertia[mass]
+        """The simulations of these instances (indices into :attr:`holes`), in one
+        batch, each at its own tool mass (:meth:`Simulator.batch`)."""
+        return self.simulator.batch(self.holes[holes], self.tool_mass[holes])
 
     @property
     def compiled_mass(self) -> float:
         """The tool mass [kg] :attr:`model` was compiled with (the first of task.masses)."""
-        return self.conf.task.masses[0]
+        return self.simulator.compiled_mass
 
     def torque_primitive(self, batch_size: int, reference: DesiredMotion | None = None
                          ) -> TorquePrimitive:

@@ -113,9 +113,9 @@ def test_e_c_asks_the_same_mean_tracking_error_at_every_duration(durations):
     assert e_ps[0] < 0.9 * e_ps[1] < e_ps[2]  # unscaled, the sum tracks the length
     # the defaults (durations null): every instance at the nominal, exactly e_c
     default = Setup(conf=dataclasses.replace(s.conf, task=dataclasses.replace(
-        s.conf.task, durations=None)), model=s.model, holes=s.holes[:n],
+        s.conf.task, durations=None)), simulator=s.simulator, holes=s.holes[:n],
         reference=s.reference.take(np.arange(n)), gains=s.gains, learning=s.learning,
-        log_stride=s.log_stride, dmp_weights=s.dmp_weights[:n], friction=s.friction)
+        log_stride=s.log_stride, dmp_weights=s.dmp_weights[:n])
     assert np.all(default.e_c_of() == default.conf.learner.e_c)
 
 
