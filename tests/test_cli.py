@@ -55,29 +55,22 @@ def test_no_command_prints_usage_and_exits_2(cmpx):
     assert list(cmpx.cwd.iterdir()) == []
 
 
+# One command line per way bad input is found: a key no section has, a value
+# of the wrong type, a range check, an unknown group option or registered
+# name, a key added with +, a sweep (with and without -m), the model's checks
+# (out of reach, off the table, into the arm). The other range checks take
+# the same path from validate() to the same one line: RANGES below checks
+# their messages on the config itself.
 BAD = [
     (["learner.alpah=3"], "learner.alpah"),
     (["learner.alpha_t=abc"], "learner.alpha_t"),
-    (["learner.forgetting=1.5"], "learner.forgetting"),
     (["learner.forgetting=0"], "learner.forgetting"),
-    (["learner.n_kernels=1"], "learner.n_kernels"),
-    (["learner.e_c=0"], "learner.e_c"),
-    (["learner.e_c=-2.5"], "learner.e_c"),
-    (["learner.alpha_t=-1"], "learner.alpha_t"),
     (["learner=robust", "learner.alpha_r=-1"], "learner.alpha_r"),
-    (["learner.beta_r=-0.5"], "learner.beta_r"),
-    (["learner.max_epochs=0"], "learner.max_epochs"),
-    (["controller.kp_pos=0"], "controller.kp_pos"),
-    (["controller.kp_rot=-5"], "controller.kp_rot"),
     (["controller=floppy"], "controller/floppy"),
     (["database.generalizer=svm"], "database.generalizer"),
     (["+learner.extra=1"], "learner.extra"),
-    (["task.holes=[]"], "task.holes"),
     (["task.holes=[[0.5]]"], "task.holes[0]"),
-    (["task.only=[0,13]"], "task.only"),
-    (["task.order=[1,1]"], "task.order"),
     (["seed=abc"], "seed"),
-    (["seed=-1"], "seed"),  # numpy takes non-negative seeds only
     (["-m", "learner.e_c=1,-1"], "learner.e_c"),
     (["-m", "seed=0,1,x"], "seed"),
     (["seed=0,1"], "seed=0,1"),  # a sweep without --multirun
@@ -85,6 +78,22 @@ BAD = [
     (["task.holes=[[0.55,0.0],[1.5,0.0]]"], "task.holes[1]"),  # off the table
     (["task.holes=[[0.45,0.0]]", "task.hole_top_z=0.45"], "task.holes[0]"),  # hits the arm
     (["task.start=[2.0,0.0,0.4]"], "task.start"),
+]
+#: (section, key, value, the message's start): a range check each, on the config.
+RANGES = [
+    ("learner", "forgetting", 1.5, "learner.forgetting: must be in (0, 1]"),
+    ("learner", "n_kernels", 1, "learner.n_kernels: must be >= 2"),
+    ("learner", "e_c", 0.0, "learner.e_c: must be > 0"),
+    ("learner", "e_c", -2.5, "learner.e_c: must be > 0"),
+    ("learner", "alpha_t", -1.0, "learner.alpha_t: must be > 0"),
+    ("learner", "beta_r", -0.5, "learner.beta_r: must be >= 0"),
+    ("learner", "max_epochs", 0, "learner.max_epochs: must be >= 1"),
+    ("controller", "kp_pos", 0.0, "controller.kp_pos: must be > 0"),
+    ("controller", "kp_rot", -5.0, "controller.kp_rot: must be > 0"),
+    ("task", "holes", [], "task.holes: is empty"),
+    ("task", "only", [0, 13], "task.only: index 13 out of range"),
+    ("task", "order", [1, 1], "task.order: index 1 is repeated"),
+    (None, "seed", -1, "seed: must be >= 0"),  # numpy takes non-negative seeds only
 ]
 BAD_COLLIDE = [(["collide.hole=13"], "out of range for 13 holes"),
                (["collide.hole=-1"], "must be >= 0")]
@@ -102,6 +111,19 @@ def test_bad_input_exits_2_with_one_line_naming_the_key(overrides, key, capsys, 
     assert key in err
     assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []  # no output directory
+
+
+@pytest.mark.parametrize(("section", "key", "value", "message"), RANGES,
+                         ids=[f"{r[0]}.{r[1]}={r[2]}" for r in RANGES])
+def test_each_range_check_names_its_key(section, key, value, message):
+    from cmpx.config import validate
+    from cmpx.errors import ConfigError
+
+    conf = default_conf()
+    setattr(conf if section is None else getattr(conf, section), key, value)
+    with pytest.raises(ConfigError) as bad:
+        validate(conf)
+    assert str(bad.value).startswith(message) and "\n" not in str(bad.value)
 
 
 @pytest.mark.parametrize(("overrides", "reason"), BAD_COLLIDE)
