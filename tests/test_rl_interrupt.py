@@ -29,12 +29,14 @@ from cmpx.rl.runs import (
     read_recorded,
 )
 
-# A short movement (~0.9 s) at three holes: a generation of 3 x 3 rollouts is
-# about 0.1 s, so the 20 generations leave a signal seconds to arrive.
-TASK = ["task.t_approach=0.5", "task.t_insert=0.3", "task.t_hold=0.1", "nthread=1",
+# A short movement (0.35 s) at three holes: a generation of 3 x 3 rollouts is
+# about 0.08 s (half of it writing the three files), so the 12 generations after
+# generation 2 leave a signal sent then a second to arrive (measured: it lands in
+# generation 2, also with the two cores loaded three times over).
+TASK = ["task.t_approach=0.2", "task.t_insert=0.1", "task.t_hold=0.05", "nthread=1",
         "task.only=[0,6,12]"]
-# e_c = 1: never met, the budget (1 + 20 generations of 3) stops every hole
-RL = [*TASK, "learner.e_c=1", "rl.budget=61", "rl.population=3"]
+# e_c = 1: never met, the budget (1 + 14 generations of 3) stops every hole
+RL = [*TASK, "learner.e_c=1", "rl.budget=43", "rl.population=3"]
 HOLES = [0, 6, 12]
 BASE = {"method": "cmaes", "init": "zero", "seed": 0}
 
