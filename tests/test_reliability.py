@@ -105,9 +105,11 @@ def test_a_stopped_run_keeps_its_files_and_resumes_to_the_same_numbers(uninterru
         assert k + 1 <= len(finished) < 3, sig.name
         kept = set(finished.hole)
 
-    done = subprocess.run([sys.executable, "-m", "cmpx.cli", "expand", *STOPPABLE,
-                           f"hydra.run.dir={run}", "resume=true"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+    # The last resume gets no signal: no process of its own is needed.
+    from conftest import run_cmpx_here
+
+    done = run_cmpx_here("expand", *STOPPABLE, f"hydra.run.dir={run}", "resume=true",
+                         cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     pd.testing.assert_frame_equal(sorted_rows(run / "epochs.csv"),
                                   sorted_rows(uninterrupted / "epochs.csv"))
