@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ast
 import csv
+import functools
 import os
 import re
 import subprocess
@@ -82,6 +83,13 @@ def _name_lists(tree: ast.AST, names: set[str]):
             yield node.lineno
 
 
+@functools.cache
+def _package_trees() -> list[tuple[str, ast.AST]]:
+    """Every module of cmpx/, parsed once for the name lists' tests: (its path, its tree)."""
+    return [(str(path.relative_to(ROOT)), ast.parse(path.read_text()))
+            for path in sorted((ROOT / "cmpx").rglob("*.py"))]
+
+
 # The plans of committed results name the parts they compare (and their
 # styles): a part added to a registry must not change what they reproduce.
 _PLANS = ("cmpx/analysis/generalization_runs.py", "cmpx/analysis/figures_generalization.py",
@@ -94,9 +102,7 @@ _PLANS = ("cmpx/analysis/generalization_runs.py", "cmpx/analysis/figures_general
                                    set(STABILITY_AXES) - {"x", "y", "z"}],
                          ids=["generalizers", "rl methods", "stability axes"])
 def test_each_name_list_is_written_once(names):
-    where = [str(path.relative_to(ROOT))
-             for path in sorted((ROOT / "cmpx").rglob("*.py"))
-             for _ in _name_lists(ast.parse(path.read_text()), names)]
+    where = [name for name, tree in _package_trees() for _ in _name_lists(tree, names)]
     assert where.count("cmpx/registry.py") == 1
     assert [w for w in where if w not in ("cmpx/registry.py", *_PLANS)] == []
 
@@ -185,8 +191,8 @@ def _recipe() -> dict[str, str]:
     return dict(blocks)
 
 
-def test_the_recipe_of_extending_md_runs(tmp_path):
-    from conftest import run_cmpx
+def test_the_recipe_of_extending_md_runs(tmp_path, monkeypatch):
+    from conftest import run_cmpx, run_cmpx_here
 
     files = _recipe()
     assert sorted(files) == ["my_configs/database/nearest.yaml", "plugins/my_generalizers.py"]
@@ -202,10 +208,16 @@ def test_the_recipe_of_extending_md_runs(tmp_path):
         rows = [r for r in csv.DictReader(f) if r["protocol"] == "loo"]
     assert [r["initial"] for r in rows] == ["my_generalizers:NearestGeneralizer"] * 3
     # A class the module does not define is bad input: one line, no directory.
+    # The run above found the module on PYTHONPATH; this check needs no process
+    # of its own: the plugin folder on this one's sys.path, its module dropped after.
+    monkeypatch.syspath_prepend(str(tmp_path / "plugins"))
     bad = tmp_path / "bad"
-    done = run_cmpx("loo", "--config-dir", "my_configs", "database=nearest", *REDUCED,
-                    "database.generalizer=my_generalizers:Missing", f"hydra.run.dir={bad}",
-                    cwd=tmp_path, env={"PYTHONPATH": path})
+    try:
+        done = run_cmpx_here("loo", "--config-dir", "my_configs", "database=nearest", *REDUCED,
+                             "database.generalizer=my_generalizers:Missing",
+                             f"hydra.run.dir={bad}", cwd=tmp_path)
+    finally:
+        sys.modules.pop("my_generalizers", None)
     assert done.returncode == 2
     assert done.stderr.strip() == ("cmpx loo: database.generalizer: 'my_generalizers' "
                                    "defines no Missing")
