@@ -58,11 +58,17 @@ def test_the_file_holds_every_number_at_full_precision(exported):
     assert '<numeric name="rated_payload" data="3.0"' in text
 
 
+#: A 1 s movement (quick's is 2 s) and an e_c at which the holes take 1 to 3 epochs,
+#: the last of them learned: the same numbers hold at every step of any movement.
+SHORT = ["task.t_approach=0.5", "task.t_insert=0.4", "task.t_hold=0.1", "learner.e_c=12",
+         "learner.max_epochs=3"]
+
+
 @pytest.mark.parametrize("robot", ["lwr4", "panda"])
 def test_learning_from_the_exported_file_gives_the_built_in_numbers(exported, robot):
-    built_in, built_in_summary = _learn(exported, f"robot={robot}")
+    built_in, built_in_summary = _learn(exported, f"robot={robot}", *SHORT)
     from_file, file_summary = _learn(exported, "--config-dir", str(exported),
-                                     f"robot={robot}_file")
+                                     f"robot={robot}_file", *SHORT)
     assert list(file_summary["epochs"]) == list(built_in_summary["epochs"])
     assert len(from_file) == len(built_in) and len(built_in) > 3
     np.testing.assert_allclose(from_file["e_p"], built_in["e_p"], rtol=1e-9, atol=0)
