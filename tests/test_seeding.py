@@ -160,8 +160,11 @@ def test_loo_from_a_seed_gives_the_committed_epochs(cmpx, option, extra, committ
 
 
 def test_expand_from_the_payload_seed_at_its_masses(cmpx):
+    # database.gpr_restarts=0: the GP over (x, y, tool_mass) fitted from its one
+    # start, not four (3/4 of the run's CPU); what is tested is the seed's masses.
     result = cmpx("expand", "database=payload", "task.tool_masses=[0.5,1.5,2.5]",
-                  "task.only=[6]", "log.mcap=false", "nthread=1", "hydra.run.dir=out")
+                  "database.gpr_restarts=0", "task.only=[6]", "log.mcap=false", "nthread=1",
+                  "hydra.run.dir=out")
     assert result.returncode == 0, result.stderr
     rows = _table(cmpx.cwd / "out" / "summary.csv")
     assert sorted(float(r["tool_mass"]) for r in rows) == [0.5, 1.5, 2.5]
