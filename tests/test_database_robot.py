@@ -135,9 +135,10 @@ def test_the_fingerprint_tells_the_arms_apart_and_repeats():
     assert robot_fingerprint(panda) == robot_fingerprint(panda) != a
 
 
-@pytest.mark.parametrize("robot", ["lwr4", "panda"])
-def test_the_fingerprint_leaves_out_the_dynamics_keys(robot):
-    conf = _conf(f"robot={robot}").robot
+@pytest.mark.parametrize("arm", [(), ("robot=panda",)], ids=["lwr4", "panda"])
+def test_the_fingerprint_leaves_out_the_dynamics_keys(arm):
+    conf = _conf(*arm).robot  # the LWR-4 is the default arm
+    assert conf.name == ("panda" if arm else "lwr4")
     swept = dataclasses.replace(conf, joint_damping=2.5, frictionloss=1.5, armature=0.3,
                                 gravcomp=not conf.gravcomp, timestep=0.002)
     assert robot_fingerprint(swept) == robot_fingerprint(conf)
@@ -182,7 +183,10 @@ def test_the_same_robot_name_with_another_model_is_bad_input(tmp_path, lwr4_db):
 
 def test_the_same_robot_loads_without_a_word(caplog, panda_db):
     # other damping and friction on the same arm: a sweep, not another robot
-    conf = _conf("robot=panda", "robot.joint_damping=1.0", "robot.frictionloss=0.2")
+    panda = _conf("robot=panda")
+    conf = dataclasses.replace(panda, robot=dataclasses.replace(
+        panda.robot, joint_damping=1.0, frictionloss=0.2))
+    assert conf.robot.joint_damping != panda.robot.joint_damping
     with caplog.at_level("WARNING", logger="cmpx"):
         db = load_database(_reading(conf, panda_db))
     assert len(db) == 3 and _warnings(caplog) == []
