@@ -12,6 +12,11 @@ import cmpx
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ["experiment=quick"]
+#: experiment=quick's movement cut to 0.6 s: for what is about files, tables and
+#: checks rather than the numbers (the page above runs experiment=quick itself).
+SHORT = [*QUICK, "task.t_approach=0.3", "task.t_insert=0.2", "task.t_hold=0.1"]
+#: Two holes that converge after 1 and 3 epochs (e_p 12.2; 17.8 -> 12.4).
+TWO = [*SHORT, "task.only=[0,12]", "learner.max_epochs=3", "learner.e_c=13"]
 
 
 def _blocks(path: Path) -> list[str]:
@@ -37,21 +42,22 @@ def test_the_python_api_page_runs_as_written(tmp_path, monkeypatch):
 def test_run_summary_is_the_command_lines_summary_csv(tmp_path):
     """The same overrides through `cmpx learn` and through cmpx.run: the CLI's file
     read by pandas is the Run's DataFrame, value for value (one computation)."""
-    done = run_cmpx_here("learn", *QUICK, "hydra.run.dir=cli", cwd=tmp_path)
+    done = run_cmpx_here("learn", *TWO, "hydra.run.dir=cli", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
-    in_memory = cmpx.run("learn", QUICK)
+    in_memory = cmpx.run("learn", TWO)
+    assert len(in_memory.summary) == 2 and len(in_memory.epochs) > 2
     for table in ("summary", "epochs"):
         pd.testing.assert_frame_equal(getattr(in_memory, table),
                                       pd.read_csv(tmp_path / "cli" / f"{table}.csv"),
                                       check_exact=True)
     back = cmpx.load_run(tmp_path / "cli")
     assert back.command == "learn" and back.directory == tmp_path / "cli"
-    assert back.database == in_memory.database
+    assert back.database == in_memory.database and len(back.database) > 0
     pd.testing.assert_frame_equal(back.summary, in_memory.summary, check_exact=True)
 
 
 def test_a_database_in_memory_is_checked_as_a_file_is():
-    panda = cmpx.run("learn", [*QUICK, "robot=panda", "learner.max_epochs=1",
+    panda = cmpx.run("learn", [*SHORT, "robot=panda", "learner.max_epochs=1",
                                "learner.e_c=1000"])
     assert len(panda.database) == 3
     with pytest.raises(cmpx.InputError, match=r"^robot: .*'panda'.*'lwr4'"):
@@ -72,11 +78,9 @@ def test_bad_input_is_the_command_lines_line():
 
 
 def test_a_run_made_here_resumes_only_with_its_own_config(tmp_path):
-    first = cmpx.run("learn", [*QUICK, "task.only=[6]", "learner.max_epochs=2"],
-                     out_dir=tmp_path / "run")
+    one = [*SHORT, "task.only=[6]", "learner.max_epochs=2", "learner.e_c=13"]  # 2 epochs
+    first = cmpx.run("learn", one, out_dir=tmp_path / "run")
     with pytest.raises(cmpx.InputError, match=r"seed"):
-        cmpx.run("learn", [*QUICK, "task.only=[6]", "learner.max_epochs=2", "seed=3",
-                           "resume=true"], out_dir=tmp_path / "run")
-    again = cmpx.run("learn", [*QUICK, "task.only=[6]", "learner.max_epochs=2", "resume=true"],
-                     out_dir=tmp_path / "run")
+        cmpx.run("learn", [*one, "seed=3", "resume=true"], out_dir=tmp_path / "run")
+    again = cmpx.run("learn", [*one, "resume=true"], out_dir=tmp_path / "run")
     pd.testing.assert_frame_equal(again.summary, first.summary, check_exact=True)
