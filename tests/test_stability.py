@@ -355,12 +355,16 @@ REDUCED = ["stability.chirp_duration=2.0", "stability.chirp_f0=0.5", "task.t_app
 
 
 @pytest.mark.slow
-def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path):
-    from conftest import run_cmpx
+def test_stability_command_writes_fig1_and_caches_the_check_for_learn(tmp_path, monkeypatch):
+    from conftest import run_cmpx, run_cmpx_here
 
     env = {"CMPX_CACHE_DIR": str(tmp_path / "cache")}
     out = tmp_path / "run"
-    done = run_cmpx("stability", *REDUCED, f"hydra.run.dir={out}", cwd=tmp_path, env=env)
+    # `cmpx stability` identifies whatever this process holds in memory, so it
+    # runs here; the learn below is a later process, which only the files reach.
+    monkeypatch.setenv("CMPX_CACHE_DIR", env["CMPX_CACHE_DIR"])
+    done = run_cmpx_here("stability", *REDUCED, f"hydra.run.dir={out}", cwd=tmp_path)
+    monkeypatch.delenv("CMPX_CACHE_DIR")
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(out / "stability.csv")
     assert list(table.columns) == ["omega", "ratio_paper_eq20", "ratio_ours_capped",
