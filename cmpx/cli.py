@@ -260,10 +260,8 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
         The first problem found, as one line: a key, a value, a file or the
         output directory.
     """
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-
-    from cmpx.config import register, to_conf
+    from cmpx.config import to_conf
+    from cmpx.config.hydra_compose import compose_hydra
 
     line = split_overrides(args)
     overrides = line.overrides
@@ -277,32 +275,30 @@ def preflight(command: str, args: Sequence[str]) -> Composed | None:
     # Only overrides (or --run): one run, which Hydra would compose with
     # hydra.mode=RUN appended (hydra/_internal/utils.py _run_app).
     direct = all(a in ("--run", "-r") or not a.startswith(("-", "hydra.mode=")) for a in args)
-    register()
     composed = None
-    with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
-        for k, job in enumerate(expand_sweeps(overrides, line.multirun)):
-            try:
-                if direct:
-                    job = [*job, "hydra.mode=RUN"]
-                cfg = compose(command, overrides=job, return_hydra_config=True)
-                conf = to_conf(cfg)
-                check_inputs(command, conf)
-                if direct:
-                    composed = Composed(cfg, conf, GlobalHydra.instance().config_loader())
-                if k == 0 and line.cfg is None:  # --cfg prints and writes nothing
-                    key = "hydra.sweep.dir" if line.multirun else "hydra.run.dir"
-                    check_output_dir(key, str(cfg.hydra.sweep.dir if line.multirun
-                                              else cfg.hydra.run.dir))
-                    if conf.resume and not line.multirun:
-                        check_resume(command, cfg)
-            except BadInput:
+    for k, job in enumerate(expand_sweeps(overrides, line.multirun)):
+        try:
+            if direct:
+                job = [*job, "hydra.mode=RUN"]
+            cfg, config_loader = compose_hydra(command, job)
+            conf = to_conf(cfg)
+            check_inputs(command, conf)
+            if direct:
+                composed = Composed(cfg, conf, config_loader)
+            if k == 0 and line.cfg is None:  # --cfg prints and writes nothing
+                key = "hydra.sweep.dir" if line.multirun else "hydra.run.dir"
+                check_output_dir(key, str(cfg.hydra.sweep.dir if line.multirun
+                                          else cfg.hydra.run.dir))
+                if conf.resume and not line.multirun:
+                    check_resume(command, cfg)
+        except BadInput:
+            raise
+        except InputError as exc:  # the library's bad input: the same one line
+            raise BadInput(str(exc)) from exc
+        except Exception as exc:
+            if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
-            except InputError as exc:  # the library's bad input: the same one line
-                raise BadInput(str(exc)) from exc
-            except Exception as exc:
-                if os.environ.get("HYDRA_FULL_ERROR") == "1":
-                    raise
-                raise BadInput(_one_line(exc)) from exc
+            raise BadInput(_one_line(exc)) from exc
     return composed
 
 

@@ -12,7 +12,7 @@ extension point (``database.generalizer``, ``rl.method``, ``stability.axis``)
 are read from :mod:`cmpx.registry`.
 
 The schema is registered in Hydra's ConfigStore as ``cmpx_schema``
-(:mod:`cmpx.config.compose`); the primary configs in ``configs/`` start their
+(:mod:`cmpx.config.hydra_compose`); the primary configs in ``configs/`` start their
 defaults list with it, so every group file and every override is merged onto
 typed nodes: a typo'd key, a wrong type or a value a group file leaves out
 fails while Hydra composes, before any output directory exists. Ranges (a
@@ -24,7 +24,8 @@ types; each section's ``check`` and :func:`validate`
 ``cmpx <command>`` does.
 """
 
-from cmpx.config.compose import default_conf, register, to_conf
+from cmpx.config.compose import default_conf, to_conf
+from cmpx.config.hydra_compose import register
 from cmpx.config.schema import (
     ENGINES,
     ORDER_POLICIES,

@@ -1,9 +1,9 @@
 """The configuration composed from the YAML as ``cmpx <command>`` composes it,
 and turned into validated dataclasses.
 
-:func:`register` puts the schema into Hydra's ConfigStore as ``cmpx_schema``;
-the primary configs in ``configs/`` start their defaults list with it, so every
-group file and every override is merged onto typed nodes. :func:`to_conf`
+The primary configs in ``configs/`` start their defaults list with the schema
+(``cmpx_schema``, :func:`cmpx.config.hydra_compose.register`), so every group
+file and every override is merged onto typed nodes. :func:`to_conf`
 turns a composed config into :class:`~cmpx.config.schema.CmpxConf` and runs
 the range checks; :func:`default_conf` does both from overrides, for
 notebooks and tests.
@@ -14,16 +14,14 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import importlib
 from collections.abc import Sequence
 
-from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
+from cmpx.config.hydra_compose import compose_hydra, configs_signature
 from cmpx.config.schema import CmpxConf
 from cmpx.config.validate import validate
 from cmpx.errors import ConfigError
-from cmpx.registry import CONFIG_MODULE
 
 
 def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxConf:
@@ -52,27 +50,14 @@ def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxC
     omegaconf.errors.OmegaConfBaseException, hydra.errors.HydraException
         An override that names no key, has the wrong type, or does not parse.
     """
-    return copy.deepcopy(_composed(command, tuple(overrides)))
+    return copy.deepcopy(_validated(command, tuple(overrides), configs_signature()))
 
 
 @functools.lru_cache(maxsize=16)
-def _composed(command: str, overrides: tuple[str, ...]) -> CmpxConf:
-    # Composing and validating costs ~0.3 s; tests compose the same config many times.
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-
-    register()
-    # Hydra's compose API needs its global state to itself: a running Hydra app's
-    # (or an enclosing initialize block's) is set aside and put back.
-    running = GlobalHydra.instance().hydra if GlobalHydra.instance().is_initialized() else None
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
-            return to_conf(compose(command, overrides=list(overrides)))
-    finally:
-        if running is not None:
-            GlobalHydra.instance().clear()
-            GlobalHydra.instance().initialize(running)
+def _validated(command: str, overrides: tuple[str, ...], files: tuple) -> CmpxConf:
+    # Tests and notebooks compose the same command line many times; ``files``
+    # (the configs' signature) in the key makes an edited config another key.
+    return to_conf(compose_hydra(command, overrides).cfg)
 
 
 def to_conf(cfg: DictConfig) -> CmpxConf:
@@ -156,9 +141,3 @@ def _first_missing(cfg: DictConfig, prefix: str = "", keys=None) -> str | None:
             if found is not None:
                 return found
     return None
-
-
-def register() -> None:
-    """Register the schema the primary configs name first, and ``${cmpx_root:...}``."""
-    ConfigStore.instance().store(name="cmpx_schema", node=CmpxConf)
-    importlib.import_module("cmpx.seeding").register_resolver()  # the seeding options' paths
