@@ -4,7 +4,6 @@ durations against the per-step buffers, task.order against the selected holes,
 robot.name against its module; list items of the wrong type; render's
 half-written last row of epochs.csv."""
 
-import copy
 import functools
 import math
 import time
@@ -12,45 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import OmegaConf
 
-from cmpx.config import MAX_EXECUTION_STEPS, ConfigError, default_conf, register, to_conf
-from cmpx.registry import CONFIG_MODULE
+from cmpx.config import MAX_EXECUTION_STEPS, ConfigError, default_conf
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted(p.stem for p in (ROOT / "configs" / "experiment").glob("*.yaml"))
 
-
-@functools.cache
-def _composed(top: tuple[str, ...]) -> DictConfig:
-    """Hydra's composition of ``cmpx learn`` with the overrides of top-level
-    names (``group=option``, ``seed=...``), as :func:`default_conf` composes it."""
-    from hydra import compose, initialize_config_module
-    from hydra.core.global_hydra import GlobalHydra
-
-    register()
-    GlobalHydra.instance().clear()
-    with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name="learn"):
-        return compose("learn", overrides=list(top))
-
-
-def _conf(overrides):
-    """``default_conf(overrides)`` for ``cmpx learn``, Hydra's composition of each
-    set of group choices made once in this module (~0.15 s each): the dotted
-    ``key=value`` overrides are applied after it as Hydra applies them (its
-    parser's values, ``OmegaConf.update(..., merge=True)`` on the composed,
-    struct-mode config, ConfigLoaderImpl._apply_overrides_to_config), then
-    typed and range-checked by :func:`cmpx.config.to_conf`, as default_conf
-    does (test_the_shortcut_is_default_conf compares the two)."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    parsed = OverridesParser.create().parse_overrides(list(overrides))
-    cfg = copy.deepcopy(_composed(tuple(o.input_line for o in parsed
-                                        if "." not in o.key_or_group)))
-    for o in parsed:
-        if "." in o.key_or_group:
-            OmegaConf.update(cfg, o.key_or_group, o.value(), merge=True)
-    return to_conf(cfg)
 
 BAD = [
     # (overrides, the key named, a part of the message)
@@ -85,7 +52,7 @@ BAD = [
 @pytest.mark.parametrize(("overrides", "key", "part"), BAD, ids=[" ".join(b[0]) for b in BAD])
 def test_a_value_out_of_range_names_its_key(overrides, key, part):
     with pytest.raises(ConfigError) as exc:
-        _conf(overrides)
+        default_conf(overrides)
     assert exc.value.key == key and str(exc.value).startswith(f"{key}: ")
     assert part in str(exc.value) and "\n" not in str(exc.value)
 
@@ -99,22 +66,7 @@ def test_a_value_out_of_range_names_its_key(overrides, key, part):
     ["task.order=[12,11,10,9,8,7,6,5,4,3,2,1,0]"],
 ])
 def test_the_bounds_themselves_pass(overrides):
-    _conf(overrides)
-
-
-def test_the_shortcut_is_default_conf():
-    """_conf's key overrides on a shared composition give what Hydra's own
-    composition of all the overrides gives, value for value, and the same error."""
-    given = ["experiment=quick", "learner=robust", "learner.q_filter_cutoff=3.2",
-             "task.order=[12,0,6]", "task.tool_masses=[0.5,7.0]", "robot.timestep=0.0005"]
-    assert _conf(given) == default_conf(given)
-    assert _conf(given).learner.q_filter_cutoff == 3.2
-    bad = ["robot=panda", "robot.name=lwr4"]
-    with pytest.raises(ConfigError) as mine:
-        _conf(bad)
-    with pytest.raises(ConfigError) as theirs:
-        default_conf(bad)
-    assert (mine.value.key, str(mine.value)) == (theirs.value.key, str(theirs.value))
+    default_conf(overrides)
 
 
 #: Experiments that choose an arm of their own (its holes, e_c, model file):
@@ -134,8 +86,8 @@ def test_the_shipped_configs_validate(experiment, learner, robot):
 
 
 def test_the_rated_payloads_are_the_datasheets():
-    assert _conf([]).robot.rated_payload == 7.0  # KUKA LWR 4+
-    assert _conf(["robot=panda"]).robot.rated_payload == 3.0  # Franka Emika Panda
+    assert default_conf([]).robot.rated_payload == 7.0  # KUKA LWR 4+
+    assert default_conf(["robot=panda"]).robot.rated_payload == 3.0  # Franka Emika Panda
 
 
 def test_the_cutoff_bound_explains_the_crash_and_keeps_a_ramp():
@@ -161,7 +113,7 @@ def test_the_cutoff_bound_explains_the_crash_and_keeps_a_ramp():
 @functools.cache
 def _quick_config() -> str:
     """The .hydra/config.yaml of a ``cmpx learn experiment=quick`` run."""
-    return OmegaConf.to_yaml(OmegaConf.structured(_conf(["experiment=quick"])))
+    return OmegaConf.to_yaml(OmegaConf.structured(default_conf(["experiment=quick"])))
 
 
 def _run_dir(tmp_path: Path, rows: list[str], partial: str) -> Path:
