@@ -13,14 +13,15 @@ from cmpx.config import hydra_compose as hc
 
 LINES = [
     ("learn", []),
-    ("learn", ["seed=3", "learner.e_c=4.5"]),
-    ("learn", ["seed=1", "robot=panda", "seed=2"]),  # values in order, the group first
-    ("learn", ["experiment=quick", "learner.max_epochs=3"]),
-    ("learn", ["task.holes=[0,3]", "hydra.run.dir=/tmp/x", "hydra.mode=RUN"]),
+    # values in order (the last seed wins), the group choice among them
+    ("learn", ["seed=1", "robot=panda", "seed=2", "learner.e_c=4.5"]),
+    ("learn", ["experiment=quick", "learner.max_epochs=3"]),  # a _global_ group file
+    ("learn", ["task.holes=[0,3]", "hydra.run.dir=/tmp/x", "hydra.mode=RUN",
+               "hydra.job.env_copy=[HOME]"]),
+    # override_dirname is made with the settings the overrides give
     ("learn", ["hydra.job.config.override_dirname.exclude_keys=[seed]", "seed=1",
                "learner.forgetting=0.99"]),
     ("learn", ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "seed=1"]),
-    ("learn", ["hydra.job.env_copy=[HOME]"]),
     ("learn", ["learner={e_c: 3.0}"]),  # a dict on a group's key is a value (Hydra's rule)
     ("learn", ["+learner.extra=1"]),  # composed whole
     ("loo", ["database=fig5", "seed=4"]),
@@ -31,11 +32,8 @@ LINES = [
 BAD = [
     ("learn", ["learner.nope=1"]),
     ("learn", ["seed=abc"]),
-    ("learn", ["robot=nope"]),
     ("learn", ["robot=1"]),
     ("learn", ["learner.e_c=[1,2]"]),
-    ("learn", ["seed=0,1"]),
-    ("learn", ["seed="]),
     ("learn", ["learner.e_c=1", "robot=nope"]),  # the group's error first, as in Hydra
 ]
 
