@@ -38,11 +38,11 @@ BAD = [
 ]
 
 
-def _hydra(command: str, overrides: list[str]):
+def _hydra(command: str, overrides: list[str], hydra_node: bool = True):
     register()
     GlobalHydra.instance().clear()
     with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
-        return compose(command, overrides=overrides, return_hydra_config=True)
+        return compose(command, overrides=overrides, return_hydra_config=hydra_node)
 
 
 @pytest.mark.parametrize(("command", "overrides"), LINES, ids=lambda v: str(v))
@@ -52,6 +52,9 @@ def test_the_config_is_hydras_for_every_kind_of_command_line(command, overrides)
     theirs = _hydra(command, overrides)
     assert OmegaConf.to_container(ours) == OmegaConf.to_container(theirs)
     assert OmegaConf.to_container(again) == OmegaConf.to_container(theirs)
+    app = hc.compose_hydra(command, overrides, hydra_node=False).cfg  # the app's config alone
+    assert "hydra" not in app
+    assert OmegaConf.to_container(app) == OmegaConf.to_container(_hydra(command, overrides, False))
     # struct as Hydra leaves it: a key no file has is refused on the copy too
     with pytest.raises(Exception, match="nope"):
         ours.learner.nope = 1

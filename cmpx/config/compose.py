@@ -57,7 +57,7 @@ def default_conf(overrides: Sequence[str] = (), command: str = "learn") -> CmpxC
 def _validated(command: str, overrides: tuple[str, ...], files: tuple) -> CmpxConf:
     # Tests and notebooks compose the same command line many times; ``files``
     # (the configs' signature) in the key makes an edited config another key.
-    return to_conf(compose_hydra(command, overrides).cfg)
+    return to_conf(compose_hydra(command, overrides, hydra_node=False).cfg)
 
 
 def to_conf(cfg: DictConfig) -> CmpxConf:

@@ -50,10 +50,11 @@ class Composition(NamedTuple):
     config_loader: Any  # hydra's ConfigLoader (a run's HydraContext needs it)
 
 
-def compose_hydra(command: str, overrides: Sequence[str] = ()) -> Composition:
+def compose_hydra(command: str, overrides: Sequence[str] = (), *,
+                  hydra_node: bool = True) -> Composition:
     """The config Hydra's compose API gives for ``cmpx <command> <overrides>``.
 
-    Equal to ``hydra.compose(command, overrides, return_hydra_config=True)``
+    Equal to ``hydra.compose(command, overrides, return_hydra_config=hydra_node)``
     under ``initialize_config_module`` of the package's configs (job name: the
     command), and raising the same errors; a repeated command line's group
     choices are composed once (the module's docstring).
@@ -64,6 +65,9 @@ def compose_hydra(command: str, overrides: Sequence[str] = ()) -> Composition:
         The primary config, ``configs/<command>.yaml``.
     overrides : sequence of str
         Hydra overrides as on the command line.
+    hydra_node : bool
+        Whether the config keeps Hydra's own ``hydra`` node (a run needs it;
+        the app's config alone is a third of the copy).
 
     Returns
     -------
@@ -81,19 +85,32 @@ def compose_hydra(command: str, overrides: Sequence[str] = ()) -> Composition:
     overrides = list(overrides)
     parsed = OverridesParser.create().parse_overrides(overrides)
     if any(_composed_whole(o) for o in parsed):
-        return _hydra_compose_now(command, overrides)
+        return _without_hydra(_hydra_compose_now(command, overrides), hydra_node)
     files = configs_signature()
     repository = _hydra_compose("learn", (), files).config_loader.repository
     is_value = [isinstance(o.value(), dict) or not repository.group_exists(o.key_or_group)
                 for o in parsed]
     values = [o for o, value in zip(parsed, is_value, strict=True) if value]
     groups = tuple(o.input_line for o, value in zip(parsed, is_value, strict=True) if not value)
-    base = _hydra_compose(command, groups, files)
+    if hydra_node or any(o.is_hydra_override() for o in values):
+        base = _hydra_compose(command, groups, files)
+    else:  # nothing to apply to the hydra node: the app's config alone is copied
+        base = _app_compose(command, groups, files)
     cfg = copy.deepcopy(base.cfg)
     OmegaConf.clear_cache(cfg)  # a resolved ${now:} must not be reused by a later run
     ConfigLoaderImpl._apply_overrides_to_config(values, cfg)
-    _record_command_line(cfg, parsed)
-    return Composition(cfg, base.config_loader)
+    if "hydra" in cfg:
+        _record_command_line(cfg, parsed)
+    return _without_hydra(Composition(cfg, base.config_loader), hydra_node)
+
+
+def _without_hydra(composition: Composition, hydra_node: bool) -> Composition:
+    """The composition without its ``hydra`` node unless it is asked for, as
+    Hydra's compose API leaves it out."""
+    if not hydra_node and "hydra" in composition.cfg:
+        with open_dict(composition.cfg):
+            del composition.cfg["hydra"]
+    return composition
 
 
 def _composed_whole(override) -> bool:
@@ -109,6 +126,13 @@ def _composed_whole(override) -> bool:
 def _hydra_compose(command: str, overrides: tuple[str, ...], files: tuple) -> Composition:
     # ``files`` (the configs' signature) is in the key: a changed file is another key.
     return _hydra_compose_now(command, list(overrides))
+
+
+@functools.lru_cache(maxsize=32)
+def _app_compose(command: str, groups: tuple[str, ...], files: tuple) -> Composition:
+    composed = _hydra_compose(command, groups, files)
+    return _without_hydra(Composition(copy.deepcopy(composed.cfg), composed.config_loader),
+                          hydra_node=False)
 
 
 def _hydra_compose_now(command: str, overrides: list[str]) -> Composition:
