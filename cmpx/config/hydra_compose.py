@@ -28,6 +28,7 @@ config edited in a running notebook is read again.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import importlib
@@ -46,7 +47,7 @@ from cmpx.registry import CONFIG_MODULE
 class Composition(NamedTuple):
     """A command line's composed config and the Hydra config loader that made it."""
 
-    cfg: DictConfig  # with its ``hydra`` node
+    cfg: DictConfig  # with its ``hydra`` node unless it was left out
     config_loader: Any  # hydra's ConfigLoader (a run's HydraContext needs it)
 
 
@@ -87,7 +88,7 @@ def compose_hydra(command: str, overrides: Sequence[str] = (), *,
     if any(_composed_whole(o) for o in parsed):
         return _without_hydra(_hydra_compose_now(command, overrides), hydra_node)
     files = configs_signature()
-    repository = _hydra_compose("learn", (), files).config_loader.repository
+    repository = _repository(files)
     is_value = [isinstance(o.value(), dict) or not repository.group_exists(o.key_or_group)
                 for o in parsed]
     values = [o for o, value in zip(parsed, is_value, strict=True) if value]
@@ -136,7 +137,25 @@ def _app_compose(command: str, groups: tuple[str, ...], files: tuple) -> Composi
 
 
 def _hydra_compose_now(command: str, overrides: list[str]) -> Composition:
-    from hydra import compose, initialize_config_module
+    from hydra import compose
+
+    with _initialized(command) as hydra:
+        cfg = compose(command, overrides=overrides, return_hydra_config=True)
+        return Composition(cfg, hydra.config_loader())
+
+
+@functools.lru_cache(maxsize=4)
+def _repository(files: tuple):
+    """The package's config repository, which tells a group from a key (no
+    composition needed: Hydra makes it from the search path)."""
+    with _initialized("learn") as hydra:
+        return hydra.config_loader().repository
+
+
+@contextlib.contextmanager
+def _initialized(command: str):
+    """Hydra initialized on the package's configs, as ``cmpx <command>`` runs."""
+    from hydra import initialize_config_module
     from hydra.core.global_hydra import GlobalHydra
 
     register()
@@ -146,8 +165,7 @@ def _hydra_compose_now(command: str, overrides: list[str]) -> Composition:
     GlobalHydra.instance().clear()
     try:
         with initialize_config_module(CONFIG_MODULE, version_base="1.3", job_name=command):
-            cfg = compose(command, overrides=overrides, return_hydra_config=True)
-            return Composition(cfg, GlobalHydra.instance().config_loader())
+            yield GlobalHydra.instance()
     finally:
         if running is not None:
             GlobalHydra.instance().clear()
